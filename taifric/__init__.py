@@ -1,0 +1,22 @@
+"""taifric: kinetic friction by a few inelastic discs between rough walls (Sakaguchi's model),
+simulated with Taichi kernels over many replicas.
+
+    import taifric as tf
+    tf.init()                                   # once per process (CPU, float64)
+    scene = tf.Scene(particles=1, height=1.64, velocity=0.02)
+    result = tf.Simulation(scene, tf.Protocol(t_end=2500, average_from=500)).run()
+    print(result.F_mean, result.V)
+"""
+__version__ = "0.1.0"
+
+from .errors import ParameterError
+from .geometry import critical_height, trough_height
+from .results import Result
+from .runtime import init
+from .scene import InitialState, Scene, replicate, sweep
+from .simulation import Protocol, Simulation
+
+load = Result.load
+
+__all__ = ["init", "Scene", "InitialState", "Simulation", "Protocol", "Result", "load", "sweep",
+           "replicate", "critical_height", "trough_height", "ParameterError", "__version__"]

@@ -1,0 +1,74 @@
+"""Memory layout shared by the kernels and the Python side (one place for every index).
+
+Per replica r the kernels keep a packed state vector ``y[r, slot, :]`` of length
+D = 6 N + 5 and the tangential displacements ``xi[r, slot, :]`` of length C, in
+NSLOT working slots (slot 0 is the state; the others are integrator scratch).
+
+Particle i occupies y[6 i : 6 i + 6] = (x̃, y, v_x, v_y, θ, ω); x̃ is unwrapped (the
+paper's x̃): the box wrap happens only inside the geometry functions. After the
+particles come the wall block: X, V (= dX/dt), P (pulled end of the spring, ∫v dt),
+∫F dt and ∫N dt since the start of the averaging window (integrated with the state,
+so the averages are exactly as accurate as the trajectory).
+"""
+
+# components of one particle
+PX, PY, PVX, PVY, PTH, POM = range(6)
+PARTICLE_STRIDE = 6
+# wall block, after 6 N particle components
+WX, WV, WP, WIF, WIN = range(5)
+WALL_BLOCK = 5
+
+# slots
+S_STATE, S_K1, S_K2, S_K3, S_K4, S_TMP, S_AUX, S_END = range(8)
+NSLOT = 8
+
+# per-replica parameters params[r, :]
+P_HEIGHT, P_FORCE, P_WALL_MASS, P_SPRING, P_K, P_ETA, P_KT, P_OFFSET = range(8)
+NPARAM = 8
+
+# per-stage schedule sched[r, stage, :]
+SCH_V, SCH_ETA_T = range(2)
+# stage steps [stage, :]
+ST_START, ST_WINDOW, ST_END = range(3)
+
+# integer status ist[r, :]
+I_STATUS, I_EVENTS, I_STAGE, I_EVENTS_TOTAL = range(4)
+NIST = 4
+STATUS_OK, STATUS_NONFINITE, STATUS_OVERLAP = 0, 1, 2
+STATUS_NAMES = {STATUS_OK: "ok", STATUS_NONFINITE: "non-finite state (NaN or Inf)",
+                STATUS_OVERLAP: "overlap deeper than the limit"}
+# float status fst[r, :]
+F_STOP_TIME, F_STOP_VALUE = range(2)
+
+# accumulators acc[r, stage, :], then one V per particle
+A_F, A_N, A_FMAX, A_FMIN = range(4)
+ACC_FIXED = 4
+
+# recordable quantities, in the order of the kernel's column-offset array
+RECORDABLE = ("F", "N", "X", "wall_velocity", "pull", "energy",
+              "position", "velocity", "angle", "spin", "gap")
+Q_F, Q_N, Q_X, Q_WV, Q_P, Q_E, Q_POS, Q_VEL, Q_ANG, Q_SPIN, Q_GAP = range(len(RECORDABLE))
+
+
+def state_size(n_particles: int) -> int:
+    return PARTICLE_STRIDE * n_particles + WALL_BLOCK
+
+
+def n_pairs(n_particles: int) -> int:
+    return n_particles * (n_particles - 1) // 2
+
+
+def wall_slots(n_particles: int, max_semicircles: int) -> int:
+    """Contact keys for particle-wall contacts: (particle, wall, semicircle, image parity)."""
+    return n_particles * 2 * max_semicircles * 2
+
+
+def contact_slots(n_particles: int, max_semicircles: int) -> int:
+    return wall_slots(n_particles, max_semicircles) + max(1, n_pairs(n_particles))
+
+
+def columns(quantity: str, n_particles: int) -> int:
+    """Number of record columns a quantity takes."""
+    n = n_particles
+    return {"position": 2 * n, "velocity": 2 * n, "angle": n, "spin": n,
+            "gap": max(0, n_pairs(n))}.get(quantity, 1)

@@ -1,0 +1,193 @@
+"""Results: stage averages, time series and collision events as named NumPy arrays.
+
+Units: forces in the paper's force units (K δ), times in the paper's time units,
+velocities in wall periods per time unit. Shapes: R replicas, S stages, N particles,
+T records.
+"""
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+
+import numpy as np
+
+from . import layout as Lo
+from .errors import ParameterError
+
+FORMAT = "taifric-result-1"
+
+
+def _version():
+    from . import __version__
+    return __version__
+
+
+class Result:
+    """What a run produced.
+
+    Stage arrays [R, S]: ``stage_F_mean`` ⟨F⟩, ``stage_N_mean`` ⟨N⟩, ``stage_mu`` ⟨F⟩/⟨N⟩,
+    ``stage_F_max`` / ``stage_F_min`` (extremes of F in the window), ``stage_V`` [R, S, N]
+    mean particle velocities from the unwrapped x̃; ``stage_velocity`` [R, S] the wall
+    velocity v of each stage, ``stage_times`` [S, 3] (t_start, t_window, t_end).
+    Properties ``F_mean``, ``N_mean``, ``mu``, ``V`` are those of the last stage.
+    ``series[name]`` [R, T, k] with ``times`` [T]; ``events[r]`` [E, 3] rows
+    (t, pair index, +1 begin / -1 end); ``status[r]`` "ok" or why the replica stopped,
+    ``stop_time[r]``.
+    """
+
+    def __init__(self, **fields):
+        self.__dict__.update(fields)
+
+    # ------------------------------------------------------------------ construction
+    @classmethod
+    def from_simulation(cls, sim):
+        R = len(sim.scenes)
+        n = sim.n_particles
+        acc = sim.acc.astype(np.float64)
+        done = np.zeros((R, len(sim.stage_steps)), bool)
+        for k, (_, _, end) in enumerate(sim.stage_steps):
+            done[:, k] = sim.step >= end
+        ok = sim.ist[:, Lo.I_STATUS] == Lo.STATUS_OK
+        valid = done & ok[:, None]
+        # a replica that stopped keeps the stages it finished
+        stop_step = np.where(ok, np.inf, sim.fst[:, Lo.F_STOP_TIME] / sim.dt)
+        for k, (_, _, end) in enumerate(sim.stage_steps):
+            valid[:, k] |= done[:, k] & (stop_step >= end)
+        nan = np.where(valid, 1.0, np.nan)
+        F = acc[:, :, Lo.A_F] * nan
+        N = acc[:, :, Lo.A_N] * nan
+        with np.errstate(divide="ignore", invalid="ignore"):
+            mu = F / N
+        series = {}
+        times = np.zeros(0)
+        if sim._records:
+            rec = np.concatenate(sim._records, axis=1).astype(np.float64)
+            times = np.concatenate(sim._record_steps) * sim.dt
+            for q, (c, k) in sim.rec_layout.items():
+                series[q] = rec[:, :, c:c + k]
+        events = []
+        for log in sim._event_log:
+            events.append(np.concatenate(log).astype(np.float64) if log else np.zeros((0, 3)))
+        status = [Lo.STATUS_NAMES[int(s)] for s in sim.ist[:, Lo.I_STATUS]]
+        return cls(
+            parameters=[s.parameters() for s in sim.scenes],
+            run=dict(dt=sim.dt, integrator=sim.integrator, n_steps=sim.n_steps, steps_done=sim.step,
+                     record=list(sim.record_names), record_every=sim.rec_every * sim.dt,
+                     collisions=sim.collisions, overlap_limit=sim.overlap_limit,
+                     precision="f64" if sim.fp is np.float64 else "f32"),
+            stage_times=np.array(sim.stage_times, float),
+            stage_velocity=sim.sched[:, :, Lo.SCH_V].astype(np.float64),
+            stage_eta_t=sim.sched[:, :, Lo.SCH_ETA_T].astype(np.float64),
+            stage_F_mean=F, stage_N_mean=N, stage_mu=mu,
+            stage_F_max=acc[:, :, Lo.A_FMAX] * nan, stage_F_min=acc[:, :, Lo.A_FMIN] * nan,
+            stage_V=acc[:, :, Lo.ACC_FIXED:Lo.ACC_FIXED + n] * nan[:, :, None],
+            times=times, series=series, events=events,
+            events_lost=sim.events_lost.copy(),
+            status=status, stop_time=np.where(ok, np.nan, sim.fst[:, Lo.F_STOP_TIME]).astype(float),
+            final_state=sim.y[:, Lo.S_STATE].astype(np.float64).copy(),
+            version=_version(),
+        )
+
+    # ------------------------------------------------------------------ views
+    @property
+    def replicas(self) -> int:
+        return self.stage_F_mean.shape[0]
+
+    @property
+    def F_mean(self):
+        return self.stage_F_mean[:, -1]
+
+    @property
+    def N_mean(self):
+        return self.stage_N_mean[:, -1]
+
+    @property
+    def mu(self):
+        return self.stage_mu[:, -1]
+
+    @property
+    def V(self):
+        return self.stage_V[:, -1]
+
+    def stopped(self):
+        """[(replica, time, cause)] of replicas the guard stopped."""
+        return [(r, float(self.stop_time[r]), s) for r, s in enumerate(self.status) if s != "ok"]
+
+    def to_dict(self) -> dict:
+        """The CLI's ``--json`` object."""
+        reps = []
+        for r in range(self.replicas):
+            stages = []
+            for k, (t0, tw, t1) in enumerate(self.stage_times):
+                stages.append(dict(v=float(self.stage_velocity[r, k]), eta_t=float(self.stage_eta_t[r, k]),
+                                   t_start=float(t0), t_average_from=float(tw), t_end=float(t1),
+                                   F_mean=_num(self.stage_F_mean[r, k]), N_mean=_num(self.stage_N_mean[r, k]),
+                                   mu=_num(self.stage_mu[r, k]), F_max=_num(self.stage_F_max[r, k]),
+                                   V=[_num(v) for v in self.stage_V[r, k]]))
+            d = dict(self.parameters[r])
+            d.update(stages=stages, F_mean=_num(self.F_mean[r]), N_mean=_num(self.N_mean[r]),
+                     mu=_num(self.mu[r]), V=[_num(v) for v in self.V[r]], status=self.status[r])
+            if self.status[r] != "ok":
+                d["stop_time"] = float(self.stop_time[r])
+            if self.run.get("collisions"):
+                d["collision_events"] = int(len(self.events[r]))
+            reps.append(d)
+        return dict(version=self.version, run=self.run, replicas=reps)
+
+    # ------------------------------------------------------------------ files
+    _ARRAYS = ("stage_times", "stage_velocity", "stage_eta_t", "stage_F_mean", "stage_N_mean",
+               "stage_mu", "stage_F_max", "stage_F_min", "stage_V", "times", "events_lost",
+               "stop_time", "final_state")
+
+    def save(self, path: str):
+        """Write a ``.npz`` with the data and, beside it, every parameter, the run settings
+        and the package version (JSON in ``meta``). Atomic: written, then renamed."""
+        meta = dict(format=FORMAT, version=self.version, parameters=self.parameters, run=self.run,
+                    status=self.status, series=list(self.series))
+        arrays = {k: getattr(self, k) for k in self._ARRAYS}
+        for q, a in self.series.items():
+            arrays["series_" + q] = a
+        for r, e in enumerate(self.events):
+            arrays[f"events_{r}"] = e
+        arrays["meta"] = np.array(json.dumps(meta))
+        write_npz_atomic(path, arrays)
+
+    @classmethod
+    def load(cls, path: str) -> "Result":
+        """Read a file written by :meth:`save` (one-line error for anything else)."""
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                meta = json.loads(str(z["meta"]))
+                if meta.get("format") != FORMAT:
+                    raise ParameterError("result file", f"{path} is not a taifric result "
+                                         f"(format {meta.get('format')!r})", FORMAT)
+                fields = {k: z[k] for k in cls._ARRAYS}
+                series = {q: z["series_" + q] for q in meta["series"]}
+                events = [z[f"events_{r}"] for r in range(len(meta["parameters"]))]
+        except ParameterError:
+            raise
+        except (OSError, ValueError, KeyError, json.JSONDecodeError, EOFError) as exc:
+            raise ParameterError("result file", f"cannot read {path}: {type(exc).__name__}",
+                                 "a .npz written by taifric") from None
+        return cls(parameters=meta["parameters"], run=meta["run"], status=meta["status"],
+                   series=series, events=events, version=meta["version"], **fields)
+
+
+def _num(x):
+    x = float(x)
+    return None if not np.isfinite(x) else x
+
+
+def write_npz_atomic(path: str, arrays: dict):
+    """np.savez to a temporary file in the same folder, then rename over ``path``."""
+    folder = os.path.dirname(os.path.abspath(path)) or "."
+    fd, tmp = tempfile.mkstemp(dir=folder, suffix=".tmp.npz")
+    os.close(fd)
+    try:
+        np.savez(tmp, **arrays)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise

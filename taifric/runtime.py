@@ -1,0 +1,60 @@
+"""Taichi initialisation: once per process, never at import time."""
+from __future__ import annotations
+
+import os
+
+import taichi as ti
+
+from .errors import ParameterError
+
+ARCHS = ("cpu", "cuda")
+PRECISIONS = ("f64", "f32")
+_state = {"initialised": False, "arch": None, "precision": None, "threads": None}
+
+
+def init(arch: str = "cpu", precision: str = "f64", threads: int | None = None, quiet: bool = True):
+    """Initialise Taichi for taifric (idempotent when called again with the same settings).
+
+    arch: "cpu" (default, needs nothing else) or "cuda"; precision: "f64" (default) or
+    "f32" (default_fp of the whole process); threads: CPU threads (default: all cores).
+    Calling it again with other settings raises: Taichi cannot be re-initialised safely.
+    """
+    if arch not in ARCHS:
+        raise ParameterError("arch", f"unknown backend {arch!r}", ", ".join(ARCHS))
+    if precision not in PRECISIONS:
+        raise ParameterError("precision", f"unknown precision {precision!r}", ", ".join(PRECISIONS))
+    if threads is not None and (int(threads) != threads or threads < 1):
+        raise ParameterError("threads", f"got {threads!r}", "integers >= 1")
+    wanted = (arch, precision, None if threads is None else int(threads))
+    if _state["initialised"]:
+        have = (_state["arch"], _state["precision"], _state["threads"])
+        if wanted[2] is None:
+            wanted = (wanted[0], wanted[1], have[2])
+        if have != wanted:
+            raise ParameterError("init", f"taifric already initialised with {have}, asked for {wanted}",
+                                 "one backend, precision and thread count per process")
+        return
+    kwargs = dict(default_fp=ti.f64 if precision == "f64" else ti.f32,
+                  log_level=ti.WARN if quiet else ti.INFO)
+    if threads is not None:
+        kwargs["cpu_max_num_threads"] = int(threads)
+    if arch == "cuda":
+        ti.init(arch=ti.cuda, **kwargs)
+    else:
+        ti.init(arch=ti.cpu, **kwargs)
+    _state.update(initialised=True, arch=arch, precision=precision,
+                  threads=None if threads is None else int(threads))
+
+
+def ensure_init():
+    if not _state["initialised"]:
+        init(os.environ.get("TAIFRIC_ARCH", "cpu"), os.environ.get("TAIFRIC_PRECISION", "f64"))
+
+
+def precision() -> str:
+    ensure_init()
+    return _state["precision"]
+
+
+def settings() -> dict:
+    return dict(_state)

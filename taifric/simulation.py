@@ -1,0 +1,363 @@
+"""Simulation: an ensemble of scenes, a protocol, an integrator; runs the kernels in chunks.
+
+    sim = Simulation(scenes, Protocol(t_end=2500, average_from=500), dt=2e-3)
+    result = sim.run()
+
+``Simulation.run`` in pseudocode (the order of one step is in ARCHITECTURE.md):
+
+    pack scenes -> per-replica arrays (params, schedules, state, contact flags)
+    check the initial overlap (probe kernel) and dt against the stability limit
+    while step < n_steps:                        # Python: one iteration per chunk
+        advance(step, step + chunk)              # kernel: all replicas, thousands of steps
+        copy out this chunk's records and collision events; progress bar; checkpoint
+    collect stage averages -> Result
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+import warnings
+from typing import Optional, Sequence
+
+import numpy as np
+
+from . import layout as Lo
+from . import runtime
+from .errors import ParameterError, check_positive
+from .geometry import build_wall_tables
+from .integrators import DEFAULT_DT, INTEGRATORS, STABILITY_FACTOR, check_integrator
+from .kernels import Features, build
+from .scene import Scene
+
+#: Default guard: a replica stops when an overlap exceeds this fraction of r1.
+DEFAULT_OVERLAP_LIMIT = 0.75
+DEFAULT_CHUNK_STEPS = 20000
+DEFAULT_MAX_EVENTS = 4096
+
+
+@dataclasses.dataclass(frozen=True)
+class Protocol:
+    """What a run does in time.
+
+    Either one stage (``t_end``, averaged over [``average_from``, t_end]; default the
+    second half), or stages of ``stage_duration`` each (as many as the scenes' velocity
+    or η_t schedules have, or t_end / stage_duration), each averaged after discarding
+    ``stage_discard`` time units (default half a stage). Times in the paper's units.
+    """
+
+    t_end: Optional[float] = None
+    stage_duration: Optional[float] = None
+    stage_discard: Optional[float] = None
+    average_from: Optional[float] = None
+
+    def stages(self, n_schedule: int):
+        """[(t_start, t_window, t_end)] for every stage."""
+        if self.stage_duration is None:
+            if n_schedule > 1:
+                raise ParameterError("stage_duration", f"required with a schedule of {n_schedule} values",
+                                     "> 0")
+            if self.t_end is None:
+                raise ParameterError("t_end", "required for a single-stage run", "> 0")
+            check_positive("t_end", self.t_end)
+            if self.stage_discard is not None:
+                raise ParameterError("stage_discard", "needs stage_duration (use average_from)", "")
+            a = 0.5 * self.t_end if self.average_from is None else float(self.average_from)
+            if not 0 <= a < self.t_end:
+                raise ParameterError("average_from", f"{a} not inside the run", f"[0, {self.t_end})")
+            return [(0.0, a, float(self.t_end))]
+        check_positive("stage_duration", self.stage_duration)
+        if self.average_from is not None:
+            raise ParameterError("average_from", "not used with stages (use stage_discard)", "")
+        n = n_schedule
+        if self.t_end is not None:
+            check_positive("t_end", self.t_end)
+            k = self.t_end / self.stage_duration
+            if abs(k - round(k)) > 1e-9:
+                raise ParameterError("t_end", f"{self.t_end} is not a whole number of stages "
+                                     f"of {self.stage_duration}", "multiples of stage_duration")
+            k = int(round(k))
+            if n_schedule > 1 and k != n_schedule:
+                raise ParameterError("t_end", f"{self.t_end} gives {k} stages, the schedule has {n_schedule}",
+                                     f"{n_schedule * self.stage_duration}")
+            n = k
+        d = float(self.stage_duration)
+        disc = 0.5 * d if self.stage_discard is None else float(self.stage_discard)
+        if not 0 <= disc < d:
+            raise ParameterError("stage_discard", f"{disc}", f"[0, {d})")
+        return [(k * d, k * d + disc, (k + 1) * d) for k in range(n)]
+
+
+def _features(scenes: Sequence[Scene], integrator: str) -> Features:
+    first = scenes[0]
+    for name in ("particles", "drive", "rotation", "clamp", "lever", "box_length", "wall_period",
+                 "upper_wall_period", "particle_radius", "wall_radius"):
+        vals = {getattr(s, name) for s in scenes}
+        if len(vals) > 1:
+            raise ParameterError(name, f"differs between replicas ({sorted(map(str, vals))})",
+                                 "one value per ensemble (compiled in); run separate ensembles")
+    tangential = any(s.kt > 0 or max(s.eta_t) > 0 for s in scenes)
+    return Features(integrator=integrator, drive=first.drive, pairs=first.particles > 1,
+                    tangential=tangential, tangential_spring=any(s.kt > 0 for s in scenes),
+                    rotation=bool(first.rotation), clamp=bool(first.clamp),
+                    contact_lever=first.lever == "contact",
+                    replica_block=1 if runtime.settings()["arch"] == "cuda" else 1024)
+
+
+def stability_limit(scene: Scene, integrator: str) -> float:
+    """Largest stable dt: factor × sqrt(m_eff / K) for the stiffest contact (m/2 for pairs)."""
+    m_eff = scene.mass / 2 if scene.particles > 1 else scene.mass
+    return STABILITY_FACTOR[integrator] * math.sqrt(m_eff / scene.stiffness)
+
+
+class Simulation:
+    """An ensemble of replicas advanced together by compiled kernels.
+
+    scenes: a Scene or a list of them (one per replica; model choices must agree).
+    protocol: a :class:`Protocol`. dt: time step (default: the integrator's measured
+    default). integrator: "rk4-event" (default), "rk4", "verlet". record: names from
+    ``layout.RECORDABLE`` to record every ``record_every`` time units. collisions:
+    record particle-pair contact events. overlap_limit: guard, fraction of r1.
+    """
+
+    def __init__(self, scenes, protocol: Protocol, dt: Optional[float] = None,
+                 integrator: str = "rk4-event", record: Sequence[str] = (),
+                 record_every: Optional[float] = None, collisions: bool = False,
+                 overlap_limit: float = DEFAULT_OVERLAP_LIMIT, event_tolerance: float = 1e-12,
+                 max_events: int = DEFAULT_MAX_EVENTS, chunk_steps: int = DEFAULT_CHUNK_STEPS):
+        runtime.ensure_init()
+        if isinstance(scenes, Scene):
+            scenes = [scenes]
+        scenes = list(scenes)
+        if not scenes:
+            raise ParameterError("replicas", "no scene given", ">= 1")
+        for s in scenes:
+            if not isinstance(s, Scene):
+                raise ParameterError("scenes", f"expected Scene, got {type(s).__name__}", "Scene objects")
+        self.scenes = scenes
+        self.integrator = check_integrator(integrator)
+        self.dt = DEFAULT_DT[integrator] if dt is None else dt
+        check_positive("dt", self.dt)
+        limit = min(stability_limit(s, integrator) for s in scenes)
+        if self.dt > limit:
+            raise ParameterError("dt", f"{self.dt} above the stability limit of {integrator} "
+                                 f"for the stiffest contact", f"(0, {limit:.4g}]")
+        if self.dt > 1.001 * DEFAULT_DT[integrator]:
+            warnings.warn(f"dt = {self.dt} is above the accuracy default {DEFAULT_DT[integrator]} "
+                          f"of {integrator}: averages may be off (README, Choosing dt)", stacklevel=2)
+        check_positive("overlap_limit", overlap_limit)
+        check_positive("event_tolerance", event_tolerance)
+        if int(chunk_steps) != chunk_steps or chunk_steps < 1:
+            raise ParameterError("chunk_steps", f"{chunk_steps}", "integers >= 1")
+        self.protocol = protocol
+        self.features = _features(scenes, integrator)
+        self._advance = build(self.features)["advance"]
+        self._probe = build(self.features)["probe"]
+        self.record_names = tuple(record)
+        for q in self.record_names:
+            if q not in Lo.RECORDABLE:
+                raise ParameterError("record", f"unknown quantity {q!r}", ", ".join(Lo.RECORDABLE))
+        self.collisions = bool(collisions)
+        self.max_events = int(max_events) if collisions else 1
+        self.overlap_limit = overlap_limit
+        self.event_tolerance = event_tolerance
+        self.chunk_steps = int(chunk_steps)
+        self._pack(record_every)
+        self._check_start()
+
+    # ------------------------------------------------------------------ packing
+    def _pack(self, record_every):
+        scenes = self.scenes
+        R = len(scenes)
+        first = scenes[0]
+        n = first.particles
+        self.n_particles = n
+        self.box_length = first.length
+        n_sched = {max(len(s.velocity), len(s.eta_t)) for s in scenes}
+        for s in scenes:
+            for name in ("velocity", "eta_t"):
+                k = len(getattr(s, name))
+                if k not in (1, max(n_sched)):
+                    raise ParameterError(name, f"{k} schedule values, others have {max(n_sched)}",
+                                         f"1 or {max(n_sched)}")
+        n_sched = max(n_sched)
+        stages = self.protocol.stages(n_sched)
+        S = len(stages)
+        if n_sched not in (1, S):
+            raise ParameterError("stage_duration", f"{S} stages for a schedule of {n_sched}", f"{n_sched}")
+        self.stage_times = np.array(stages)
+        steps = np.rint(self.stage_times / self.dt).astype(np.int64)
+        if np.any(np.abs(steps * self.dt - self.stage_times) > 1e-6 * np.maximum(1.0, self.stage_times)):
+            raise ParameterError("dt", f"{self.dt} does not divide the stage times {stages[0]}",
+                                 "a divisor of every stage boundary")
+        if np.any(steps[:, 2] <= steps[:, 1]):
+            raise ParameterError("dt", f"{self.dt} leaves an empty averaging window", "smaller")
+        self.stage_steps = steps.astype(np.int64)
+        self.n_steps = int(steps[-1, 2])
+
+        fp = np.float64 if runtime.precision() == "f64" else np.float32
+        self.fp = fp
+        lower, upper = first.walls()
+        tables = build_wall_tables(lower, upper, first.length, reach=first.particle_radius + 0.05)
+        self.tables = tables
+        D = Lo.state_size(n)
+        C = Lo.contact_slots(n, tables["max_semicircles"])
+        self.y = np.zeros((R, Lo.NSLOT, D), fp)
+        self.xi = np.zeros((R, Lo.NSLOT, C), fp)
+        self.active = np.zeros((R, C), np.int32)
+        self.params = np.zeros((R, Lo.NPARAM), fp)
+        self.sched = np.zeros((R, S, 2), fp)
+        for r, s in enumerate(scenes):
+            self.params[r, Lo.P_HEIGHT] = s.height
+            self.params[r, Lo.P_FORCE] = s.force
+            self.params[r, Lo.P_WALL_MASS] = s.wall_mass
+            self.params[r, Lo.P_SPRING] = s.spring
+            self.params[r, Lo.P_K] = s.stiffness
+            self.params[r, Lo.P_ETA] = s.damping
+            self.params[r, Lo.P_KT] = s.kt
+            self.params[r, Lo.P_OFFSET] = s.upper_offset
+            self.sched[r, :, Lo.SCH_V] = np.broadcast_to(s.velocity, (S,))
+            self.sched[r, :, Lo.SCH_ETA_T] = np.broadcast_to(s.eta_t, (S,))
+            pos, vel, ang, spin, X0, V0 = s.initial_state()
+            for i in range(n):
+                b = Lo.PARTICLE_STRIDE * i
+                self.y[r, 0, b:b + 6] = (pos[i, 0], pos[i, 1], vel[i, 0], vel[i, 1], ang[i], spin[i])
+            wb = Lo.PARTICLE_STRIDE * n
+            self.y[r, 0, wb + Lo.WX] = X0
+            self.y[r, 0, wb + Lo.WV] = V0 if first.drive != "velocity" else s.velocity[0]
+        self.body = np.array([[first.particle_radius, first.mass, first.inertia]] * n, fp)
+        self.tab_wall = tables["wall"].astype(fp)
+        self.tab_cells = tables["cells"]
+        self.tab_count = tables["cell_count"]
+        self.acc = np.zeros((R, S, Lo.ACC_FIXED + n), fp)
+        self.ist = np.zeros((R, Lo.NIST), np.int32)
+        self.fst = np.zeros((R, 2), fp)
+        self.step = 0
+        # recording
+        self.rec_cols = np.full(len(Lo.RECORDABLE), -1, np.int32)
+        col = 0
+        self.rec_layout = {}
+        for q in self.record_names:
+            k = Lo.columns(q, n)
+            self.rec_cols[Lo.RECORDABLE.index(q)] = col
+            self.rec_layout[q] = (col, k)
+            col += k
+        self.n_rec_cols = max(col, 1)
+        if self.record_names:
+            every = record_every if record_every is not None else max(self.dt, self.n_steps * self.dt / 2000)
+            check_positive("record_every", every)
+            self.rec_every = max(1, int(round(every / self.dt)))
+        else:
+            self.rec_every = 0
+        self._records = []
+        self._record_steps = []
+        self.events = np.zeros((R, self.max_events, 3), fp)
+        self._event_log = [[] for _ in range(R)]
+        self.events_lost = np.zeros(R, np.int64)
+
+    def _kernel_args(self, step_begin, step_end, rec, rec_first):
+        return (self.y, self.xi, self.active, self.params, self.sched, self.stage_steps, self.body,
+                self.tab_wall, self.tab_cells, self.tab_count, self.acc, self.ist, self.fst, rec,
+                self.rec_cols, self.events, self.n_particles, self.box_length,
+                self.tables["cell_width"], self.dt, step_begin, step_end, self.rec_every, rec_first,
+                self.overlap_limit * self.scenes[0].particle_radius,
+                1e300 if self.fp is np.float64 else 1e37, self.event_tolerance)
+
+    def probe(self):
+        """Forces at the current state: array [R, 4] of (F, N, deepest overlap, elastic energy)."""
+        out = np.zeros((len(self.scenes), 4), self.fp)
+        self._probe(self.y, self.xi, self.active, self.params, self.sched, self.body, self.tab_wall,
+                    self.tab_cells, self.tab_count, out, self.n_particles, self.box_length,
+                    self.tables["cell_width"])
+        return out
+
+    def _check_start(self):
+        deep = self.probe()[:, 2]
+        limit = self.overlap_limit * self.scenes[0].particle_radius
+        bad = np.nonzero(deep > limit)[0]
+        if bad.size:
+            r = int(bad[0])
+            raise ParameterError("height", f"replica {r} (h = {self.scenes[r].height}) starts with an overlap "
+                                 f"of {deep[r]:.3g} > {limit:.3g} = overlap_limit r1: the particles do not fit",
+                                 "a larger h, or other initial positions")
+
+    # ------------------------------------------------------------------ running
+    def advance(self, to_step: int):
+        """Advance every replica to step ``to_step`` (one kernel call; records copied out)."""
+        to_step = min(int(to_step), self.n_steps)
+        if to_step <= self.step:
+            return
+        if self.rec_every:
+            first = -(-self.step // self.rec_every)
+            last = -(-to_step // self.rec_every)
+            rows = last - first
+            rec = np.zeros((len(self.scenes), max(rows, 1), self.n_rec_cols), self.fp)
+        else:
+            first, rows = 0, 0
+            rec = np.zeros((1, 1, 1), self.fp)
+        self.ist[:, Lo.I_EVENTS] = 0
+        self._advance(*self._kernel_args(self.step, to_step, rec, first))
+        if rows > 0:
+            self._records.append(rec[:, :rows].copy())
+            self._record_steps.append(np.arange(first, first + rows) * self.rec_every)
+        if self.collisions:
+            for r in range(len(self.scenes)):
+                k = int(self.ist[r, Lo.I_EVENTS])
+                kept = min(k, self.max_events)
+                if kept:
+                    self._event_log[r].append(self.events[r, :kept].copy())
+                self.events_lost[r] += k - kept
+        self.step = to_step
+
+    def run(self, progress: bool = False, on_chunk=None):
+        """Run to the end of the protocol and return the :class:`~taifric.results.Result`.
+
+        progress: show a progress bar; on_chunk(sim): called after every chunk (checkpoints).
+        """
+        bar = None
+        if progress:
+            from tqdm import tqdm
+            bar = tqdm(total=self.n_steps, initial=self.step, unit="step", unit_scale=True,
+                       desc="simulate", leave=False)
+        while self.step < self.n_steps:
+            before = self.step
+            self.advance(self.step + self.chunk_steps)
+            if bar is not None:
+                bar.update(self.step - before)
+            if on_chunk is not None:
+                on_chunk(self)
+        if bar is not None:
+            bar.close()
+        return self.result()
+
+    @property
+    def time(self) -> float:
+        return self.step * self.dt
+
+    def result(self):
+        from .results import Result
+        return Result.from_simulation(self)
+
+    # ------------------------------------------------------------------ snapshots
+    _STATE_ARRAYS = ("y", "xi", "active", "acc", "ist", "fst", "events_lost")
+
+    def snapshot(self) -> dict:
+        """Everything needed to continue bitwise: state, accumulators, step, records so far."""
+        snap = {k: getattr(self, k).copy() for k in self._STATE_ARRAYS}
+        snap["step"] = self.step
+        snap["records"] = [r.copy() for r in self._records]
+        snap["record_steps"] = [s.copy() for s in self._record_steps]
+        snap["event_log"] = [[e.copy() for e in log] for log in self._event_log]
+        return snap
+
+    def restore(self, snap: dict):
+        for k in self._STATE_ARRAYS:
+            cur = getattr(self, k)
+            val = np.asarray(snap[k])
+            if val.shape != cur.shape:
+                raise ParameterError("checkpoint", f"array {k} has shape {val.shape}, expected {cur.shape}",
+                                     "a checkpoint of the same scenes")
+            cur[...] = val
+        self.step = int(snap["step"])
+        self._records = [np.asarray(r) for r in snap["records"]]
+        self._record_steps = [np.asarray(s) for s in snap["record_steps"]]
+        self._event_log = [[np.asarray(e) for e in log] for log in snap["event_log"]]
