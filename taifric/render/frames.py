@@ -1,0 +1,539 @@
+"""Frames: a recording of one replica -> renderer-agnostic frame descriptions -> pixels.
+
+Three layers, each usable alone (the physics never knows about drawing):
+
+- :class:`Recording`: what the simulation recorded for one replica (decimated inside the
+  kernel every ``record_every`` time units) plus its scene. :func:`record` runs it.
+- :func:`describe`: one frame as plain data (:class:`FrameDescription`): discs with
+  their periodic images, wall outlines, box, texts, the F(t) trace so far, the collision
+  segments so far. No matplotlib here: another renderer can consume it.
+- :class:`FrameRenderer`: draws descriptions with matplotlib's Agg canvas (no display,
+  no GPU). The figure and its artists are built once; every frame only moves them.
+  :meth:`FrameRenderer.project` maps simulation coordinates to image pixels.
+
+Coordinates: box coordinates as in the engine, x in [1, 1 + L), y up; the lower wall's
+semicircle centres at (1 + c, 0), the upper wall's at (1 + c + s + X(t), h).
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Optional, Sequence
+
+import numpy as np
+
+from ..errors import ParameterError, check_positive
+from ..geometry import BOX_ORIGIN
+
+COLOR_BY = ("contacts", "force")
+#: recorded quantities a recording needs (velocity and wall velocity: damping part of the load)
+RECORDED = ("F", "X", "wall_velocity", "position", "velocity", "angle", "gap")
+#: contact counts above this share the top colour
+MAX_CONTACTS_COLOURED = 4
+
+
+# ---------------------------------------------------------------------------- recording
+@dataclasses.dataclass
+class Recording:
+    """Decimated record of one replica. Shapes: times [T], positions [T, N, 2] (x̃
+    unwrapped, y), velocities [T, N, 2], angles [T, N], F [T], X [T], wall_velocity [T],
+    gaps [T, N(N-1)/2], events [E, 3] rows (t, pair, +1 begins / -1 ends)."""
+
+    scene: object
+    times: np.ndarray
+    positions: np.ndarray
+    velocities: np.ndarray
+    angles: np.ndarray
+    F: np.ndarray
+    X: np.ndarray
+    wall_velocity: np.ndarray
+    gaps: np.ndarray
+    events: np.ndarray
+    t_end: float
+    simulate_seconds: float = 0.0
+
+    @property
+    def particles(self) -> int:
+        return self.positions.shape[1]
+
+    @property
+    def record_every(self) -> float:
+        return float(self.times[1] - self.times[0]) if len(self.times) > 1 else self.t_end
+
+    @staticmethod
+    def from_result(scene, result, replica: int = 0) -> "Recording":
+        """Build from a :class:`taifric.Result` recorded with (at least) F, X and position."""
+        s = result.series
+        for q in ("F", "X", "position"):
+            if q not in s:
+                raise ParameterError("record", f"result lacks {q!r}", "F, X, position recorded")
+        n = scene.particles
+        T = len(result.times)
+        pos = s["position"][replica].reshape(T, n, 2)
+        vel = s["velocity"][replica].reshape(T, n, 2) if "velocity" in s else np.zeros((T, n, 2))
+        ang = s["angle"][replica] if "angle" in s else np.zeros((T, n))
+        wv = s["wall_velocity"][replica, :, 0] if "wall_velocity" in s else \
+            np.gradient(s["X"][replica, :, 0], result.times) if T > 1 else np.zeros(T)
+        gaps = s["gap"][replica] if "gap" in s else np.zeros((T, 0))
+        ev = result.events[replica] if result.events else np.zeros((0, 3))
+        return Recording(scene=scene, times=np.asarray(result.times, float), positions=pos,
+                         velocities=vel, angles=ang, F=s["F"][replica, :, 0], X=s["X"][replica, :, 0],
+                         wall_velocity=wv, gaps=gaps, events=np.asarray(ev, float),
+                         t_end=float(result.stage_times[-1, 2]))
+
+
+def record(scene, t_end: float, every: float, progress: bool = False, **simulation_options) -> Recording:
+    """Run ``scene`` to ``t_end``, recording every ``every`` time units inside the kernel
+    (with collision events for N > 1). Extra keywords go to :class:`taifric.Simulation`."""
+    import time
+
+    from ..simulation import Protocol, Simulation
+
+    check_positive("t_end", t_end)
+    check_positive("every", every)
+    if every > t_end:
+        raise ParameterError("every", f"{every} longer than the run ({t_end})", f"(0, {t_end}]")
+    sim = Simulation(scene, Protocol(t_end=float(t_end), average_from=0.0), record=RECORDED, record_every=every,
+                     collisions=scene.particles > 1, **simulation_options)
+    if abs(sim.rec_every * sim.dt - every) > 1e-9 * max(1.0, every):
+        raise ParameterError("every", f"{every} is not a multiple of dt = {sim.dt}", f"multiples of {sim.dt}")
+    t0 = time.perf_counter()
+    res = sim.run(progress=progress)
+    rec = Recording.from_result(scene, res)
+    rec.simulate_seconds = time.perf_counter() - t0
+    if res.status[0] != "ok":
+        import warnings
+        warnings.warn(f"simulation stopped at t = {res.stop_time[0]:.4g}: {res.status[0]}", stacklevel=2)
+    return rec
+
+
+def wrap_x(x, length):
+    """Unwrapped x̃ -> box coordinate in [1, 1 + L)."""
+    return BOX_ORIGIN + np.mod(np.asarray(x) - BOX_ORIGIN, length)
+
+
+def pair_list(n: int):
+    """(i, j) of every pair index, i < j row-major (the engine's order)."""
+    i, j = np.triu_indices(n, 1)
+    return np.stack([i, j], axis=1)
+
+
+# ---------------------------------------------------------------------------- contacts
+def semicircle_centres(scene, X: float, x_lo: float, x_hi: float, wall: int):
+    """Centres (x, y) [M, 2] and radii [M] of wall ``wall`` (0 lower, 1 upper) whose
+    circles reach into [x_lo, x_hi]."""
+    w = scene.walls()[wall]
+    L = scene.length
+    c = np.asarray(w.centres, float) + BOX_ORIGIN
+    y = np.asarray(w.heights, float)
+    r = np.asarray(w.radii, float)
+    if wall == 1:
+        c = c + scene.upper_offset + X
+        y = y + scene.height
+    rmax = float(r.max())
+    j0 = math.floor((x_lo - rmax - c.max()) / L)
+    j1 = math.ceil((x_hi + rmax - c.min()) / L)
+    js = np.arange(j0, j1 + 1)
+    cx = (c[None, :] + js[:, None] * L).ravel()
+    cy = np.broadcast_to(y, (len(js), len(y))).ravel()
+    rr = np.broadcast_to(r, (len(js), len(r))).ravel()
+    keep = (cx + rr >= x_lo) & (cx - rr <= x_hi)
+    order = np.argsort(cx[keep])
+    return np.stack([cx[keep], cy[keep]], axis=1)[order], rr[keep][order]
+
+
+def contact_loads(scene, positions, velocities, X, wall_velocity):
+    """Contacts and normal-force load of every particle at one instant.
+
+    Returns (count [N] int, load [N]): count of touching bodies (wall semicircles and
+    particles, δ > 0) and Σ |K δ + η (v_j − v_i)·n| over them (MODEL.md eq. 1).
+    """
+    n = positions.shape[0]
+    L = scene.length
+    r1 = scene.particle_radius
+    K, eta = scene.stiffness, scene.damping
+    xw = wrap_x(positions[:, 0], L)
+    count = np.zeros(n, int)
+    load = np.zeros(n)
+    for w, wv in ((0, 0.0), (1, float(wall_velocity))):
+        cen, rad = semicircle_centres(scene, X, BOX_ORIGIN - 1.0, BOX_ORIGIN + L + 1.0, w)
+        for i in range(n):
+            d = np.stack([xw[i] - cen[:, 0], positions[i, 1] - cen[:, 1]], axis=1)
+            dist = np.hypot(d[:, 0], d[:, 1])
+            delta = r1 + rad - dist
+            hit = delta > 0
+            if np.any(hit):
+                nrm = d[hit] / dist[hit, None]
+                rel = np.array([wv, 0.0]) - velocities[i]
+                f = K * delta[hit] + eta * (nrm @ rel)
+                count[i] += int(hit.sum())
+                load[i] += float(np.abs(f).sum())
+    for i, j in pair_list(n):
+        dx = positions[i, 0] - positions[j, 0]
+        dx -= L * np.round(dx / L)
+        dy = positions[i, 1] - positions[j, 1]
+        dist = math.hypot(dx, dy)
+        delta = 2 * r1 - dist
+        if delta > 0 and dist > 0:
+            nrm = np.array([dx, dy]) / dist
+            f = abs(K * delta + eta * float(nrm @ (velocities[j] - velocities[i])))
+            count[i] += 1
+            count[j] += 1
+            load[i] += f
+            load[j] += f
+    return count, load
+
+
+# ---------------------------------------------------------------------------- description
+@dataclasses.dataclass(frozen=True)
+class Disc:
+    """One drawn disc: a particle or one of its periodic images."""
+
+    particle: int
+    x: float
+    y: float
+    radius: float
+    value: float          # colour value (contact count or load)
+    angle: Optional[float]  # spin marker angle, None when rotation is off
+    image: int            # 0 the particle, -1/+1 its image shifted by -L/+L
+
+
+@dataclasses.dataclass(frozen=True)
+class FrameDescription:
+    """Everything one frame shows, as plain data (renderer-agnostic)."""
+
+    time: float
+    velocity: float
+    force: float
+    view: tuple            # (x0, x1, y0, y1) of the box panel, data units
+    box: tuple             # (x0, x1): the periodic box [1, 1 + L)
+    lower_outline: np.ndarray  # [P, 2] polygon of the lower wall
+    upper_outline: np.ndarray  # [P, 2] polygon of the upper wall
+    discs: tuple           # Disc, ...
+    trace: tuple           # (t [k], F [k]) up to now
+    color_by: str
+    collision_segments: Optional[np.ndarray] = None  # [S, 2, 2] up to now ((x, t), (x, t))
+
+
+def wall_outline(centres, radii, y_far, upper: bool, points_per_arc: int = 24):
+    """Closed polygon of a row of semicircles, filled towards y_far (below for the lower
+    wall, above for the upper)."""
+    phi = np.linspace(np.pi, 0.0, points_per_arc) if not upper else np.linspace(np.pi, 2 * np.pi, points_per_arc)
+    pts = [np.stack([c[0] + r * np.cos(phi), c[1] + r * np.sin(phi)], axis=1) for c, r in zip(centres, radii)]
+    arcs = np.concatenate(pts) if pts else np.zeros((0, 2))
+    x0, x1 = arcs[0, 0], arcs[-1, 0]
+    return np.concatenate([[[x0, y_far]], arcs, [[x1, y_far]]])
+
+
+class FrameSource:
+    """Turns a :class:`Recording` into :class:`FrameDescription` objects.
+
+    frame_every: record rows per frame (frames at rows 0, k, 2k, ...); t_start: first
+    frame time; color_by: "contacts" or "force"; collisions: include the spatio-temporal
+    collision segments (N > 1), at most ``collision_rows`` sampled times over the frames'
+    time range (lines stay apart in the panel).
+    """
+
+    def __init__(self, recording: Recording, frame_every: int = 1, t_start: float = 0.0,
+                 color_by: str = "contacts", collisions: bool = False, margin: float = 0.3,
+                 collision_rows: int = 120):
+        if color_by not in COLOR_BY:
+            raise ParameterError("color_by", f"unknown {color_by!r}", ", ".join(COLOR_BY))
+        if int(frame_every) != frame_every or frame_every < 1:
+            raise ParameterError("every", f"{frame_every} record rows per frame", "integers >= 1")
+        self.rec = recording
+        self.scene = recording.scene
+        self.color_by = color_by
+        self.margin = float(margin)
+        T = len(recording.times)
+        first = int(np.searchsorted(recording.times, t_start - 1e-9))
+        self.rows = np.arange(first, T, int(frame_every))
+        if len(self.rows) == 0:
+            raise ParameterError("t_start", f"{t_start} after the last record", f"[0, {recording.times[-1]}]")
+        sc = self.scene
+        L = sc.length
+        self.box = (BOX_ORIGIN, BOX_ORIGIN + L)
+        r2 = sc.wall_radius
+        self.view = (BOX_ORIGIN - self.margin, BOX_ORIGIN + L + self.margin, -0.12, sc.height + 0.12)
+        cen, rad = semicircle_centres(sc, 0.0, self.view[0] - r2, self.view[1] + r2, 0)
+        self._lower = wall_outline(cen, rad, self.view[2] - 1.0, upper=False)
+        n = recording.particles
+        # colour values of every frame, computed once (stable colour scale)
+        self.values = np.zeros((len(self.rows), n))
+        for k, row in enumerate(self.rows):
+            c, ld = contact_loads(sc, recording.positions[row], recording.velocities[row],
+                                  recording.X[row], recording.wall_velocity[row])
+            self.values[k] = c if color_by == "contacts" else ld
+        if color_by == "contacts":
+            self.value_range = (0.0, float(MAX_CONTACTS_COLOURED))
+        else:
+            top = float(np.percentile(self.values, 99)) if self.values.size else 1.0
+            self.value_range = (0.0, top if top > 0 else 1.0)
+        F = recording.F
+        settled = recording.times >= min(5.0, 0.1 * recording.t_end)
+        Fs = F[settled] if np.any(settled) else F
+        lo, hi = (np.percentile(Fs, [0.5, 99.5]) if Fs.size else (0.0, 1.0))
+        pad = 0.08 * max(hi - lo, 1e-6)
+        self.force_range = (float(min(lo - pad, 0.0 if lo > 0 else lo - pad)), float(hi + pad))
+        self.time_range = (float(recording.times[self.rows[0]]), float(recording.times[self.rows[-1]]))
+        self.segments = None
+        if collisions and n > 1:
+            from .collisions import collision_segments
+            self.segments, self.segment_times = collision_segments(recording, self.time_range, collision_rows)
+
+    def __len__(self):
+        return len(self.rows)
+
+    def describe(self, k: int) -> FrameDescription:
+        """Description of frame k (0 <= k < len(self))."""
+        rec, sc = self.rec, self.scene
+        row = int(self.rows[k])
+        L = sc.length
+        r1 = sc.particle_radius
+        X = float(rec.X[row])
+        r2 = sc.wall_radius
+        cen, rad = semicircle_centres(sc, X, self.view[0] - r2, self.view[1] + r2, 1)
+        upper = wall_outline(cen, rad, self.view[3] + 1.0, upper=True)
+        discs = []
+        xw = wrap_x(rec.positions[row, :, 0], L)
+        for i in range(rec.particles):
+            ang = float(rec.angles[row, i]) if sc.rotation else None
+            for image in (0, -1, 1):
+                x = float(xw[i] + image * L)
+                if image and not (x + r1 > self.view[0] and x - r1 < self.view[1]):
+                    continue
+                discs.append(Disc(i, x, float(rec.positions[row, i, 1]), r1, float(self.values[k, i]), ang, image))
+        t0 = int(self.rows[0])
+        segs = None
+        if self.segments is not None:
+            m = int(np.searchsorted(self.segment_times, rec.times[row], side="right"))
+            segs = self.segments[:m]
+        return FrameDescription(
+            time=float(rec.times[row]), velocity=float(rec.wall_velocity[row]), force=float(rec.F[row]),
+            view=self.view, box=self.box, lower_outline=self._lower, upper_outline=upper,
+            discs=tuple(discs), trace=(rec.times[t0:row + 1], rec.F[t0:row + 1]), color_by=self.color_by,
+            collision_segments=segs)
+
+
+# ---------------------------------------------------------------------------- drawing
+def parse_size(text: str):
+    """"WxH" -> (W, H) in pixels."""
+    try:
+        w, h = (int(v) for v in str(text).lower().split("x"))
+    except ValueError:
+        raise ParameterError("size", f"{text!r} is not WxH", "e.g. 640x360") from None
+    if not (64 <= w <= 4096 and 64 <= h <= 4096):
+        raise ParameterError("size", f"{w}x{h}", "64..4096 pixels each way")
+    return w, h
+
+
+class FrameRenderer:
+    """Draws :class:`FrameDescription` objects with matplotlib Agg into RGB arrays.
+
+    The figure, the wall polygons, a pool of disc patches, the spin markers, the texts and
+    the trace line are made once; :meth:`render` moves them and redraws.
+
+    size: (W, H) pixels. source: the :class:`FrameSource` (for ranges and layout).
+    """
+
+    PARTICLE_EDGE = "#1a1a1a"
+    WALL_FACE = "#9a9a9a"
+    WALL_EDGE = "#4d4d4d"
+
+    def __init__(self, source: FrameSource, size=(640, 360)):
+        from matplotlib.figure import Figure
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
+        from matplotlib import colormaps, colors
+        from matplotlib.patches import Circle, Polygon, Rectangle
+        from matplotlib.collections import LineCollection
+
+        self.source = source
+        self.size = W, H = int(size[0]), int(size[1])
+        dpi = 100
+        self.fig = Figure(figsize=(W / dpi, H / dpi), dpi=dpi, facecolor="white")
+        self.canvas = FigureCanvasAgg(self.fig)
+        fs = max(5.0, min(9.0, 6.0 * min(W / 320, H / 240) ** 0.5 + 0.5))
+        self.fontsize = fs
+        collisions = source.segments is not None
+        x0, x1, y0, y1 = source.view
+        rects = _layout(W, H, (x1 - x0) / (y1 - y0), collisions, fs)
+        ax = self.ax = self.fig.add_axes(rects["box"])
+        ax.set_xlim(x0, x1)
+        ax.set_ylim(y0, y1)
+        ax.set_aspect("equal", adjustable="box", anchor="C")
+        ax.set_axis_off()
+        # walls
+        self.lower = Polygon(source._lower, closed=True, facecolor=self.WALL_FACE, edgecolor=self.WALL_EDGE,
+                             lw=0.6, zorder=1)
+        self.upper = Polygon(source._lower, closed=True, facecolor=self.WALL_FACE, edgecolor=self.WALL_EDGE,
+                             lw=0.6, zorder=1)
+        ax.add_patch(self.lower)
+        ax.add_patch(self.upper)
+        # colour scale
+        vmin, vmax = source.value_range
+        if source.color_by == "contacts":
+            self.cmap = colors.ListedColormap(["#d9d9d9", "#4c9be8", "#2ca02c", "#ff9f1c", "#d62728"])
+            self.norm = colors.BoundaryNorm(np.arange(-0.5, MAX_CONTACTS_COLOURED + 1.0), self.cmap.N)
+        else:
+            self.cmap = colormaps["plasma"]
+            self.norm = colors.Normalize(vmin, vmax, clip=True)
+        n = source.rec.particles
+        self.discs = []
+        for _ in range(3 * n):
+            c = Circle((0, 0), source.scene.particle_radius, facecolor="white", edgecolor=self.PARTICLE_EDGE,
+                       lw=0.6, zorder=3, visible=False)
+            ax.add_patch(c)
+            self.discs.append(c)
+        self.spins = LineCollection([], colors="black", linewidths=1.0, zorder=4)
+        ax.add_collection(self.spins)
+        # periodic box: fade what lies outside it, dashed edges
+        bx0, bx1 = source.box
+        self._overlays = []
+        for a, b in ((x0, bx0), (bx1, x1)):
+            self._overlays.append(ax.add_patch(Rectangle((a, y0), b - a, y1 - y0, facecolor="white", alpha=0.6,
+                                                         edgecolor="none", zorder=5)))
+        for xb in source.box:
+            self._overlays.append(ax.axvline(xb, color="#555555", lw=0.7, ls=(0, (3, 2)), zorder=6))
+        self.label = ax.text(0.01, 0.99, "", transform=ax.transAxes, ha="left", va="top", fontsize=fs,
+                             zorder=7, family="monospace",
+                             bbox=dict(boxstyle="square,pad=0.15", facecolor="white", alpha=0.75, lw=0))
+        # colour key
+        key = self.fig.add_axes(rects["key"])
+        from matplotlib.cm import ScalarMappable
+        cb = self.fig.colorbar(ScalarMappable(norm=self.norm, cmap=self.cmap), cax=key,
+                               orientation="horizontal")
+        if source.color_by == "contacts":
+            cb.set_ticks(range(MAX_CONTACTS_COLOURED + 1))
+            cb.set_ticklabels([str(v) for v in range(MAX_CONTACTS_COLOURED)] + [f"{MAX_CONTACTS_COLOURED}+"])
+        cb.ax.tick_params(labelsize=fs * 0.85, length=2, pad=1)
+        key.set_title("contacts" if source.color_by == "contacts" else "normal load", fontsize=fs * 0.85, pad=2)
+        # F(t) trace
+        tr = self.trace_ax = self.fig.add_axes(rects["trace"])
+        t0, t1 = source.time_range
+        tr.set_xlim(t0, max(t1, t0 + 1e-9))
+        tr.set_ylim(*source.force_range)
+        tr.tick_params(labelsize=fs * 0.85, length=2, pad=1)
+        tr.set_xlabel("t", fontsize=fs, labelpad=1)
+        tr.set_ylabel("F(t)", fontsize=fs, labelpad=1)
+        tr.axhline(0.0, color="#bbbbbb", lw=0.5)
+        (self.trace,) = tr.plot([], [], color="#1f77b4", lw=0.8)
+        # spatio-temporal collision plot
+        self.coll = None
+        if collisions:
+            ca = self.coll_ax = self.fig.add_axes(rects["collisions"])
+            ca.set_xlim(bx0, bx1)
+            ca.set_ylim(t0, max(t1, t0 + 1e-9))
+            ca.tick_params(labelsize=fs * 0.85, length=2, pad=1)
+            ca.set_xlabel("x", fontsize=fs, labelpad=1)
+            ca.set_ylabel("t", fontsize=fs, labelpad=1)
+            ca.set_title("collisions", fontsize=fs, pad=2)
+            self.coll = LineCollection([], colors="black", linewidths=0.7)
+            ca.add_collection(self.coll)
+            (self.now_line,) = ca.plot([bx0, bx1], [t0, t0], color="#d62728", lw=0.6)
+        # blitting: everything static is drawn once into a background; every frame restores
+        # it and draws only the artists that change (and those stacked above them)
+        self._animated = [self.upper, *self.discs, self.spins, *self._overlays, self.label, self.trace]
+        if self.coll is not None:
+            self._animated += [self.coll, self.now_line]
+        for a in self._animated:
+            a.set_animated(True)
+        self.canvas.draw()
+        self._background = self.canvas.copy_from_bbox(self.fig.bbox)
+
+    # ------------------------------------------------------------------ geometry
+    def project(self, x, y):
+        """Simulation coordinates (box panel) -> image pixel coordinates (column, row),
+        row 0 at the top; a pixel (c, r) covers [c, c+1) x [r, r+1), so a disc's pixel
+        centroid (mean of indices) sits at project(x, y) - 0.5."""
+        pts = self.ax.transData.transform(np.column_stack([np.ravel(x), np.ravel(y)]))
+        col = pts[:, 0]
+        row = self.size[1] - pts[:, 1]
+        if np.ndim(x) == 0:
+            return float(col[0]), float(row[0])
+        return col, row
+
+    def box_pixels(self):
+        """(col0, row0, col1, row1) of the box panel in the image."""
+        bb = self.ax.get_window_extent()
+        return (bb.x0, self.size[1] - bb.y1, bb.x1, self.size[1] - bb.y0)
+
+    def colour_of(self, value) -> tuple:
+        """RGB (0..255 ints) of a disc with this colour value."""
+        r, g, b, _ = self.cmap(self.norm(value))
+        return tuple(int(round(255 * v)) for v in (r, g, b))
+
+    # ------------------------------------------------------------------ frames
+    def render(self, desc: FrameDescription) -> np.ndarray:
+        """Draw one frame; returns RGB uint8 [H, W, 3]."""
+        self.upper.set_xy(desc.upper_outline)
+        spins = []
+        for k, c in enumerate(self.discs):
+            if k < len(desc.discs):
+                d = desc.discs[k]
+                c.set_center((d.x, d.y))
+                c.set_facecolor(self.cmap(self.norm(d.value)))
+                c.set_visible(True)
+                if d.angle is not None:
+                    spins.append([(d.x, d.y), (d.x + d.radius * math.cos(d.angle),
+                                               d.y + d.radius * math.sin(d.angle))])
+            else:
+                c.set_visible(False)
+        self.spins.set_segments(spins)
+        self.label.set_text(f"t = {desc.time:8.2f}\nv = {desc.velocity:.4g}")
+        self.trace.set_data(desc.trace[0], desc.trace[1])
+        if self.coll is not None:
+            self.coll.set_segments(desc.collision_segments if desc.collision_segments is not None else [])
+            self.now_line.set_ydata([desc.time, desc.time])
+        self.canvas.restore_region(self._background)
+        for a in self._animated:
+            if a.get_visible():
+                a.axes.draw_artist(a)
+        buf = np.asarray(self.canvas.buffer_rgba())
+        return np.ascontiguousarray(buf[:, :, :3])
+
+
+def _layout(W, H, box_aspect, collisions, fs):
+    """Axes rectangles (figure fractions) for the box, colour key, F trace and collisions."""
+    px = lambda v, total: v / total
+    lab = 3.2 * fs + 6  # pixels for tick labels + axis label
+    gap = 6
+    key_h = max(6, 0.9 * fs)
+    key_block = key_h + 1.6 * fs + 4
+    if collisions:
+        # left column: box on top, collision plot below (same x); right column: F trace
+        right_w = max(0.26 * W, 90)
+        left_w = W - right_w - gap
+        box_w = left_w - lab - gap
+        box_h = min(box_w / box_aspect, 0.4 * H)
+        box_w = box_h * box_aspect
+        top = H - gap - box_h
+        box = (px(lab, W), px(top, H), px(box_w, W), px(box_h, H))
+        ch = top - gap - lab
+        coll = (px(lab, W), px(lab, H), px(box_w, W), px(ch - fs, H))
+        tx = lab + box_w + gap + lab
+        tw = W - tx - gap
+        key = (px(tx, W), px(H - gap - key_block + 1.6 * fs, H), px(tw, W), px(key_h, H))
+        trace = (px(tx, W), px(lab, H), px(tw, W), px(H - key_block - 2 * gap - lab - fs, H))
+        return dict(box=box, key=key, trace=trace, collisions=coll)
+    if box_aspect < 2.0:
+        # box left, trace right
+        box_h = H - 2 * gap
+        box_w = min(box_h * box_aspect, 0.55 * W)
+        box_h = box_w / box_aspect
+        box = (px(gap, W), px((H - box_h) / 2, H), px(box_w, W), px(box_h, H))
+        tx = gap + box_w + gap + lab
+        tw = W - tx - gap
+        key = (px(tx, W), px(H - gap - key_block + 1.6 * fs, H), px(tw, W), px(key_h, H))
+        trace = (px(tx, W), px(lab, H), px(tw, W), px(H - key_block - 2 * gap - lab - fs * 0.5, H))
+        return dict(box=box, key=key, trace=trace)
+    # wide box on top, trace below
+    box_w = W - 2 * gap
+    box_h = min(box_w / box_aspect, 0.55 * H)
+    box_w = box_h * box_aspect
+    box = (px((W - box_w) / 2, W), px(H - gap - box_h, H), px(box_w, W), px(box_h, H))
+    tw = W - lab - gap
+    trace_h = H - box_h - 3 * gap - lab - key_block
+    key_w = min(0.35 * W, 160)
+    key = (px(W - gap - key_w, W), px(lab + trace_h + gap, H), px(key_w, W), px(key_h, H))
+    trace = (px(lab, W), px(lab, H), px(tw, W), px(trace_h, H))
+    return dict(box=box, key=key, trace=trace)
