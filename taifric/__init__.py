@@ -9,6 +9,11 @@ simulated with Taichi kernels over many replicas.
 """
 __version__ = "0.1.0"
 
+import os as _os
+
+# Taichi prints a banner on stdout at import; stdout belongs to results (--json).
+_os.environ.setdefault("ENABLE_TAICHI_HEADER_PRINT", "0")
+
 from .errors import ParameterError
 from .geometry import critical_height, trough_height
 from .results import Result

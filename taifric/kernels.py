@@ -254,13 +254,25 @@ def build(features: Features):
         ist[r, Lo.I_EVENTS_TOTAL] += 1
 
     @ti.func
+    def flag_for(overlap, flag, band):
+        """Contact flag for overlap δ: 1 if δ > band, 0 if δ < -band, unchanged in between."""
+        result = flag
+        if overlap > band:
+            result = 1
+        elif overlap < -band:
+            result = 0
+        return result
+
+    @ti.func
     def sync_contacts(y: ti.template(), xi: ti.template(), active: ti.template(), params: ti.template(),
                       body: ti.template(), tab_wall: ti.template(), tab_cells: ti.template(),
                       tab_count: ti.template(), events: ti.template(), ist: ti.template(),
-                      r, s, n, box_length, cell_width, t):
+                      r, s, n, box_length, cell_width, t, band):
         """Set each contact flag to δ > 0 at y[s]; a contact that begins or ends gets ξ = 0.
 
-        Pair contacts that begin or end are written to the collision-event buffer.
+        Flags of contacts with |δ| <= band are kept (rk4-event accepts a located event
+        on either side of δ = 0 within its tolerance). Pair contacts that begin or end
+        are written to the collision-event buffer.
         """
         n_semi = tab_wall.shape[1]
         n_cells = tab_count.shape[1]
@@ -273,7 +285,7 @@ def build(features: Features):
                 for q in range(tab_count[w, cell]):
                     key, sep, radius_j = wall_candidate(tab_wall, tab_cells, params, r, i, w, u, yy,
                                                         cell, q, box_length, n_semi)
-                    now = 1 if radius_i + radius_j - sep.norm() > 0.0 else 0
+                    now = flag_for(radius_i + radius_j - sep.norm(), active[r, key], band)
                     if now != active[r, key]:
                         active[r, key] = now
                         if ti.static(TANG):
@@ -282,7 +294,7 @@ def build(features: Features):
                 for j in range(i + 1, n):
                     key = pair_key(i, j, n, wall_keys)
                     sep = pair_separation(y, r, s, i, j, box_length)
-                    now = 1 if radius_i + body[j, 0] - sep.norm() > 0.0 else 0
+                    now = flag_for(radius_i + body[j, 0] - sep.norm(), active[r, key], band)
                     if now != active[r, key]:
                         active[r, key] = now
                         if ti.static(TANG):
@@ -505,7 +517,7 @@ def build(features: Features):
         while remaining > 0.0:
             if need_sync:
                 sync_contacts(y, xi, active, params, body, tab_wall, tab_cells, tab_count, events, ist,
-                              r, Lo.S_STATE, n, box_length, cell_width, t + elapsed)
+                              r, Lo.S_STATE, n, box_length, cell_width, t + elapsed, tolerance)
                 need_sync = False
             F1, N1, d1, e1 = rk4(y, xi, active, params, body, tab_wall, tab_cells, tab_count, r, n,
                                  box_length, cell_width, v_now, eta_t_now, trial)
@@ -525,6 +537,15 @@ def build(features: Features):
                                                 r, n, box_length, cell_width)
                 if key < 0 or sub >= MAX_SUBSTEPS - 1:
                     accept = True
+                elif (1 if ga > 0.0 else 0) != active[r, key]:
+                    # δ was already across 0 (inside the tolerance band) at the sub-step start:
+                    # flip the flag there and redo the sub-step
+                    active[r, key] = 1 - active[r, key]
+                    if ti.static(TANG):
+                        xi[r, Lo.S_STATE, key] = 0.0
+                    if key >= wall_keys:
+                        record_event(events, ist, r, t + elapsed, key - wall_keys, 2 * active[r, key] - 1)
+                    sub += 1
                 else:
                     searching = True
                     new_flag = 1 - active[r, key]
@@ -552,8 +573,11 @@ def build(features: Features):
                     if side == 1:
                         gb *= 0.5
                     side = 1
-                converged = tb - ta <= 1e-13 * h or iterations >= 40 or ti.abs(gm) < tolerance
-                if converged:
+                if ti.abs(gm) < tolerance:
+                    # δ = 0 to the tolerance: accept this state on either side of the root
+                    accept = True
+                    toggle = True
+                elif tb - ta <= 1e-13 * h or iterations >= 40:
                     if at_tb:
                         accept = True
                         toggle = True
@@ -652,8 +676,10 @@ def build(features: Features):
                 if ist[r, Lo.I_STATUS] == Lo.STATUS_OK:
                     stage = ist[r, Lo.I_STAGE]
                     sync_contacts(y, xi, active, params, body, tab_wall, tab_cells, tab_count, events,
-                                  ist, r, Lo.S_STATE, n, box_length, cell_width, step_begin * dt)
-                    refresh = True  # Verlet: dy/dt at the state must be (re)computed
+                                  ist, r, Lo.S_STATE, n, box_length, cell_width, step_begin * dt, tolerance)
+                    # Verlet keeps dy/dt of the state in S_K1 between calls (and in
+                    # checkpoints), so chunk boundaries do not change a trajectory
+                    refresh = step_begin == 0
                     s = step_begin
                     while s < step_end:
                         while stage < n_stages - 1 and s >= stage_steps[stage, Lo.ST_END]:
@@ -691,14 +717,14 @@ def build(features: Features):
                                                    tab_count, r, n, box_length, cell_width, v_now,
                                                    eta_t_now, dt)
                             sync_contacts(y, xi, active, params, body, tab_wall, tab_cells, tab_count,
-                                          events, ist, r, Lo.S_STATE, n, box_length, cell_width, t + dt)
+                                          events, ist, r, Lo.S_STATE, n, box_length, cell_width, t + dt, 0.0)
                         else:
                             F, _, deep, _ = rk4(y, xi, active, params, body, tab_wall, tab_cells,
                                                 tab_count, r, n, box_length, cell_width, v_now,
                                                 eta_t_now, dt)
                             copy_slot(y, xi, r, Lo.S_STATE, Lo.S_END)
                             sync_contacts(y, xi, active, params, body, tab_wall, tab_cells, tab_count,
-                                          events, ist, r, Lo.S_STATE, n, box_length, cell_width, t + dt)
+                                          events, ist, r, Lo.S_STATE, n, box_length, cell_width, t + dt, 0.0)
                         if s >= stage_steps[stage, Lo.ST_WINDOW]:
                             acc[r, stage, Lo.A_FMAX] = ti.max(acc[r, stage, Lo.A_FMAX], F)
                             acc[r, stage, Lo.A_FMIN] = ti.min(acc[r, stage, Lo.A_FMIN], F)

@@ -38,10 +38,15 @@ def init(arch: str = "cpu", precision: str = "f64", threads: int | None = None, 
                   log_level=ti.WARN if quiet else ti.INFO)
     if threads is not None:
         kwargs["cpu_max_num_threads"] = int(threads)
-    if arch == "cuda":
-        ti.init(arch=ti.cuda, **kwargs)
-    else:
-        ti.init(arch=ti.cpu, **kwargs)
+    import contextlib
+    import sys
+
+    # ti.init prints "[Taichi] Starting on arch=..." on stdout: send it to stderr
+    with contextlib.redirect_stdout(sys.stderr):
+        if arch == "cuda":
+            ti.init(arch=ti.cuda, **kwargs)
+        else:
+            ti.init(arch=ti.cpu, **kwargs)
     _state.update(initialised=True, arch=arch, precision=precision,
                   threads=None if threads is None else int(threads))
 

@@ -200,6 +200,20 @@ class Scene:
             spin = np.zeros(n)
         return pos, vel, ang, spin, X0, V0
 
+    @staticmethod
+    def from_parameters(d: dict) -> "Scene":
+        """Inverse of :meth:`parameters` (result and checkpoint files)."""
+        d = dict(d)
+        known = {f.name for f in dataclasses.fields(Scene)}
+        unknown = set(d) - known
+        if unknown:
+            raise ParameterError("scene parameters", f"unknown names {sorted(unknown)}", "Scene fields")
+        if d.get("initial") is not None:
+            d["initial"] = InitialState.make(**d["initial"])
+        d["velocity"] = tuple(d["velocity"])
+        d["eta_t"] = tuple(d["eta_t"])
+        return Scene(**d)
+
     def parameters(self) -> dict:
         """All parameters as plain JSON-able values."""
         d = dataclasses.asdict(self)

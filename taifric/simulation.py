@@ -149,6 +149,10 @@ class Simulation:
         if int(chunk_steps) != chunk_steps or chunk_steps < 1:
             raise ParameterError("chunk_steps", f"{chunk_steps}", "integers >= 1")
         self.protocol = protocol
+        self.settings = dict(dt=self.dt, integrator=integrator, record=list(record),
+                             record_every=record_every, collisions=bool(collisions),
+                             overlap_limit=overlap_limit, event_tolerance=event_tolerance,
+                             max_events=int(max_events), chunk_steps=int(chunk_steps))
         self.features = _features(scenes, integrator)
         self._advance = build(self.features)["advance"]
         self._probe = build(self.features)["probe"]
@@ -161,6 +165,8 @@ class Simulation:
         self.overlap_limit = overlap_limit
         self.event_tolerance = event_tolerance
         self.chunk_steps = int(chunk_steps)
+        self.target_chunk_seconds = 1.0
+        self.stop_requested = False
         self._pack(record_every)
         self._check_start()
 
@@ -308,21 +314,36 @@ class Simulation:
                 self.events_lost[r] += k - kept
         self.step = to_step
 
-    def run(self, progress: bool = False, on_chunk=None):
+    def run(self, progress: bool = False, on_chunk=None, every_steps: Optional[int] = None):
         """Run to the end of the protocol and return the :class:`~taifric.results.Result`.
 
-        progress: show a progress bar; on_chunk(sim): called after every chunk (checkpoints).
+        progress: show a progress bar. on_chunk(sim): called after every chunk.
+        every_steps: chunks also end at multiples of this step count (checkpoints).
+        Chunks adapt to about ``target_chunk_seconds`` of wall time each; where they end
+        does not change any result (bitwise). Stops early, consistently, when
+        ``stop_requested`` is set (signal handlers of the CLI).
         """
+        import time as _time
+
         bar = None
         if progress:
             from tqdm import tqdm
             bar = tqdm(total=self.n_steps, initial=self.step, unit="step", unit_scale=True,
                        desc="simulate", leave=False)
-        while self.step < self.n_steps:
+        chunk = min(self.chunk_steps, 2000)
+        while self.step < self.n_steps and not self.stop_requested:
             before = self.step
-            self.advance(self.step + self.chunk_steps)
+            target = self.step + chunk
+            if every_steps:
+                target = min(target, (self.step // every_steps + 1) * every_steps)
+            t0 = _time.perf_counter()
+            self.advance(target)
+            elapsed = _time.perf_counter() - t0
+            done = self.step - before
+            if done and elapsed > 0:
+                chunk = int(min(max(done * self.target_chunk_seconds / elapsed, 1000), 50 * self.chunk_steps))
             if bar is not None:
-                bar.update(self.step - before)
+                bar.update(done)
             if on_chunk is not None:
                 on_chunk(self)
         if bar is not None:

@@ -1,0 +1,29 @@
+"""Shared fixtures: Taichi is initialised once per test session (CPU, float64)."""
+import os
+
+import pytest
+
+os.environ.setdefault("MPLBACKEND", "Agg")
+
+
+@pytest.fixture(scope="session", autouse=True)
+def taichi_session():
+    import taifric
+    taifric.init(arch="cpu", precision="f64")
+    yield
+
+
+def free_scene(positions, velocities, height=3.0, **kw):
+    """A scene with explicit initial state and a still wall (v = 0): collision tests."""
+    import taifric as tf
+    ini = tf.InitialState.make(positions, velocities, angles=kw.pop("angles", None),
+                               spins=kw.pop("spins", None))
+    kw.setdefault("velocity", 0.0)
+    return tf.Scene(particles=len(positions), height=height, initial=ini, **kw)
+
+
+def run(scenes, t_end, **kw):
+    """Run a protocol of one stage (average over the second half unless average_from)."""
+    import taifric as tf
+    average_from = kw.pop("average_from", None)
+    return tf.Simulation(scenes, tf.Protocol(t_end=t_end, average_from=average_from), **kw).run()

@@ -1,0 +1,77 @@
+"""Contact laws, one small test each (paper eqs. 1-4 as fixed in MODEL.md), and the
+analytic restitution of the linear spring-dashpot."""
+import math
+
+import numpy as np
+import pytest
+import taichi as ti
+
+from conftest import free_scene, run
+from taifric.contact import (NORMAL_DAMPING, NORMAL_STIFFNESS, lever_arm, normal_force,
+                             slip_velocity, spring_energy, tangential_force)
+
+
+@ti.kernel
+def _laws(out: ti.types.ndarray()):
+    out[0] = normal_force(0.01, 0.5, 4200.0, 83.9, False)
+    out[1] = normal_force(0.001, -1.0, 4200.0, 83.9, False)
+    out[2] = normal_force(0.001, -1.0, 4200.0, 83.9, True)
+    out[3] = slip_velocity(ti.math.vec2(0.3, -0.2), ti.math.vec2(0.0, -1.0), 0.4, 2.0, 0.5, -1.0)
+    out[4] = tangential_force(0.02, 0.3, 42.0, 8.39)
+    out[5] = lever_arm(0.425, 0.02, False)
+    out[6] = lever_arm(0.425, 0.02, True)
+    out[7] = spring_energy(0.01, 4200.0)
+
+
+def test_contact_laws_read_like_their_equations():
+    out = np.zeros(8)
+    _laws(out)
+    assert out[0] == pytest.approx(4200 * 0.01 + 83.9 * 0.5)          # K δ + η (v_j - v_i)·n
+    assert out[1] == pytest.approx(4200 * 0.001 - 83.9)                # unclamped: pulls while separating
+    assert out[2] == 0.0                                               # clamped at zero
+    assert out[3] == pytest.approx(0.2 - 0.4 * 2.0 - 0.5 * (-1.0))     # (v_j - v_i)·t - r_i ω_i - r_j ω_j
+    assert out[4] == pytest.approx(42 * 0.02 + 8.39 * 0.3)
+    assert out[5] == pytest.approx(0.425) and out[6] == pytest.approx(0.415)
+    assert out[7] == pytest.approx(0.5 * 4200 * 1e-4)
+
+
+def analytic_restitution(mass, stiffness=NORMAL_STIFFNESS, damping=NORMAL_DAMPING):
+    zeta = damping / (2 * math.sqrt(stiffness * mass))
+    return math.exp(-zeta * math.pi / math.sqrt(1 - zeta ** 2))
+
+
+@pytest.mark.parametrize("integrator, dt", [("rk4-event", None), ("rk4", 5e-4), ("verlet", 2.5e-4)])
+def test_head_on_wall_restitution_matches_linear_spring_dashpot(integrator, dt):
+    """Drop onto the top of a lower semicircle: e = exp(-ζπ/√(1-ζ²)) ≈ 0.025, within 1 %
+    (rk4-event at its default dt; verlet needs dt = 2.5e-4: at 5e-4 it is 1.2 % off)."""
+    scene = free_scene([[1.0, 0.95]], [[0.0, -1.0]])
+    e = analytic_restitution(scene.mass)
+    assert e == pytest.approx(0.0249, abs=2e-4)
+    res = run(scene, 0.2, integrator=integrator, dt=dt)
+    vx, vy = res.final_state[0, 2], res.final_state[0, 3]
+    assert vx == 0.0
+    assert vy / 1.0 == pytest.approx(e, rel=0.01)
+
+
+def test_event_located_restitution_is_exact_to_tolerance():
+    scene = free_scene([[1.0, 0.95]], [[0.0, -1.0]])
+    res = run(scene, 0.2, integrator="rk4-event")
+    assert res.final_state[0, 3] == pytest.approx(analytic_restitution(scene.mass), rel=1e-4)
+
+
+def test_force_repels_and_dissipates_sign_typo_not_reproduced():
+    """With the paper's sign of n the force would attract: here the particle bounces back."""
+    scene = free_scene([[1.5, 0.79]], [[0.0, -0.3]])
+    res = run(scene, 0.5, record=("position",), record_every=0.001)
+    y = res.series["position"][0, :, 1]
+    assert res.final_state[0, 3] > 0           # moving up after the bounce
+    assert y.min() > 0.70                      # never sank through the wall
+    assert 0 < res.final_state[0, 3] < 0.3     # lost energy
+
+
+def test_clamp_changes_only_the_separation_phase():
+    base = free_scene([[1.0, 0.95]], [[0.0, -1.0]])
+    e_free = run(base, 0.2).final_state[0, 3]
+    e_clamped = run(base.replace(clamp=True), 0.2).final_state[0, 3]
+    # a clamped dashpot never pulls: the particle leaves earlier and faster
+    assert e_clamped > e_free

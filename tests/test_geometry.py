@@ -1,0 +1,68 @@
+"""Walls, periodic box, minimum image, critical and trough heights."""
+import math
+
+import numpy as np
+import pytest
+
+import taifric as tf
+from conftest import free_scene, run
+from taifric.geometry import Wall, build_wall_tables, critical_height, trough_height
+
+
+def test_critical_height_uses_r1_plus_r2():
+    assert critical_height() == pytest.approx(0.925 + math.sqrt(0.925 ** 2 - 0.25), rel=1e-12)
+    assert critical_height() == pytest.approx(1.7032, abs=1e-4)
+    assert trough_height() == pytest.approx(0.7783, abs=1e-4)
+
+
+def test_cell_table_lists_at_most_two_semicircles_per_wall_for_the_paper_walls():
+    lower = Wall.regular(1.0)
+    t = build_wall_tables(lower, lower, 1.0, reach=0.425)
+    # particle in [0, 0.25): the semicircle at 0 and its image at 1
+    assert t["cell_count"].max() == 2
+    t10 = build_wall_tables(Wall.regular(10.0), Wall.regular(10.0), 10.0, reach=0.425)
+    assert t10["cell_count"].max() == 2
+
+
+def test_box_length_must_be_whole_number_of_periods():
+    with pytest.raises(tf.ParameterError, match="box_length"):
+        tf.Scene(particles=1, box_length=1.5)
+
+
+def test_particle_resting_in_a_lower_trough_sits_at_the_trough_height():
+    """Landing slowly between two semicircles, the particle stops at y = √((r1+r2)² − r2²)."""
+    scene = free_scene([[1.5, 0.80]], [[0.0, -0.01]], height=2.6)
+    res = run(scene, 6.0, record=("position",), record_every=0.001)
+    y = res.series["position"][0, :, 1]
+    x = res.series["position"][0, :, 0]
+    assert y.min() == pytest.approx(trough_height(), abs=5e-4)
+    assert np.allclose(x, 1.5, atol=1e-12)     # symmetric trough: no sideways force
+    assert abs(res.final_state[0, 3]) < 0.01 * 0.05   # e ≈ 0.025: it practically stays
+
+
+def test_unwrapped_x_runs_on_across_the_box_edge():
+    """Free flight at mid-gap: x̃ grows without reset; walls stay out of reach."""
+    scene = free_scene([[1.2, 1.25]], [[1.0, 0.0]], height=2.5)
+    res = run(scene, 3.0)
+    assert res.final_state[0, 0] == pytest.approx(4.2, abs=1e-12)
+    assert res.final_state[0, 1] == pytest.approx(1.25, abs=1e-12)
+
+
+def test_pair_touching_across_the_periodic_boundary_collides_by_minimum_image():
+    """Particles at x = 1.3 and 2.4 in a box [1, 3) are 1.1 apart inside the box but 0.9
+    apart through its edge; moving apart inside the box (toward each other through the
+    edge) at relative speed 1 they touch at t = 0.05 (the pair contact is overdamped)."""
+    scene = free_scene([[1.3, 1.25], [2.4, 1.25]], [[-0.5, 0.0], [0.5, 0.0]], height=2.5)
+    res = run(scene, 0.3, collisions=True, dt=1e-3)
+    ev = res.events[0]
+    assert ev[0, 2] == 1 and ev[0, 0] == pytest.approx(0.05, abs=1e-9)
+    s = res.final_state[0]
+    assert s[2] + s[8] == pytest.approx(0.0, abs=1e-14)        # momentum
+    assert abs(s[2] - s[8]) < 0.2                              # the collision took the relative speed
+
+
+def test_unequal_wall_periods_are_only_another_table():
+    scene = tf.Scene(particles=2, height=1.6, box_length=2.0, upper_wall_period=0.5, velocity=0.05)
+    res = run(scene, 20.0)
+    assert res.status == ["ok"]
+    assert np.isfinite(res.F_mean[0])
