@@ -1,0 +1,92 @@
+"""Checkpoints: resume is bitwise identical; atomic writes; signals write a checkpoint."""
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+import taifric as tf
+from taifric.checkpoint import load_checkpoint, save_checkpoint
+
+ENV = dict(os.environ, PYTHONUNBUFFERED="1")
+
+
+def cli(*args):
+    return subprocess.run([sys.executable, "-m", "taifric.cli", "simulate", *args], capture_output=True,
+                          text=True, env=ENV, timeout=600)
+
+
+@pytest.mark.parametrize("integrator", ["rk4-event", "verlet"])
+def test_resumed_run_is_bitwise_identical(tmp_path, integrator):
+    """--t-end 100 --checkpoint ck.npz --checkpoint-every 50, then --resume ck.npz --t-end 200."""
+    ck = tmp_path / "ck.npz"
+    common = ["--particles", "2", "--height", "1.46", "--velocity", "0.03", "--replicas", "3",
+              "--perturb", "0.05", "--integrator", integrator, "--dt", "5e-4", "--json"]
+    first = cli(*common, "--t-end", "100", "--checkpoint", str(ck), "--checkpoint-every", "50")
+    assert first.returncode == 0, first.stderr
+    resumed = cli("--resume", str(ck), "--t-end", "200", "--json", "--output", str(tmp_path / "a.npz"))
+    assert resumed.returncode == 0, resumed.stderr
+    straight = cli(*common, "--t-end", "200", "--output", str(tmp_path / "b.npz"))
+    assert straight.returncode == 0, straight.stderr
+    a, b = tf.load(str(tmp_path / "a.npz")), tf.load(str(tmp_path / "b.npz"))
+    assert np.array_equal(a.final_state, b.final_state)
+    assert np.array_equal(a.stage_F_mean, b.stage_F_mean)
+    assert np.array_equal(a.stage_V, b.stage_V)
+    assert json.loads(resumed.stdout)["replicas"][0]["F_mean"] == json.loads(straight.stdout)["replicas"][0]["F_mean"]
+
+
+def test_api_snapshot_restore_with_records_and_events(tmp_path):
+    scene = tf.Scene(particles=2, height=1.46, velocity=0.03)
+    kw = dict(record=("F", "gap"), record_every=0.5, collisions=True)
+    proto = tf.Protocol(t_end=60.0, average_from=10.0)
+    whole = tf.Simulation(scene, proto, **kw).run()
+    sim = tf.Simulation(scene, proto, **kw)
+    sim.advance(12_345)
+    path = tmp_path / "c.npz"
+    save_checkpoint(sim, str(path))
+    sim2, _ = load_checkpoint(str(path))
+    part = sim2.run()
+    assert np.array_equal(part.series["F"], whole.series["F"])
+    assert np.array_equal(part.times, whole.times)
+    assert np.array_equal(part.events[0], whole.events[0])
+    assert part.F_mean[0] == whole.F_mean[0]
+
+
+def test_sigterm_writes_a_checkpoint_and_says_how_to_resume(tmp_path):
+    ck = tmp_path / "sig.npz"
+    proc = subprocess.Popen([sys.executable, "-m", "taifric.cli", "simulate", "--particles", "2",
+                             "--t-end", "100000", "--checkpoint", str(ck), "--checkpoint-every", "50000"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV)
+    time.sleep(6)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 143
+    assert "--resume" in err and "Traceback" not in err
+    sim, meta = load_checkpoint(str(ck))
+    assert 0 < sim.step < sim.n_steps
+
+
+def test_bad_resume_file_is_one_line(tmp_path):
+    bad = tmp_path / "x.npz"
+    bad.write_bytes(b"not a zip")
+    out = cli("--resume", str(bad))
+    assert out.returncode == 2 and "Traceback" not in out.stderr and "--resume" in out.stderr
+
+
+def test_result_files_round_trip_and_reject_foreign_files(tmp_path):
+    res = tf.Simulation(tf.Scene(), tf.Protocol(t_end=10.0), record=("F",), record_every=1.0).run()
+    p = tmp_path / "r.npz"
+    res.save(str(p))
+    back = tf.load(str(p))
+    assert np.array_equal(back.series["F"], res.series["F"]) and back.parameters == res.parameters
+    assert back.version == tf.__version__
+    np.savez(tmp_path / "foreign.npz", a=np.zeros(3))
+    with pytest.raises(tf.ParameterError, match="result file"):
+        tf.load(str(tmp_path / "foreign.npz"))
+    with pytest.raises(tf.ParameterError, match="result file"):
+        tf.load(str(tmp_path / "missing.npz"))
+    assert not [f for f in os.listdir(tmp_path) if f.endswith(".tmp.npz")]
