@@ -19,9 +19,10 @@ INTEGRATORS = ("rk4-event", "rk4", "verlet")
 DEFAULT_INTEGRATOR = "rk4-event"
 #: Default time steps (chosen from the work-precision benchmark, README "Choosing dt").
 DEFAULT_DT = {"rk4-event": 2e-3, "rk4": 5e-4, "verlet": 5e-4}
-#: Stability limit as a multiple of the stiffest contact's 1/ω0 = sqrt(m_eff/K) (measured,
-#: benchmarks/stability.py): verlet 2 (theory 2 for the undamped oscillator), rk4 2.78.
-STABILITY_FACTOR = {"rk4-event": 2.6, "rk4": 2.6, "verlet": 1.9}
+#: Refused above: factor × sqrt(m / (2 K)) (the pair contact, the stiffest). Measured limits
+#: (benchmarks/stability.py; a confined two-particle run at h = 1.46 binds first):
+#: rk4-event 1.445, rk4 1.148, verlet 0.431 (dt 0.0134, 0.0106, 0.0040); refused at 3/4 of them.
+STABILITY_FACTOR = {"rk4-event": 1.08, "rk4": 0.86, "verlet": 0.32}
 #: Largest number of sub-steps per step for rk4-event (events beyond it are taken at the step end).
 MAX_SUBSTEPS = 32
 

@@ -104,9 +104,12 @@ def _features(scenes: Sequence[Scene], integrator: str) -> Features:
 
 
 def stability_limit(scene: Scene, integrator: str) -> float:
-    """Largest stable dt: factor × sqrt(m_eff / K) for the stiffest contact (m/2 for pairs)."""
-    m_eff = scene.mass / 2 if scene.particles > 1 else scene.mass
-    return STABILITY_FACTOR[integrator] * math.sqrt(m_eff / scene.stiffness)
+    """Largest accepted dt: factor × sqrt(m / (2 K)) (measured: integrators.STABILITY_FACTOR).
+
+    The pair contact (reduced mass m/2) is the stiffest; the factor was measured on runs
+    where several contacts act at once, so it holds for N = 1 as well.
+    """
+    return STABILITY_FACTOR[integrator] * math.sqrt(scene.mass / 2 / scene.stiffness)
 
 
 class Simulation:
@@ -190,11 +193,9 @@ class Simulation:
         S = len(stages)
         if n_sched not in (1, S):
             raise ParameterError("stage_duration", f"{S} stages for a schedule of {n_sched}", f"{n_sched}")
-        self.stage_times = np.array(stages)
-        steps = np.rint(self.stage_times / self.dt).astype(np.int64)
-        if np.any(np.abs(steps * self.dt - self.stage_times) > 1e-6 * np.maximum(1.0, self.stage_times)):
-            raise ParameterError("dt", f"{self.dt} does not divide the stage times {stages[0]}",
-                                 "a divisor of every stage boundary")
+        # stage boundaries fall on steps: rounded to the nearest step, and reported as such
+        steps = np.rint(np.array(stages) / self.dt).astype(np.int64)
+        self.stage_times = steps * self.dt
         if np.any(steps[:, 2] <= steps[:, 1]):
             raise ParameterError("dt", f"{self.dt} leaves an empty averaging window", "smaller")
         self.stage_steps = steps.astype(np.int64)
