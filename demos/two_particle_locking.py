@@ -1,0 +1,39 @@
+"""Two particles, h = 1.46, v = 0.02: locking at V = (2/3) v with collisions (paper Fig 6).
+
+Writes renders/demo_locking.gif (the box, F(t) and the collision plot) and
+renders/demo_locking.png (x̃_1, x̃_2 with the (2/3) v t line, and d(t): d < 0 at collisions).
+"""
+import numpy as np
+
+from _common import arguments, path, report, save
+
+args = arguments(__doc__)
+import taifric as tf
+from taifric import render
+
+v = 0.02
+scene = tf.Scene(particles=2, height=1.46, velocity=v)
+if args.smoke:
+    t_end, t_start, every, size = 10.0, 5.0, 0.5, (240, 180)
+else:
+    t_end, t_start, every, size = 2500.0, 2350.0, 1.0, (400, 300)
+rec = render.record(scene, t_end + 0.25, 0.25, progress=args.progress)
+report(render.animate(scene, path(args, "demo_locking.gif"), t_end=t_end, t_start=t_start, every=every,
+                      fps=15, size=size, recording=rec, progress=args.progress))
+half = len(rec.times) // 2
+V = (rec.positions[-1, :, 0] - rec.positions[half, :, 0]) / (rec.times[-1] - rec.times[half])
+print(f"V/v over the second half: {np.round(V / v, 3)} (paper: 2/3)")
+from taifric.render.collisions import _figure
+fig = _figure((640, 480))
+ax, ad = fig.subplots(2, 1, sharex=True)
+render.trajectory_plot(rec, ratio=2 / 3, ax=ax)
+ad.plot(rec.times, rec.gaps[:, 0], lw=0.5)
+ad.axhline(0.0, color="k", lw=0.5)
+ad.set_ylabel("d(t)")
+ad.set_xlabel("t")
+ad.set_xlim(t_start, t_end)
+ax.set_xlim(t_start, t_end)
+keep = rec.times >= t_start
+ax.set_ylim(rec.positions[keep, :, 0].min() - 0.5, rec.positions[keep, :, 0].max() + 0.5)
+fig.tight_layout()
+save(fig, path(args, "demo_locking.png"))
