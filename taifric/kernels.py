@@ -728,6 +728,7 @@ def build(features: Features):
                         if s >= stage_steps[stage, Lo.ST_WINDOW]:
                             acc[r, stage, Lo.A_FMAX] = ti.max(acc[r, stage, Lo.A_FMAX], F)
                             acc[r, stage, Lo.A_FMIN] = ti.min(acc[r, stage, Lo.A_FMIN], F)
+                        fst[r, Lo.F_DEEPEST] = ti.max(fst[r, Lo.F_DEEPEST], deep)
                         # guard: a replica that blows up stops alone, with time and cause
                         bad = 0
                         for q in range(wb + 2):

@@ -37,8 +37,9 @@ NIST = 4
 STATUS_OK, STATUS_NONFINITE, STATUS_OVERLAP = 0, 1, 2
 STATUS_NAMES = {STATUS_OK: "ok", STATUS_NONFINITE: "non-finite state (NaN or Inf)",
                 STATUS_OVERLAP: "overlap deeper than the limit"}
-# float status fst[r, :]
-F_STOP_TIME, F_STOP_VALUE = range(2)
+# float status fst[r, :]: guard stop time and value, deepest overlap seen in the run
+F_STOP_TIME, F_STOP_VALUE, F_DEEPEST = range(3)
+NFST = 3
 
 # accumulators acc[r, stage, :], then one V per particle
 A_F, A_N, A_FMAX, A_FMIN = range(4)

@@ -33,7 +33,7 @@ class Result:
     Properties ``F_mean``, ``N_mean``, ``mu``, ``V`` are those of the last stage.
     ``series[name]`` [R, T, k] with ``times`` [T]; ``events[r]`` [E, 3] rows
     (t, pair index, +1 begin / -1 end); ``status[r]`` "ok" or why the replica stopped,
-    ``stop_time[r]``.
+    ``stop_time[r]``; ``max_overlap[r]`` the deepest overlap δ seen (in length units).
     """
 
     def __init__(self, **fields):
@@ -84,6 +84,7 @@ class Result:
             stage_V=acc[:, :, Lo.ACC_FIXED:Lo.ACC_FIXED + n] * nan[:, :, None],
             times=times, series=series, events=events,
             events_lost=sim.events_lost.copy(),
+            max_overlap=sim.fst[:, Lo.F_DEEPEST].astype(np.float64).copy(),
             status=status, stop_time=np.where(ok, np.nan, sim.fst[:, Lo.F_STOP_TIME]).astype(float),
             final_state=sim.y[:, Lo.S_STATE].astype(np.float64).copy(),
             version=_version(),
@@ -138,7 +139,7 @@ class Result:
     # ------------------------------------------------------------------ files
     _ARRAYS = ("stage_times", "stage_velocity", "stage_eta_t", "stage_F_mean", "stage_N_mean",
                "stage_mu", "stage_F_max", "stage_F_min", "stage_V", "times", "events_lost",
-               "stop_time", "final_state")
+               "stop_time", "final_state", "max_overlap")
 
     def save(self, path: str):
         """Write a ``.npz`` with the data and, beside it, every parameter, the run settings

@@ -29,8 +29,9 @@ from .integrators import DEFAULT_DT, INTEGRATORS, STABILITY_FACTOR, check_integr
 from .kernels import Features, build
 from .scene import Scene
 
-#: Default guard: a replica stops when an overlap exceeds this fraction of r1.
-DEFAULT_OVERLAP_LIMIT = 0.75
+#: Default guard: a replica stops when an overlap exceeds this fraction of r1. Deep
+#: confinement reaches 0.77 r1 physically (h = 1.2, a disc under a passing upper semicircle).
+DEFAULT_OVERLAP_LIMIT = 0.9
 DEFAULT_CHUNK_STEPS = 20000
 DEFAULT_MAX_EVENTS = 4096
 
@@ -237,7 +238,7 @@ class Simulation:
         self.tab_count = tables["cell_count"]
         self.acc = np.zeros((R, S, Lo.ACC_FIXED + n), fp)
         self.ist = np.zeros((R, Lo.NIST), np.int32)
-        self.fst = np.zeros((R, 2), fp)
+        self.fst = np.zeros((R, Lo.NFST), fp)
         self.step = 0
         # recording
         self.rec_cols = np.full(len(Lo.RECORDABLE), -1, np.int32)
