@@ -1,7 +1,8 @@
-"""Ten-particle chain (paper Fig 8: N = 10, L = 10, h = 1.3, v = 0.03), random initial velocities.
+"""Ten-particle chain (paper Fig 8: N = 10, L = 10, h = 1.3, v = 0.03), random start.
 
 Writes renders/demo_chain.mp4 and .gif (the box with the spatio-temporal collision plot
-growing beside it), renders/chain_collisions.png (like Fig 8c) and
+growing beside it, over the last 300 time units that have collisions),
+renders/chain_collisions.png (like Fig 8c) and
 renders/chain_trajectories.png (x̃_i(t) with the (3/7) v t line, like Fig 8b).
 """
 import numpy as np
@@ -13,23 +14,33 @@ import taifric as tf
 from taifric import render
 
 base = tf.Scene(particles=10, box_length=10, height=1.3, velocity=0.03)
-# The default start (x_i = 1.05 + i, identical velocities) is symmetric under a shift by one
-# wall period: all ten discs then move as one and never collide. Seeded random initial
-# velocities break the symmetry (positions unchanged: at h = 1.3 they barely fit).
-pos, vel, *_ = base.initial_state()
+# The default start (x_i = 1.05 + i, y = h/2, equal velocities) is symmetric under a shift by
+# one wall period: all ten discs then move as one and never collide (random initial
+# velocities alone do not help: the violent start erases them). So each disc starts near
+# the spot of least overlap of its cell (x = 1.5 + i, y = 0.58 at h = 1.3), moved by a
+# seeded random amount.
 rng = np.random.default_rng(0)
-scene = base.replace(initial=tf.InitialState.make(pos, vel + rng.uniform(-0.05, 0.05, vel.shape)))
+pos = np.c_[1.5 + np.arange(10) + rng.uniform(-0.1, 0.1, 10), 0.58 + rng.uniform(-0.03, 0.03, 10)]
+scene = base.replace(initial=tf.InitialState.make(pos, np.full((10, 2), -0.05)))
 if args.smoke:
-    t_end, t_start, every, size, gif_size = 20.0, 10.0, 1.0, (320, 180), (320, 180)
+    t_end, window, every, size, gif_size = 20.0, 10.0, 1.0, (320, 180), (320, 180)
 else:
-    t_end, t_start, every, size, gif_size = 2500.0, 2200.0, 2.0, (640, 360), (320, 180)
+    t_end, window, every, size, gif_size = 2500.0, 300.0, 2.0, (640, 360), (320, 180)
 rec = render.record(scene, t_end + 0.5, 0.5, progress=args.progress)
-V = (rec.positions[-1, :, 0] - rec.positions[len(rec.times) // 2, :, 0]) / (rec.times[-1] - rec.times[len(rec.times) // 2])
+half = len(rec.times) // 2
+V = (rec.positions[-1, :, 0] - rec.positions[half, :, 0]) / (rec.times[-1] - rec.times[half])
 print(f"V/v over the second half: mean {V.mean() / 0.03:.3f} (paper: 3/7 = {3 / 7:.3f})")
+# animate the last stretch of the run that has collisions (here the chain settles into a
+# collision-free lockstep after a few hundred time units)
+last = float(rec.events[:, 0].max()) if len(rec.events) else t_end
+t_stop = min(t_end, max(window, every * round((last + 20.0) / every)))
+t_start = t_stop - window
+print(f"{len(rec.events)} contact events, the last at t = {last:.1f}; animating t in [{t_start:g}, {t_stop:g}]")
+t_end_run, t_end = t_end, t_stop
 report(render.animate(scene, path(args, "demo_chain.mp4"), t_end=t_end, t_start=t_start, every=every,
                       fps=15, size=size, recording=rec, progress=args.progress),
        render.animate(scene, path(args, "demo_chain.gif"), t_end=t_end, t_start=t_start, every=every,
                       fps=15, size=gif_size, recording=rec, progress=args.progress))
-save(render.collision_plot(rec, t_range=(max(0.0, t_end - 500.0), t_end), size=(480, 640)),
+save(render.collision_plot(rec, t_range=(max(0.0, t_stop - 2 * window), t_stop), size=(480, 640)),
      path(args, "chain_collisions.png"))
 save(render.trajectory_plot(rec, ratio=3 / 7), path(args, "chain_trajectories.png"))

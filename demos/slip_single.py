@@ -2,8 +2,9 @@
 
 Writes renders/demo_slip_small_v.gif (v = 0.01), renders/demo_slip_large_v.gif (v = 3.5)
 and renders/demo_slip_trajectory.png: the particle's path over the last wall period in
-the frame of the wall that traps it (the paper: symmetric about x = 1.5 at small v,
-shifted to the right at large v).
+the frame of the wall that traps it, an upper-wall trap turned by half a turn onto the
+equivalent lower-wall trap (the paper: symmetric about x = 1.5 at small v, shifted to the
+right at large v).
 """
 import numpy as np
 
@@ -38,14 +39,18 @@ for (v, (t_end, spacing, every)), ax, name in zip(runs.items(), axes, ("small", 
     x = rec.positions[keep, 0, 0]
     V = (x[-1] - x[0]) / (rec.times[keep][-1] - rec.times[keep][0])
     upper = V > 0.5 * v
-    if upper:  # upper-wall trap: subtract the wall's motion and its offset
-        x = x - rec.X[keep] - scene.upper_offset
+    y = rec.positions[keep, 0, 1]
+    if upper:  # upper-wall trap: subtract the wall's motion and its offset, then map it onto
+        # the equivalent lower-wall trap by the model's half-turn symmetry (x -> 3 - x, y -> h - y)
+        x = 3.0 - render.wrap_x(x - rec.X[keep] - scene.upper_offset, scene.length)
+        y = H - y
     xw = render.wrap_x(x, scene.length)
-    ax.scatter(xw, rec.positions[keep, 0, 1], c=rec.times[keep], s=2, cmap="viridis")
+    ax.scatter(xw, y, c=rec.times[keep], s=2, cmap="viridis")
     ax.axvline(1.5, color="k", lw=0.6, ls="--")
-    ax.set_xlim(1.0, 2.0)
+    ax.set_xlim(1.3, 1.7)
     ax.set_xlabel("x in the trapping wall's frame")
-    ax.set_title(f"v = {v:g}: {'upper' if upper else 'lower'}-wall trap, V/v = {V / v:.2f}", fontsize=9)
+    ax.set_title(f"v = {v:g}: {'upper' if upper else 'lower'}-wall trap\n"
+                 f"V/v = {V / v:.2f}, <x> = {xw.mean():.3f}", fontsize=8)
     print(f"v = {v}: {'upper' if upper else 'lower'}-wall trap, V/v = {V / v:.3f}, "
           f"mean x = {xw.mean():.3f}")
 axes[0].set_ylabel("y")

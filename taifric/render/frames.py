@@ -229,14 +229,15 @@ class FrameSource:
     """Turns a :class:`Recording` into :class:`FrameDescription` objects.
 
     frame_every: record rows per frame (frames at rows 0, k, 2k, ...); t_start: first
-    frame time; color_by: "contacts" or "force"; collisions: include the spatio-temporal
+    frame time; t_stop: last frame time (default: the end of the recording); color_by:
+    "contacts" or "force"; collisions: include the spatio-temporal
     collision segments (N > 1), at most ``collision_rows`` sampled times over the frames'
     time range (lines stay apart in the panel).
     """
 
     def __init__(self, recording: Recording, frame_every: int = 1, t_start: float = 0.0,
                  color_by: str = "contacts", collisions: bool = False, margin: float = 0.3,
-                 collision_rows: int = 120):
+                 collision_rows: int = 120, t_stop: Optional[float] = None):
         if color_by not in COLOR_BY:
             raise ParameterError("color_by", f"unknown {color_by!r}", ", ".join(COLOR_BY))
         if int(frame_every) != frame_every or frame_every < 1:
@@ -248,6 +249,8 @@ class FrameSource:
         T = len(recording.times)
         first = int(np.searchsorted(recording.times, t_start - 1e-9))
         self.rows = np.arange(first, T, int(frame_every))
+        if t_stop is not None:
+            self.rows = self.rows[recording.times[self.rows] <= t_stop + 1e-9]
         if len(self.rows) == 0:
             raise ParameterError("t_start", f"{t_start} after the last record", f"[0, {recording.times[-1]}]")
         sc = self.scene
@@ -269,12 +272,15 @@ class FrameSource:
         else:
             top = float(np.percentile(self.values, 99)) if self.values.size else 1.0
             self.value_range = (0.0, top if top > 0 else 1.0)
-        F = recording.F
-        settled = recording.times >= min(5.0, 0.1 * recording.t_end)
-        Fs = F[settled] if np.any(settled) else F
-        lo, hi = (np.percentile(Fs, [0.5, 99.5]) if Fs.size else (0.0, 1.0))
+        # F axis: the frames' time range, without the violent first time units of a start
+        # that overlaps the walls (|F| of hundreds for t < 1)
+        F = recording.F[self.rows[0]:self.rows[-1] + 1]
+        t = recording.times[self.rows[0]:self.rows[-1] + 1]
+        settled = t >= min(5.0, 0.1 * recording.t_end)
+        Fs = F[settled] if np.count_nonzero(settled) > 1 else F
+        lo, hi = np.percentile(Fs, [0.5, 99.5])
         pad = 0.08 * max(hi - lo, 1e-6)
-        self.force_range = (float(min(lo - pad, 0.0 if lo > 0 else lo - pad)), float(hi + pad))
+        self.force_range = (float(min(lo - pad, -pad)), float(max(hi + pad, pad)))
         self.time_range = (float(recording.times[self.rows[0]]), float(recording.times[self.rows[-1]]))
         self.segments = None
         if collisions and n > 1:
