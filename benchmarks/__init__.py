@@ -1,0 +1,1 @@
+"""taifric benchmark suite (issue 5): python -m benchmarks [--quick] [--out renders/bench]."""

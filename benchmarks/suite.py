@@ -1,0 +1,402 @@
+"""The benchmark suite: work-precision, throughput, compile time, peers, SIMD, specialisation.
+
+Every section runs its measurements in fresh worker processes (``benchmarks.worker``:
+one ``ti.init`` per process, so 1 and 2 threads and float32 each get their own) and
+returns (markdown, data). ``run_all`` writes ``RESULTS.md``, ``results.json`` and the plots.
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+import time
+
+import numpy as np
+
+from . import common
+
+INTEGRATORS = ("verlet", "rk4", "rk4-event")
+#: the engine's provisional defaults (taifric.integrators.DEFAULT_DT)
+ENGINE_DT = {"rk4-event": 2e-3, "rk4": 5e-4, "verlet": 5e-4}
+#: dt grid: 0.04 / 2^k, so every dt divides the record interval 0.04 and the stage times
+GRID_TOP = 0.04
+#: accuracy targets for the recommendation
+TOL_F = 1e-4       # relative error of <F>
+TOL_TRAJ = 1e-3    # max position error over t <= 20 (units of the wall period)
+
+
+def log(msg):
+    print(f"[bench {time.strftime('%H:%M:%S')}] {msg}", flush=True)
+
+
+def _threads_list(quick):
+    return [1, 2] if (os.cpu_count() or 1) >= 2 else [1]
+
+
+# ============================================================================ work-precision
+def grid_dts(smallest):
+    out, k = [], 1
+    while GRID_TOP / 2 ** k >= smallest * 0.999:
+        out.append(GRID_TOP / 2 ** k)
+        k += 1
+    return out
+
+
+def work_precision(quick=False):
+    if quick:
+        t_traj, t_long, avg_from = 4.0, 20.0, 10.0
+        dts = {i: [0.01, 0.005, 0.0025] for i in INTEGRATORS}
+        ref_dts = [0.04 / 2 ** 7, 0.04 / 2 ** 8]
+        precisions = ["f64", "f32"]
+    else:
+        t_traj, t_long, avg_from = 20.0, 250.0, 50.0
+        dts = {i: [GRID_TOP] + grid_dts(ENGINE_DT[i] / 16) for i in INTEGRATORS}
+        ref_dts = [0.04 / 2 ** 11, 0.04 / 2 ** 12]
+        precisions = ["f64", "f32"]
+    base = dict(t_traj=t_traj, t_long=t_long, avg_from=avg_from, record_every=0.04, threads=1)
+    log(f"work-precision reference: rk4-event dt = {ref_dts}")
+    ref = common.run_job("workprecision", dict(base, integrator="rk4-event", dts=ref_dts, precision="f64"))
+    fine, coarse = ref["rows"][-1], ref["rows"][-2]
+    pos_ref = np.array(fine["traj"]["pos"])
+    F_ref = fine["long"]["F"]
+    ref_check = dict(dt_fine=fine["dt"], dt_coarse=coarse["dt"], F_fine=F_ref, F_coarse=coarse["long"]["F"],
+                     dF=abs(coarse["long"]["F"] - F_ref) / abs(F_ref),
+                     dtraj=float(np.max(np.linalg.norm((np.array(coarse["traj"]["pos"]) - pos_ref)
+                                                       .reshape(len(pos_ref), -1, 2), axis=-1))),
+                     V=fine["long"]["V"], wall_s=fine["long"]["wall"])
+    log(f"reference <F> = {F_ref:.12g}; dt-independence: rel {ref_check['dF']:.2e}, traj {ref_check['dtraj']:.2e}")
+    series = []
+    for prec in precisions:
+        for integ in INTEGRATORS:
+            log(f"work-precision {integ} {prec}: {len(dts[integ])} time steps")
+            res = common.run_job("workprecision", dict(base, integrator=integ, dts=dts[integ], precision=prec))
+            for row in res["rows"]:
+                pt = dict(integrator=integ, precision=prec, dt=row["dt"])
+                tr, lg = row.get("traj", {}), row.get("long", {})
+                if "error" in tr or "error" in lg:
+                    pt["status"] = "refused: " + (tr.get("error") or lg.get("error")).split(":", 1)[-1].strip()[:80]
+                    series.append(pt)
+                    continue
+                pt["status"] = lg["status"] if lg["status"] != "ok" else tr["status"]
+                pt["wall_long"], pt["wall_traj"] = lg["wall"], tr["wall"]
+                pt["steps_long"] = lg["steps"]
+                if pt["status"] == "ok":
+                    pos = np.array(tr["pos"])
+                    m = min(len(pos), len(pos_ref))
+                    err = np.linalg.norm((pos[:m] - pos_ref[:m]).reshape(m, -1, 2), axis=-1)
+                    pt["err_traj"] = float(np.max(err))
+                    pt["err_F"] = abs(lg["F"] - F_ref) / abs(F_ref)
+                    pt["F"] = lg["F"]
+                    pt["V"] = lg["V"]
+                series.append(pt)
+    rec = recommend(series)
+    md = wp_markdown(series, ref_check, rec, t_traj, t_long, avg_from)
+    return md, dict(points=series, reference=ref_check, recommendation=rec,
+                    horizon=dict(t_traj=t_traj, t_long=t_long, avg_from=avg_from))
+
+
+def recommend(series):
+    ok = [p for p in series if p.get("status") == "ok" and p["precision"] == "f64"
+          and p["err_F"] <= TOL_F and p["err_traj"] <= TOL_TRAJ]
+    per = {}
+    for p in ok:
+        # cheapest: fewest seconds for the long run
+        if p["integrator"] not in per or p["wall_long"] < per[p["integrator"]]["wall_long"]:
+            per[p["integrator"]] = p
+    best = min(per.values(), key=lambda p: p["wall_long"]) if per else None
+    stable = {}
+    for p in series:
+        if p["precision"] == "f64" and p.get("status") == "ok":
+            stable[p["integrator"]] = max(stable.get(p["integrator"], 0), p["dt"])
+    return dict(best=best, per_integrator=per, largest_stable_dt=stable, tol_F=TOL_F, tol_traj=TOL_TRAJ)
+
+
+def wp_markdown(series, ref, rec, t_traj, t_long, avg_from):
+    rows = []
+    for p in series:
+        if p.get("status") != "ok":
+            rows.append([p["integrator"], p["precision"], f"{p['dt']:.4g}", p.get("status", "?"), "", "", ""])
+            continue
+        rows.append([p["integrator"], p["precision"], f"{p['dt']:.4g}", f"{p['err_traj']:.2e}",
+                     f"{p['err_F']:.2e}", f"{p['wall_long']:.3g}", f"{p['F']:.10g}"])
+    lines = ["## Work-precision", "",
+             f"N = 1, h = 1.64, v = 0.02. Trajectory error: max |r - r_ref| over t <= {t_traj:g} "
+             f"(sampled every 0.04); <F> error: relative, window [{avg_from:g}, {t_long:g}] "
+             f"= {(t_long - avg_from) * 0.02:g} wall periods (1/v = 50). Run time: the long run, "
+             "one replica, one thread (wall clock, kernels compiled).", "",
+             f"Reference: rk4-event, float64, dt = {ref['dt_fine']:.4g}: <F> = {ref['F_fine']:.12g}, "
+             f"V = {ref['V']} (V = 0: lower-wall trap, V = v: upper-wall trap). "
+             f"dt-independence: against dt = {ref['dt_coarse']:.4g} the <F> differs by "
+             f"{ref['dF']:.1e} (relative) and the trajectory by {ref['dtraj']:.1e}.", "",
+             common.table(["integrator", "precision", "dt", "traj error", "<F> rel. error", "run time (s)", "<F>"],
+                          rows), "",
+             "![work-precision](work_precision.png)", ""]
+    b = rec["best"]
+    lines += ["### Recommendation", ""]
+    lines.append(f"Targets: <F> relative error <= {rec['tol_F']:g} and trajectory error <= {rec['tol_traj']:g} "
+                 "at float64; cheapest long run wins.")
+    for integ, p in sorted(rec["per_integrator"].items(), key=lambda kv: kv[1]["wall_long"]):
+        lines.append(f"- {integ}: largest grid dt meeting both: dt = {p['dt']:.4g} "
+                     f"(traj {p['err_traj']:.1e}, <F> {p['err_F']:.1e}, {p['wall_long']:.3g} s); "
+                     f"largest stable grid dt {rec['largest_stable_dt'].get(integ, float('nan')):.4g}")
+    if b:
+        lines.append(f"\n**Default: {b['integrator']} at dt = {b['dt']:.4g}** "
+                     f"({b['wall_long']:.3g} s for the long run).")
+    else:
+        lines.append("\nNo point met both targets.")
+    lines.append("")
+    return "\n".join(lines)
+
+
+def plot_work_precision(data, out):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, axes = plt.subplots(2, 2, figsize=(11, 8.5))
+    colors = {"verlet": "tab:blue", "rk4": "tab:orange", "rk4-event": "tab:green"}
+    for integ in INTEGRATORS:
+        for prec, style in (("f64", "-o"), ("f32", "--s")):
+            pts = [p for p in data["points"] if p["integrator"] == integ and p["precision"] == prec
+                   and p.get("status") == "ok"]
+            if not pts:
+                continue
+            dt = np.array([p["dt"] for p in pts])
+            wall = np.array([p["wall_long"] for p in pts])
+            for row, key in ((0, "err_traj"), (1, "err_F")):
+                e = np.maximum([p[key] for p in pts], 1e-17)
+                axes[row, 0].loglog(wall, e, style, color=colors[integ], label=f"{integ} {prec}", ms=4)
+                axes[row, 1].loglog(dt, e, style, color=colors[integ], label=f"{integ} {prec}", ms=4)
+                if prec == "f64":
+                    for x, y, d in zip(wall, e, dt):
+                        axes[row, 0].annotate(f"{d:.2g}", (x, y), fontsize=6, xytext=(2, 2),
+                                              textcoords="offset points")
+    h = data["horizon"]
+    axes[0, 0].set_ylabel(f"trajectory error, t <= {h['t_traj']:g}")
+    axes[1, 0].set_ylabel(f"<F> relative error, [{h['avg_from']:g}, {h['t_long']:g}]")
+    for ax in axes[:, 0]:
+        ax.set_xlabel("run time of the long run (s, 1 thread)")
+    for ax in axes[:, 1]:
+        ax.set_xlabel("dt")
+    axes[0, 0].axhline(TOL_TRAJ, color="grey", lw=0.8, ls=":")
+    axes[0, 1].axhline(TOL_TRAJ, color="grey", lw=0.8, ls=":")
+    axes[1, 0].axhline(TOL_F, color="grey", lw=0.8, ls=":")
+    axes[1, 1].axhline(TOL_F, color="grey", lw=0.8, ls=":")
+    for ax in axes.flat:
+        ax.grid(True, which="both", alpha=0.3)
+    axes[0, 1].legend(fontsize=7)
+    fig.suptitle("taifric work-precision: N = 1, h = 1.64, v = 0.02 (reference: rk4-event f64, small dt)")
+    fig.tight_layout()
+    fig.savefig(os.path.join(out, "work_precision.png"), dpi=110)
+    plt.close(fig)
+
+
+# ============================================================================ throughput
+def throughput(quick=False, integrator="rk4-event", dt=None):
+    dt = dt or ENGINE_DT[integrator]
+    p = dict(integrator=integrator, dt=dt,
+             particles=[1, 2] if quick else [1, 2, 10],
+             replicas=[1, 8, 64] if quick else [1, 4, 16, 64, 256, 1024, 4096],
+             budget=3e4 if quick else 1e6, min_steps=50 if quick else 200, repeat=1 if quick else 2)
+    res = {}
+    for th in _threads_list(quick):
+        log(f"throughput {integrator} dt={dt}, {th} thread(s)")
+        res[th] = common.run_job("throughput", dict(p, threads=th))
+    rows = []
+    for r1 in res[1]["rows"]:
+        row = [r1["N"], r1["R"], f"{r1['rate'] / 1e6:.3g}", f"{r1['cpu']:.2f}"]
+        if 2 in res:
+            r2 = next(r for r in res[2]["rows"] if r["N"] == r1["N"] and r["R"] == r1["R"])
+            row += [f"{r2['rate'] / 1e6:.3g}", f"{r2['cpu']:.2f}", f"{r2['rate'] / r1['rate']:.2f}"]
+        rows.append(row)
+    head = ["N", "replicas", "1 thread: M particle-steps/s", "cpu/wall", "2 threads: M particle-steps/s",
+            "cpu/wall", "2 vs 1"]
+    md = "\n".join(["## Throughput", "",
+                    f"{integrator}, dt = {dt:g}, kernels compiled before timing; one run per point; "
+                    "cpu/wall = process CPU time over wall time (how many cores worked).", "",
+                    common.table(head[:len(rows[0])], rows), "", "![throughput](throughput.png)", ""])
+    return md, dict(integrator=integrator, dt=dt, by_threads={str(k): v for k, v in res.items()})
+
+
+def plot_throughput(data, out):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    for th, res in data["by_threads"].items():
+        for n, mk in zip(sorted({r["N"] for r in res["rows"]}), "os^"):
+            rows = [r for r in res["rows"] if r["N"] == n]
+            ax.loglog([r["R"] for r in rows], [r["rate"] for r in rows], ("-" if th == "1" else "--") + mk,
+                      label=f"N = {n}, {th} thread(s)")
+    ax.set_xlabel("replicas")
+    ax.set_ylabel("particle-steps / s")
+    ax.set_title(f"taifric throughput ({data['integrator']}, dt = {data['dt']:g})")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(os.path.join(out, "throughput.png"), dpi=110)
+    plt.close(fig)
+
+
+# ============================================================================ compile time
+def compile_time(quick=False):
+    integs = list(INTEGRATORS)
+    tmp = tempfile.mkdtemp(prefix="taifric-ticache-")
+    out = {}
+    for label in ("cold", "warm"):
+        log(f"compile time, {label} offline cache ({tmp})")
+        out[label] = common.run_job("compile", dict(threads=1, integrators=integs, dt=ENGINE_DT),
+                                    env={"TI_OFFLINE_CACHE_FILE_PATH": tmp})
+    rows = []
+    for integ in integs:
+        c, w = out["cold"][integ], out["warm"][integ]
+        rows.append([integ, f"{c['compile']:.2f}", f"{w['compile']:.2f}", f"{c['second'] * 1e3:.1f}"])
+    md = "\n".join(["## First-call compile time", "",
+                    "N = 1, one replica, first Simulation run minus a second identical run in the same process "
+                    "(the second call reuses the compiled kernels). cold: empty offline cache "
+                    "(TI_OFFLINE_CACHE_FILE_PATH = a new temp dir); warm: a new process on that cache. "
+                    f"ti.init: {out['cold']['init']:.2f} s cold, {out['warm']['init']:.2f} s warm.", "",
+                    common.table(["integrator", "cold compile (s)", "warm compile (s)", "compiled call (ms)"], rows),
+                    ""])
+    return md, out
+
+
+# ============================================================================ peers
+PEER_NAMES = ["C -O3", "C -O3 -march=native", "C SIMD lanes (native)", "Numba",
+              "taichi register-local prototype", "NumPy"]
+
+
+def _metric(d, threads):
+    """ns per particle-step: CPU time on one thread (robust to being descheduled), wall on two."""
+    return d["cpu_ns"] if threads == 1 else d["ns"]
+
+
+def peers(quick=False, integrators=("rk4", "verlet"), dts=None):
+    dts = dts or ENGINE_DT
+    p = dict(replicas=[1, 8] if quick else [1, 8, 64, 512, 4096],
+             budget=2e4 if quick else 1e6, min_steps=100 if quick else 400,
+             numpy_max_R=64 if quick else 512, numpy_budget=2e3 if quick else 1e4, repeat=1 if quick else 3)
+    res = []
+    for integ in integrators:
+        for th in ([1] if quick else _threads_list(quick)):
+            log(f"peers {integ} dt={dts[integ]}, {th} thread(s)")
+            res.append(common.run_job("peers", dict(p, integrator=integ, dt=dts[integ], threads=th)))
+    rows, worst = [], 0.0
+    for r in res:
+        th = r["threads"]
+        for row in r["rows"]:
+            t = row["taifric"]
+            cells = [r["integrator"], th, row["R"], f"{_metric(t, th):.1f}", f"{t['cpu']:.2f}"]
+            for name in PEER_NAMES:
+                d = row.get(name)
+                if d is None:
+                    cells.append("–")
+                elif "skipped" in d:
+                    cells.append("skipped")
+                else:
+                    cells.append(f"{_metric(d, th):.1f} ({_metric(t, th) / _metric(d, th):.2f}×)")
+                    worst = max(worst, d["dF"])
+            rows.append(cells)
+    head = ["integrator", "threads", "replicas", "taifric ns/particle-step", "taifric cpu/wall"] + \
+           [f"{n}: ns (taifric/peer)" for n in PEER_NAMES]
+    md = "\n".join(["## Peers, side by side", "",
+                    "N = 1, h = 1.64, v = 0.02, same start (taifric's packed states, perturbed by 1e-3 per replica), "
+                    "same integrator and dt, in one process, interleaved (taifric, C, ..., taifric, C, ...) and "
+                    "best of the repeats. Entries: ns per particle-step and taifric's time over the peer's "
+                    "(> 1: taifric is slower). One thread: CPU time (per core; a shared machine deschedules "
+                    "processes, CPU time does not count that); two threads: wall clock. "
+                    "'C SIMD lanes' pads R up to a multiple of 8 lanes (R = 1 does 8 replicas' work). "
+                    "'taichi register-local prototype' is benchmarks/proto_kernel.py (not the engine). "
+                    "NumPy runs fewer steps (its own problem, checked against taifric on that problem).", "",
+                    f"Agreement: every peer's <F> equals taifric's to a relative {worst:.1e} (worst row; "
+                    "float64 round-off).", "",
+                    common.table(head, rows), ""])
+    return md, dict(runs=res, worst_dF=worst)
+
+
+# ============================================================================ SIMD
+def simd(quick=False, integrators=("rk4", "verlet")):
+    out = []
+    for integ in (integrators[:1] if quick else integrators):
+        p = dict(threads=1, integrator=integ, dt=ENGINE_DT[integ], replicas=[64] if quick else [64, 512],
+                 budget=2e4 if quick else 1e6, min_steps=100, widths=[4, 8] if quick else [2, 4, 8, 16])
+        log(f"SIMD lanes {integ}")
+        out.append(common.run_job("simd", p))
+    rows = []
+    for r in out:
+        if "skipped" in r:
+            rows.append([r["integrator"], "skipped: " + r["skipped"]])
+            continue
+        for row in r["rows"]:
+            base = row["scalar -O3"]["cpu_ns"]
+            for k, v in row.items():
+                if k == "R":
+                    continue
+                rows.append([r["integrator"], row["R"], k, f"{v['cpu_ns']:.1f}", f"{base / v['cpu_ns']:.2f}",
+                             f"{v['dF']:.1e}"])
+    md = "\n".join(["## Beyond the peers: replicas in SIMD lanes", "",
+                    "C, one thread, CPU time per particle-step (best of 3). 'lanes W': W replicas advanced together in structure-of-arrays form, "
+                    "every contact candidate computed in every lane and masked (no branches), "
+                    "`#pragma omp simd` over the lanes, -O3 -march=native -fno-math-errno.", "",
+                    common.table(["integrator", "replicas", "variant", "ns/particle-step", "speed-up vs scalar -O3",
+                                  "<F> rel. diff vs taifric"], rows), ""])
+    return md, out
+
+
+# ============================================================================ specialisation
+def specialisation(quick=False):
+    out = []
+    for integ in (("rk4",) if quick else ("rk4", "rk4-event")):
+        p = dict(threads=1, integrator=integ, dt=ENGINE_DT[integ], replicas=8 if quick else 64,
+                 budget=2e4 if quick else 1e6, min_steps=100, repeat=1 if quick else 2)
+        log(f"specialisation {integ}")
+        out.append(common.run_job("special", p))
+    rows = []
+    for r in out:
+        s, g = r["specialised"], r["generic"]
+        same = s["F"] == g["F"]
+        dF = max(abs(a - b) / abs(a) for a, b in zip(s["F"], g["F"]))
+        rows.append([r["integrator"], r["R"], f"{s['cpu_ns']:.1f}", f"{g['cpu_ns']:.1f}",
+                     f"{g['cpu_ns'] / s['cpu_ns']:.2f}",
+                     "bitwise" if same else f"{dF:.1e}", f"{s['compile']:.2f} / {g['compile']:.2f}"])
+    md = "\n".join(["## Specialisation", "",
+                    "N = 1 normal-force scene, one thread, CPU time per particle-step (best of the repeats). generic: the same Simulation with its advance kernel "
+                    "replaced by the one compiled with tangential forces, tangential springs, rotation and "
+                    "particle pairs all on (K_t = η_t = 0, so the physics is the same).", "",
+                    common.table(["integrator", "replicas", "specialised ns/particle-step", "generic ns/particle-step",
+                                  "generic / specialised", "<F> identical", "compile s (spec / generic)"], rows), ""])
+    return md, out
+
+
+# ============================================================================ all
+SECTIONS = ("workprecision", "throughput", "compile", "peers", "simd", "special")
+
+
+def run_all(out="renders/bench", quick=False, only=None):
+    os.makedirs(out, exist_ok=True)
+    t0 = time.time()
+    info = common.machine()
+    parts, data = {}, {"machine": info, "quick": quick}
+    for name in SECTIONS:
+        if only and name not in only:
+            continue
+        fn = {"workprecision": work_precision, "throughput": throughput, "compile": compile_time,
+              "peers": peers, "simd": simd, "special": specialisation}[name]
+        md, d = fn(quick=quick)
+        parts[name], data[name] = md, d
+        print(md, flush=True)
+        if name == "workprecision":
+            plot_work_precision(d, out)
+        if name == "throughput":
+            plot_throughput(d, out)
+    head = ["# taifric benchmarks" + (" (--quick: sizes for CI, not for reading)" if quick else ""), "",
+            "Machine: " + ", ".join(f"{k} {v}" for k, v in info.items()), "",
+            f"Generated by `python -m benchmarks{' --quick' if quick else ''}` in {time.time() - t0:.0f} s. "
+            "The machine is shared: timings are noisy, compare within a table (same run).", ""]
+    text = "\n".join(head + [parts[k] for k in SECTIONS if k in parts])
+    with open(os.path.join(out, "RESULTS.md"), "w") as f:
+        f.write(text)
+    with open(os.path.join(out, "results.json"), "w") as f:
+        json.dump(data, f, indent=1, default=float)
+    log(f"wrote {out}/RESULTS.md in {time.time() - t0:.0f} s")
+    return data

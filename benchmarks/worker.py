@@ -1,0 +1,259 @@
+"""One benchmark job in a fresh process (Taichi is initialised once per process).
+
+    python -m benchmarks.worker NAME 'JSON params'   ->  last stdout line: JSON result
+
+Jobs: peers, throughput, compile, workprecision, special, simd.
+"""
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import os
+import sys
+import time
+import warnings
+
+import numpy as np
+
+from . import common
+
+
+def _init(p):
+    import taifric as tf
+    tf.init(threads=p.get("threads"), precision=p.get("precision", "f64"))
+    return tf
+
+
+def _sim(tf, n, R, integrator, dt, n_steps, perturb=1e-3, **kw):
+    kw.setdefault("chunk_steps", 10 ** 9)  # one kernel call: verlet refreshes dy/dt per call
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return tf.Simulation(common.scenes(n, R, perturb), common.protocol_for(n_steps, dt), dt=dt,
+                             integrator=integrator, **kw)
+
+
+# ---------------------------------------------------------------------------- peers
+def job_peers(p):
+    """taifric and every peer on the N = 1 scene, same problem, side by side.
+
+    The competitors are interleaved (A B C .. A B C ..) ``repeat`` times and each keeps
+    its best wall time and its best CPU time: on a shared machine a process can be
+    descheduled for part of a run, and interleaving spreads that over all of them.
+    """
+    tf = _init(p)
+    from .peers import c_ref, numba_ref, numpy_ref, problem_from_simulation
+    from . import proto_kernel
+    integ, dt, threads = p["integrator"], p["dt"], p["threads"]
+    repeat = p.get("repeat", 2)
+    _sim(tf, 1, 1, integ, dt, 4).run()  # compile
+    if numba_ref.available():
+        numba_ref.compile_now()
+    peers = [("C -O3", "c", lambda q: c_ref.run(q, threads, "c")),
+             ("C -O3 -march=native", "c-native", lambda q: c_ref.run(q, threads, "c-native")),
+             ("C SIMD lanes (native)", "c-native", lambda q: c_ref.run(q, threads, "c-native", simd=True,
+                                                                      simd_width=p.get("simd_width", 8))),
+             ("Numba", None, lambda q: numba_ref.run(q, threads)),
+             ("taichi register-local prototype", None, lambda q: proto_kernel.run(q)),
+             ("NumPy", None, lambda q: numpy_ref.run(q, threads))]
+    rows = []
+    for R in p["replicas"]:
+        n_steps = common.steps_for(p["budget"], R, 1, p["min_steps"])
+        sim_factory = lambda ns=n_steps: _sim(tf, 1, R, integ, dt, ns)
+        prob = problem_from_simulation(sim_factory())
+        row = dict(R=R, n_steps=prob.n_steps)
+        tasks = {}
+        for name, cvariant, fn in peers:
+            if name == "Numba" and not numba_ref.available():
+                row[name] = dict(skipped="numba not installed")
+                continue
+            if cvariant and c_ref.load(cvariant) is None:
+                row[name] = dict(skipped=f"no C compiler: {c_ref.last_error}")
+                continue
+            q = prob
+            if name == "NumPy":
+                if R > p["numpy_max_R"]:
+                    continue
+                q = problem_from_simulation(_sim(tf, 1, R, integ, dt,
+                                                 common.steps_for(p["numpy_budget"], R, 1, 200)))
+            tasks[name] = (q, fn)
+        best = {name: [math.inf, math.inf, None] for name in ["taifric"] + list(tasks)}
+        for k in range(repeat):
+            sim = sim_factory()
+            with common.Timer() as t:
+                res = sim.run()
+            b = best["taifric"]
+            b[0], b[1], b[2] = min(b[0], t.wall), min(b[1], t.cpu), np.asarray(res.F_mean, float)
+            for name, (q, fn) in tasks.items():
+                if k == 0:
+                    fn(q)  # warm: numba/taichi compile, page-in
+                if name == "NumPy" and k > 0:
+                    continue
+                with common.Timer() as t:
+                    st = fn(q)
+                b = best[name]
+                b[0], b[1], b[2] = min(b[0], t.wall), min(b[1], t.cpu), q.F_mean(st)
+        F_tf = best["taifric"][2]
+        for name, (w, c, F) in best.items():
+            q = tasks[name][0] if name in tasks else prob
+            d = dict(ns=w / (R * q.n_steps) * 1e9, cpu_ns=c / (R * q.n_steps) * 1e9, cpu=c / w)
+            if name == "taifric":
+                d["F"] = float(F[0])
+            else:
+                F_ref = F_tf
+                if q is not prob:  # NumPy: its own (shorter) problem
+                    F_ref = np.asarray(_sim(tf, 1, R, integ, dt, q.n_steps).run().F_mean, float)
+                d["dF"] = float(np.max(np.abs(F - F_ref) / np.maximum(np.abs(F_ref), 1e-300)))
+            row[name] = d
+        rows.append(row)
+    return dict(integrator=integ, dt=dt, threads=threads, rows=rows)
+
+
+# ---------------------------------------------------------------------------- throughput
+def job_throughput(p):
+    tf = _init(p)
+    integ, dt = p["integrator"], p["dt"]
+    out = []
+    for n in p["particles"]:
+        _sim(tf, n, 1, integ, dt, 4).run()
+        for R in p["replicas"]:
+            n_steps = common.steps_for(p["budget"], R, n, p["min_steps"])
+            sims = [_sim(tf, n, R, integ, dt, n_steps) for _ in range(p.get("repeat", 1))]
+            it = iter(sims)
+            wall, cpu, res = common.best_of(lambda: next(it).run(), len(sims))
+            steps = sims[0].n_steps
+            out.append(dict(N=n, R=R, n_steps=steps, wall=wall, cpu=cpu,
+                            rate=n * R * steps / wall, ok=sum(s == "ok" for s in res.status)))
+    return dict(integrator=integ, dt=dt, threads=p["threads"], rows=out)
+
+
+# ---------------------------------------------------------------------------- compile time
+def job_compile(p):
+    t0 = time.perf_counter()
+    tf = _init(p)
+    t_init = time.perf_counter() - t0
+    out = dict(init=t_init, offline_cache=os.environ.get("TI_OFFLINE_CACHE_FILE_PATH", "default"))
+    for integ in p["integrators"]:
+        n = p.get("particles", 1)
+        dt = p["dt"][integ]
+        t0 = time.perf_counter()
+        _sim(tf, n, 1, integ, dt, 10).run()
+        first = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        _sim(tf, n, 1, integ, dt, 10).run()
+        second = time.perf_counter() - t0
+        out[integ] = dict(first=first, second=second, compile=first - second)
+    return out
+
+
+# ---------------------------------------------------------------------------- work-precision
+def job_workprecision(p):
+    """For each dt: trajectory (t <= t_traj, every rec) and <F> over [avg_from, t_long]; run times."""
+    tf = _init(p)
+    integ = p["integrator"]
+    rows = []
+    sc = tf.Scene(**common.SCENES[1])
+    for dt in p["dts"]:
+        row = dict(dt=dt)
+        for kind in ("traj", "long"):
+            try:
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore")
+                    if kind == "traj":
+                        sim = tf.Simulation(sc, tf.Protocol(t_end=p["t_traj"]), dt=dt, integrator=integ,
+                                            record=("position",), record_every=p["record_every"])
+                    else:
+                        sim = tf.Simulation(sc, tf.Protocol(t_end=p["t_long"], average_from=p["avg_from"]),
+                                            dt=dt, integrator=integ)
+                    if kind == "traj" and not rows:
+                        tf.Simulation(sc, tf.Protocol(t_end=4 * dt), dt=dt, integrator=integ,
+                                      record=("position",), record_every=dt).run()  # compile
+                    t0 = time.perf_counter()
+                    res = sim.run()
+                    wall = time.perf_counter() - t0
+            except Exception as exc:  # noqa: BLE001 - ParameterError: dt above the engine's limit
+                row[kind] = dict(error=f"{type(exc).__name__}: {exc}")
+                continue
+            status = res.status[0]
+            d = dict(wall=wall, status=status, steps=sim.n_steps)
+            if kind == "traj":
+                d["pos"] = np.asarray(res.series["position"][0], float).tolist()
+                d["times"] = np.asarray(res.times, float).tolist()
+            else:
+                d["F"] = float(res.F_mean[0])
+                d["V"] = [float(v) for v in np.ravel(res.V[0])]
+            row[kind] = d
+        rows.append(row)
+    return dict(integrator=integ, precision=p.get("precision", "f64"), rows=rows)
+
+
+# ---------------------------------------------------------------------------- specialisation
+def job_special(p):
+    """Specialised kernel vs the generic one (tangential spring, rotation, pairs compiled in, set to 0)."""
+    tf = _init(p)
+    from taifric import kernels
+    integ, dt, R = p["integrator"], p["dt"], p["replicas"]
+    n_steps = common.steps_for(p["budget"], R, 1, p["min_steps"])
+    out = dict(integrator=integ, dt=dt, R=R, threads=p["threads"], n_steps=n_steps)
+    feats = None
+    for label in ("specialised", "generic"):
+        def make():
+            nonlocal feats
+            sim = _sim(tf, 1, R, integ, dt, n_steps)
+            feats = sim.features
+            if label == "generic":
+                feats = dataclasses.replace(sim.features, tangential=True, tangential_spring=True,
+                                            rotation=True, pairs=True)
+                sim._advance = kernels.build(feats)["advance"]
+            return sim
+        t0 = time.perf_counter()
+        s = make()
+        s.advance(2)
+        compile_s = time.perf_counter() - t0
+        sims = [make() for _ in range(p.get("repeat", 2))]
+        it = iter(sims)
+        cpu_t = []
+        wall, cpu, res = common.best_of(lambda: next(it).run(), len(sims), cpu_t)
+        out[label] = dict(ns=wall / (R * sims[0].n_steps) * 1e9, cpu_ns=cpu_t[0] / (R * sims[0].n_steps) * 1e9, F=[float(f) for f in res.F_mean],
+                          compile=compile_s, features=str(feats))
+    return out
+
+
+# ---------------------------------------------------------------------------- SIMD experiment
+def job_simd(p):
+    """C scalar vs C lane groups of several widths, N = 1 scene, one thread."""
+    tf = _init(p)
+    from .peers import c_ref, problem_from_simulation
+    out = dict(integrator=p["integrator"], dt=p["dt"], rows=[])
+    if c_ref.load("c-native") is None:
+        out["skipped"] = c_ref.last_error
+        return out
+    for R in p["replicas"]:
+        n_steps = common.steps_for(p["budget"], R, 1, p["min_steps"])
+        sim = _sim(tf, 1, R, p["integrator"], p["dt"], n_steps)
+        prob = problem_from_simulation(sim)
+        F_tf = np.asarray(sim.run().F_mean, float)
+        row = dict(R=R)
+        cases = [("scalar -O3", dict(variant="c")), ("scalar native", dict(variant="c-native"))]
+        cases += [(f"lanes {w}", dict(variant="c-native", simd=True, simd_width=w)) for w in p["widths"]]
+        for name, kw in cases:
+            c_ref.run(prob, 1, **kw)
+            cpu_t = []
+            wall, cpu, st = common.best_of(lambda: c_ref.run(prob, p["threads"], **kw), 3, cpu_t)
+            F = prob.F_mean(st)
+            row[name] = dict(ns=wall / (R * prob.n_steps) * 1e9, cpu_ns=cpu_t[0] / (R * prob.n_steps) * 1e9,
+                             dF=float(np.max(np.abs(F - F_tf) / np.abs(F_tf))))
+        out["rows"].append(row)
+    return out
+
+
+def main(argv=None):
+    argv = sys.argv[1:] if argv is None else argv
+    name, params = argv[0], json.loads(argv[1])
+    result = globals()["job_" + name](params)
+    print(json.dumps(result))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
