@@ -400,9 +400,6 @@ class FrameRenderer:
                                                          edgecolor="none", zorder=5)))
         for xb in source.box:
             self._overlays.append(ax.axvline(xb, color="#555555", lw=0.7, ls=(0, (3, 2)), zorder=6))
-        self.label = ax.text(0.01, 0.99, "", transform=ax.transAxes, ha="left", va="top", fontsize=fs,
-                             zorder=7, family="monospace",
-                             bbox=dict(boxstyle="square,pad=0.15", facecolor="white", alpha=0.75, lw=0))
         # colour key
         key = self.fig.add_axes(rects["key"])
         from matplotlib.cm import ScalarMappable
@@ -423,6 +420,8 @@ class FrameRenderer:
         tr.set_ylabel("F(t)", fontsize=fs, labelpad=1)
         tr.axhline(0.0, color="#bbbbbb", lw=0.5)
         (self.trace,) = tr.plot([], [], color="#1f77b4", lw=0.8)
+        # time and v, above the trace (never over the particles)
+        self.label = tr.set_title(" ", fontsize=fs, pad=2, family="monospace")
         # spatio-temporal collision plot
         self.coll = None
         if collisions:
@@ -485,7 +484,7 @@ class FrameRenderer:
             else:
                 c.set_visible(False)
         self.spins.set_segments(spins)
-        self.label.set_text(f"t = {desc.time:8.2f}\nv = {desc.velocity:.4g}")
+        self.label.set_text(f"t={desc.time:.1f} v={desc.velocity:.3g}")
         self.trace.set_data(desc.trace[0], desc.trace[1])
         if self.coll is not None:
             self.coll.set_segments(desc.collision_segments if desc.collision_segments is not None else [])
@@ -519,7 +518,7 @@ def _layout(W, H, box_aspect, collisions, fs):
         tx = lab + box_w + gap + lab
         tw = W - tx - gap
         key = (px(tx, W), px(H - gap - key_block + 1.6 * fs, H), px(tw, W), px(key_h, H))
-        trace = (px(tx, W), px(lab, H), px(tw, W), px(H - key_block - 2 * gap - lab - fs, H))
+        trace = (px(tx, W), px(lab, H), px(tw, W), px(H - key_block - 2 * gap - lab - 1.6 * fs, H))
         return dict(box=box, key=key, trace=trace, collisions=coll)
     if box_aspect < 2.0:
         # box left, trace right
@@ -530,7 +529,7 @@ def _layout(W, H, box_aspect, collisions, fs):
         tx = gap + box_w + gap + lab
         tw = W - tx - gap
         key = (px(tx, W), px(H - gap - key_block + 1.6 * fs, H), px(tw, W), px(key_h, H))
-        trace = (px(tx, W), px(lab, H), px(tw, W), px(H - key_block - 2 * gap - lab - fs * 0.5, H))
+        trace = (px(tx, W), px(lab, H), px(tw, W), px(H - key_block - 2 * gap - lab - 1.6 * fs, H))
         return dict(box=box, key=key, trace=trace)
     # wide box on top, trace below
     box_w = W - 2 * gap
@@ -538,8 +537,8 @@ def _layout(W, H, box_aspect, collisions, fs):
     box_w = box_h * box_aspect
     box = (px((W - box_w) / 2, W), px(H - gap - box_h, H), px(box_w, W), px(box_h, H))
     tw = W - lab - gap
-    trace_h = H - box_h - 3 * gap - lab - key_block
+    trace_h = H - box_h - 3 * gap - lab - key_block - 1.6 * fs
     key_w = min(0.35 * W, 160)
-    key = (px(W - gap - key_w, W), px(lab + trace_h + gap, H), px(key_w, W), px(key_h, H))
+    key = (px(W - gap - key_w, W), px(lab + trace_h + gap + 1.6 * fs, H), px(key_w, W), px(key_h, H))
     trace = (px(lab, W), px(lab, H), px(tw, W), px(trace_h, H))
     return dict(box=box, key=key, trace=trace)

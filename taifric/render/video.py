@@ -203,7 +203,8 @@ def animate(scene, output: str, t_end=None, every=None, fps=None, duration=None,
     if collisions is None:
         collisions = scene.particles > 1
     source = FrameSource(recording, frame_every=rows_per_frame, t_start=t_start, color_by=color_by,
-                         collisions=collisions, t_stop=t_start + (n_frames - 1) * every)
+                         collisions=collisions, t_stop=t_start + (n_frames - 1) * every,
+                         collision_rows=max(20, int(size[1] * 0.55 / 3)))  # rows ~3 px apart
     n_frames = min(n_frames, len(source))
     renderer = FrameRenderer(source, size=size)
     render_s = encode_s = 0.0
