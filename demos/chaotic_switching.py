@@ -20,8 +20,8 @@ else:
 rec = render.record(scene, t_end + 0.1, 0.1, progress=args.progress)
 report(render.animate(scene, path(args, "demo_switching.gif"), t_end=t_end, t_start=t_start, every=every,
                       fps=15, size=size, recording=rec, progress=args.progress))
-from taifric.render.collisions import _figure
-fig = _figure((640, 400))
+from taifric.render import figure
+fig = figure((640, 400))
 az, aF = fig.subplots(2, 1, sharex=True)
 az.plot(rec.times, rec.positions[:, 0, 1], lw=0.5)
 for z in (0.8, 0.95):

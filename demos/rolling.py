@@ -2,9 +2,7 @@
 
 The disc rolls between the walls at V = v/2 (spin marker drawn). Writes renders/demo_rolling.gif.
 """
-import numpy as np
-
-from _common import arguments, path, report, save
+from _common import arguments, path, report
 
 args = arguments(__doc__)
 import taifric as tf

@@ -6,8 +6,6 @@ the frame of the wall that traps it, an upper-wall trap turned by half a turn on
 equivalent lower-wall trap (the paper: symmetric about x = 1.5 at small v, shifted to the
 right at large v).
 """
-import numpy as np
-
 from _common import arguments, path, report, save
 
 args = arguments(__doc__)
@@ -24,8 +22,8 @@ if args.smoke:
 frames = 10 if args.smoke else 150
 size = (240, 180) if args.smoke else (320, 240)
 
-from taifric.render.collisions import _figure
-fig = _figure((640, 360))
+from taifric.render import figure
+fig = figure((640, 360))
 axes = fig.subplots(1, 2, sharey=True)
 for (v, (t_end, spacing, every)), ax, name in zip(runs.items(), axes, ("small", "large")):
     scene = tf.Scene(particles=1, height=H, velocity=v)

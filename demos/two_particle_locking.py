@@ -28,8 +28,8 @@ report(render.animate(scene, path(args, "demo_locking.gif"), t_end=t_start + 150
 half = len(rec.times) // 2
 V = (rec.positions[-1, :, 0] - rec.positions[half, :, 0]) / (rec.times[-1] - rec.times[half])
 print(f"V/v over the second half: {np.round(V / v, 3)} (paper: 2/3)")
-from taifric.render.collisions import _figure
-fig = _figure((640, 480))
+from taifric.render import figure
+fig = figure((640, 480))
 ax, ad = fig.subplots(2, 1, sharex=True)
 render.trajectory_plot(rec, ratio=2 / 3, ax=ax)
 ad.plot(rec.times, rec.gaps[:, 0], lw=0.5)

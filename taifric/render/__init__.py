@@ -14,12 +14,12 @@ Layers: :func:`record` -> :class:`Recording` (what the kernel recorded) ->
 :class:`FrameRenderer` (Agg pixels; :meth:`FrameRenderer.project` maps simulation
 coordinates to pixels) -> :class:`VideoWriter`.
 """
-from .collisions import collision_plot, collision_segments, contact_intervals, trajectory_plot
+from .collisions import figure, collision_plot, collision_segments, contact_intervals, trajectory_plot
 from .frames import (COLOR_BY, Disc, FrameDescription, FrameRenderer, FrameSource, Recording,
                      contact_loads, parse_size, record, wrap_x)
 from .video import Timing, VideoWriter, animate, read_video, resolve_timing
 
 __all__ = ["animate", "record", "Recording", "FrameSource", "FrameDescription", "Disc", "FrameRenderer",
            "VideoWriter", "read_video", "Timing", "resolve_timing", "parse_size", "contact_loads",
-           "collision_plot", "collision_segments", "contact_intervals", "trajectory_plot", "wrap_x",
+           "collision_plot", "collision_segments", "figure", "contact_intervals", "trajectory_plot", "wrap_x",
            "COLOR_BY"]

@@ -97,7 +97,8 @@ def collision_segments(rec: Recording, t_range=None, max_rows=None):
     return segs[order], times[order]
 
 
-def _figure(size):
+def figure(size=(640, 480)):
+    """A matplotlib Figure of ``size`` pixels on an Agg canvas (no pyplot, no display)."""
     from matplotlib.figure import Figure
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     fig = Figure(figsize=(size[0] / 100, size[1] / 100), dpi=100)
@@ -115,7 +116,7 @@ def collision_plot(rec: Recording, path=None, size=(480, 640), t_range=None, ax=
     keep = slice(None)
     fig = None
     if ax is None:
-        fig = _figure(size)
+        fig = figure(size)
         ax = fig.add_subplot(111)
     ax.add_collection(LineCollection(segs[keep], colors="black", linewidths=0.6))
     ax.set_xlim(BOX_ORIGIN, BOX_ORIGIN + rec.scene.length)
@@ -138,7 +139,7 @@ def trajectory_plot(rec: Recording, path=None, size=(640, 480), ratio: float = 3
     (``ratio`` = 3/7 for the chain; None draws none). Writes a PNG when ``path`` is given."""
     fig = None
     if ax is None:
-        fig = _figure(size)
+        fig = figure(size)
         ax = fig.add_subplot(111)
     t = rec.times
     sc = rec.scene

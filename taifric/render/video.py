@@ -9,7 +9,7 @@ import dataclasses
 import math
 import os
 import time
-from typing import Iterable, Optional
+from typing import Optional
 
 import numpy as np
 
@@ -190,7 +190,8 @@ def animate(scene, output: str, t_end=None, every=None, fps=None, duration=None,
         check_positive("trace_every", trace_every)
         k = every / trace_every
         if abs(k - round(k)) > 1e-6:
-            raise ParameterError("trace_every", f"{trace_every} does not divide every = {every}", "divisors of every")
+            raise ParameterError("trace_every", f"{trace_every} does not divide every = {every}",
+                                 "divisors of every")
         if abs(every / sim_dt - round(every / sim_dt)) > 1e-6 or every < sim_dt:
             raise ParameterError("every", f"{every} is not a multiple of dt = {sim_dt}", f"multiples of {sim_dt}")
         # one record more than needed so that the last frame time is included
