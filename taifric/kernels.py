@@ -62,6 +62,7 @@ def build(features: Features):
     VERLET = features.integrator == "verlet"
     EVENT = features.integrator == "rk4-event"
     BLOCK = features.replica_block
+    THREAD_BLOCK = BLOCK if BLOCK > 1 else 128  # CUDA: 128 threads (replicas) per block
 
     # ------------------------------------------------------------------ geometry
     @ti.func
@@ -669,7 +670,7 @@ def build(features: Features):
         """Advance every running replica from step_begin to step_end (see ARCHITECTURE.md)."""
         n_stages = stage_steps.shape[0]
         wb = Lo.PARTICLE_STRIDE * n
-        ti.loop_config(block_dim=BLOCK)
+        ti.loop_config(block_dim=THREAD_BLOCK)
         for it in range(y.shape[0] * BLOCK):
             if it % BLOCK == 0:
                 r = it // BLOCK
