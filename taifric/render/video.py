@@ -76,7 +76,8 @@ class VideoWriter:
 
 def write_gif(path: str, frames, fps: float, colours: int = 64):
     """Looping gif through pillow with one palette for all frames (median cut over a sample
-    of frames) and no dithering: flat drawings then compress well and do not flicker."""
+    of frames), no dithering, unchanged pixels left transparent (optimize, disposal 1):
+    flat drawings then compress well and do not flicker."""
     from PIL import Image
 
     frames = list(frames)
@@ -85,7 +86,7 @@ def write_gif(path: str, frames, fps: float, colours: int = 64):
     palette = sample.quantize(colors=colours, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE)
     images = [Image.fromarray(f).quantize(palette=palette, dither=Image.Dither.NONE) for f in frames]
     images[0].save(path, format="GIF", save_all=True, append_images=images[1:],
-                   duration=int(round(1000.0 / fps)), loop=0, optimize=False)
+                   duration=int(round(1000.0 / fps)), loop=0, optimize=True, disposal=1)
 
 
 def read_video(path: str) -> np.ndarray:
