@@ -664,9 +664,9 @@ def build(features: Features):
                 tab_count: ti.types.ndarray(), acc: ti.types.ndarray(), ist: ti.types.ndarray(),
                 fst: ti.types.ndarray(), rec: ti.types.ndarray(), rec_cols: ti.types.ndarray(),
                 events: ti.types.ndarray(),
-                n: ti.i32, box_length: ti.f64, cell_width: ti.f64, dt: ti.f64,
+                n: ti.i32, box_length: float, cell_width: float, dt: float,
                 step_begin: ti.i64, step_end: ti.i64, rec_every: ti.i64, rec_first: ti.i64,
-                overlap_limit: ti.f64, finite_bound: ti.f64, tolerance: ti.f64):
+                overlap_limit: float, finite_bound: float, tolerance: float):
         """Advance every running replica from step_begin to step_end (see ARCHITECTURE.md)."""
         n_stages = stage_steps.shape[0]
         wb = Lo.PARTICLE_STRIDE * n
@@ -757,7 +757,7 @@ def build(features: Features):
     def probe(y: ti.types.ndarray(), xi: ti.types.ndarray(), active: ti.types.ndarray(),
               params: ti.types.ndarray(), sched: ti.types.ndarray(), body: ti.types.ndarray(),
               tab_wall: ti.types.ndarray(), tab_cells: ti.types.ndarray(), tab_count: ti.types.ndarray(),
-              out: ti.types.ndarray(), n: ti.i32, box_length: ti.f64, cell_width: ti.f64):
+              out: ti.types.ndarray(), n: ti.i32, box_length: float, cell_width: float):
         """out[r] = (F, N, deepest overlap, elastic energy) at y[r, S_STATE] (flags from δ > 0)."""
         for r in range(y.shape[0]):
             for c in range(active.shape[1]):

@@ -126,7 +126,7 @@ class Simulation:
     def __init__(self, scenes, protocol: Protocol, dt: Optional[float] = None,
                  integrator: str = "rk4-event", record: Sequence[str] = (),
                  record_every: Optional[float] = None, collisions: bool = False,
-                 overlap_limit: float = DEFAULT_OVERLAP_LIMIT, event_tolerance: float = 1e-12,
+                 overlap_limit: float = DEFAULT_OVERLAP_LIMIT, event_tolerance: Optional[float] = None,
                  max_events: int = DEFAULT_MAX_EVENTS, chunk_steps: int = DEFAULT_CHUNK_STEPS):
         runtime.ensure_init()
         if isinstance(scenes, Scene):
@@ -149,6 +149,8 @@ class Simulation:
             warnings.warn(f"dt = {self.dt} is above the accuracy default {DEFAULT_DT[integrator]} "
                           f"of {integrator}: averages may be off (README, Choosing dt)", stacklevel=2)
         check_positive("overlap_limit", overlap_limit)
+        if event_tolerance is None:  # on δ, in length units: near round-off of the precision
+            event_tolerance = 1e-12 if runtime.precision() == "f64" else 1e-6
         check_positive("event_tolerance", event_tolerance)
         if int(chunk_steps) != chunk_steps or chunk_steps < 1:
             raise ParameterError("chunk_steps", f"{chunk_steps}", "integers >= 1")
