@@ -425,7 +425,11 @@ class FrameRenderer:
         # spatio-temporal collision plot
         self.coll = None
         if collisions:
-            ca = self.coll_ax = self.fig.add_axes(rects["collisions"])
+            # x aligned with the box above: the panel spans exactly [1, 1 + L] of the box's scale
+            ax.apply_aspect()
+            edges = self.fig.transFigure.inverted().transform(ax.transData.transform([(bx0, y0), (bx1, y0)]))
+            left, bottom, _, height = rects["collisions"]
+            ca = self.coll_ax = self.fig.add_axes((edges[0, 0], bottom, edges[1, 0] - edges[0, 0], height))
             ca.set_xlim(bx0, bx1)
             ca.set_ylim(t0, max(t1, t0 + 1e-9))
             ca.tick_params(labelsize=fs * 0.85, length=2, pad=1)
