@@ -45,6 +45,7 @@ class Features:
     rotation: bool = False          # θ, ω evolve (else held at 0)
     clamp: bool = False             # normal force clamped at 0
     contact_lever: bool = False     # lever arm r - δ/2 instead of r
+    collisions: bool = False        # log particle-pair contact events
     replica_block: int = REPLICA_BLOCK  # 1 on CUDA (a GPU thread per replica)
 
 
@@ -62,6 +63,8 @@ def build(features: Features):
     VERLET = features.integrator == "verlet"
     EVENT = features.integrator == "rk4-event"
     BLOCK = features.replica_block
+    # contact flags are needed for rk4-event, tangential history resets and the collision log
+    TRACK = EVENT or TANG or features.collisions
     THREAD_BLOCK = BLOCK if BLOCK > 1 else 128  # CUDA: 128 threads (replicas) per block
 
     # ------------------------------------------------------------------ geometry
@@ -484,7 +487,7 @@ def build(features: Features):
     def rk4_event(y: ti.template(), xi: ti.template(), active: ti.template(), params: ti.template(),
                   body: ti.template(), tab_wall: ti.template(), tab_cells: ti.template(),
                   tab_count: ti.template(), events: ti.template(), ist: ti.template(),
-                  r, n, box_length, cell_width, v_now, eta_t_now, h, t, tolerance):
+                  r, n, box_length, cell_width, v_now, eta_t_now, h, t, tolerance, synced):
         """RK4 over h with the step split where a contact begins or ends.
 
         Sub-step: freeze the contact set and take RK4 to the end of the step. If some δ
@@ -492,6 +495,8 @@ def build(features: Features):
         it by the Illinois method, each trial an RK4 step from the sub-step start; accept
         the state at tb (just past the crossing), flip that contact's flag (ξ = 0), and go
         on with the rest of the step. Written as one loop around a single ``rk4`` call.
+        ``synced``: the flags already match δ at the start (the previous step ended on a
+        clean scan). Returns (F, N, δmax, E_el, whether the end state is clean).
         """
         n_semi = tab_wall.shape[1]
         wall_keys = n * 2 * n_semi * 2
@@ -503,7 +508,8 @@ def build(features: Features):
         el = 0.0
         sub = 0
         first = True
-        need_sync = True
+        need_sync = not synced
+        clean = False
         searching = False
         finalizing = False
         key = -1
@@ -538,6 +544,7 @@ def build(features: Features):
                                                 r, n, box_length, cell_width)
                 if key < 0 or sub >= MAX_SUBSTEPS - 1:
                     accept = True
+                    clean = key < 0
                 elif (1 if ga > 0.0 else 0) != active[r, key]:
                     # δ was already across 0 (inside the tolerance band) at the sub-step start:
                     # flip the flag there and redo the sub-step
@@ -607,7 +614,7 @@ def build(features: Features):
                 if not (tm > ta and tm < tb):
                     tm = 0.5 * (ta + tb)
                 trial = tm
-        return F, N, deep, el
+        return F, N, deep, el, clean
 
     # ------------------------------------------------------------------ recording
     @ti.func
@@ -676,8 +683,10 @@ def build(features: Features):
                 r = it // BLOCK
                 if ist[r, Lo.I_STATUS] == Lo.STATUS_OK:
                     stage = ist[r, Lo.I_STAGE]
-                    sync_contacts(y, xi, active, params, body, tab_wall, tab_cells, tab_count, events,
-                                  ist, r, Lo.S_STATE, n, box_length, cell_width, step_begin * dt, tolerance)
+                    if ti.static(TRACK):
+                        sync_contacts(y, xi, active, params, body, tab_wall, tab_cells, tab_count, events,
+                                      ist, r, Lo.S_STATE, n, box_length, cell_width, step_begin * dt, tolerance)
+                    synced = True
                     # Verlet keeps dy/dt of the state in S_K1 between calls (and in
                     # checkpoints), so chunk boundaries do not change a trajectory
                     refresh = step_begin == 0
@@ -706,9 +715,10 @@ def build(features: Features):
                         F = 0.0
                         deep = 0.0
                         if ti.static(EVENT):
-                            F, _, deep, _ = rk4_event(y, xi, active, params, body, tab_wall, tab_cells,
-                                                      tab_count, events, ist, r, n, box_length,
-                                                      cell_width, v_now, eta_t_now, dt, t, tolerance)
+                            F, _, deep, _, synced = rk4_event(y, xi, active, params, body, tab_wall, tab_cells,
+                                                              tab_count, events, ist, r, n, box_length,
+                                                              cell_width, v_now, eta_t_now, dt, t, tolerance,
+                                                              synced)
                         elif ti.static(VERLET):
                             if refresh:
                                 evaluate(y, xi, active, params, body, tab_wall, tab_cells, tab_count,
@@ -717,15 +727,17 @@ def build(features: Features):
                             F, _, deep, _ = verlet(y, xi, active, params, body, tab_wall, tab_cells,
                                                    tab_count, r, n, box_length, cell_width, v_now,
                                                    eta_t_now, dt)
-                            sync_contacts(y, xi, active, params, body, tab_wall, tab_cells, tab_count,
-                                          events, ist, r, Lo.S_STATE, n, box_length, cell_width, t + dt, 0.0)
+                            if ti.static(TRACK):
+                                sync_contacts(y, xi, active, params, body, tab_wall, tab_cells, tab_count,
+                                              events, ist, r, Lo.S_STATE, n, box_length, cell_width, t + dt, 0.0)
                         else:
                             F, _, deep, _ = rk4(y, xi, active, params, body, tab_wall, tab_cells,
                                                 tab_count, r, n, box_length, cell_width, v_now,
                                                 eta_t_now, dt)
                             copy_slot(y, xi, r, Lo.S_STATE, Lo.S_END)
-                            sync_contacts(y, xi, active, params, body, tab_wall, tab_cells, tab_count,
-                                          events, ist, r, Lo.S_STATE, n, box_length, cell_width, t + dt, 0.0)
+                            if ti.static(TRACK):
+                                sync_contacts(y, xi, active, params, body, tab_wall, tab_cells, tab_count,
+                                              events, ist, r, Lo.S_STATE, n, box_length, cell_width, t + dt, 0.0)
                         if s >= stage_steps[stage, Lo.ST_WINDOW]:
                             acc[r, stage, Lo.A_FMAX] = ti.max(acc[r, stage, Lo.A_FMAX], F)
                             acc[r, stage, Lo.A_FMIN] = ti.min(acc[r, stage, Lo.A_FMIN], F)

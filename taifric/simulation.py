@@ -88,7 +88,7 @@ class Protocol:
         return [(k * d, k * d + disc, (k + 1) * d) for k in range(n)]
 
 
-def _features(scenes: Sequence[Scene], integrator: str) -> Features:
+def _features(scenes: Sequence[Scene], integrator: str, collisions: bool) -> Features:
     first = scenes[0]
     for name in ("particles", "drive", "rotation", "clamp", "lever", "box_length", "wall_period",
                  "upper_wall_period", "particle_radius", "wall_radius"):
@@ -100,7 +100,7 @@ def _features(scenes: Sequence[Scene], integrator: str) -> Features:
     return Features(integrator=integrator, drive=first.drive, pairs=first.particles > 1,
                     tangential=tangential, tangential_spring=any(s.kt > 0 for s in scenes),
                     rotation=bool(first.rotation), clamp=bool(first.clamp),
-                    contact_lever=first.lever == "contact",
+                    contact_lever=first.lever == "contact", collisions=bool(collisions),
                     replica_block=1 if runtime.settings()["arch"] == "cuda" else 1024)
 
 
@@ -159,7 +159,7 @@ class Simulation:
                              record_every=record_every, collisions=bool(collisions),
                              overlap_limit=overlap_limit, event_tolerance=event_tolerance,
                              max_events=int(max_events), chunk_steps=int(chunk_steps))
-        self.features = _features(scenes, integrator)
+        self.features = _features(scenes, integrator, collisions)
         self._advance = build(self.features)["advance"]
         self._probe = build(self.features)["probe"]
         self.record_names = tuple(record)
