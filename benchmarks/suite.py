@@ -51,10 +51,16 @@ def work_precision(quick=False):
         precisions = ["f64", "f32"]
     else:
         t_traj, t_long, avg_from = 20.0, 250.0, 50.0
-        dts = {i: [GRID_TOP] + grid_dts(ENGINE_DT[i] / 16) for i in INTEGRATORS}
-        ref_dts = [0.04 / 2 ** 11, 0.04 / 2 ** 12]
+        # 0.04 / k: every dt divides the record interval and the stage times; the odd k
+        # probe the stability limit between the powers of two
+        near = [GRID_TOP / k for k in (1, 2, 3, 4, 5, 6, 7, 8, 10, 12, 14, 16)]
+        dts = {i: sorted(set(near + grid_dts(ENGINE_DT[i] / 16)), reverse=True) for i in INTEGRATORS}
+        # finer than this, the reference drifts with the round-off of ~10^7 accumulated steps
+        # (measured: dt 2e-5 vs 1e-5 differ by 2.5e-7 in <F>, dt 3e-4 ... 8e-5 agree to 3e-8)
+        ref_dts = [0.04 / 2 ** 9, 0.04 / 2 ** 10]
         precisions = ["f64", "f32"]
-    base = dict(t_traj=t_traj, t_long=t_long, avg_from=avg_from, record_every=0.04, threads=1)
+    base = dict(t_traj=t_traj, t_long=t_long, avg_from=avg_from, record_every=0.04, threads=1,
+                bypass_limit=True)
     log(f"work-precision reference: rk4-event dt = {ref_dts}")
     ref = common.run_job("workprecision", dict(base, integrator="rk4-event", dts=ref_dts, precision="f64"))
     fine, coarse = ref["rows"][-1], ref["rows"][-2]
@@ -66,6 +72,13 @@ def work_precision(quick=False):
                                                        .reshape(len(pos_ref), -1, 2), axis=-1))),
                      V=fine["long"]["V"], wall_s=fine["long"]["wall"])
     log(f"reference <F> = {F_ref:.12g}; dt-independence: rel {ref_check['dF']:.2e}, traj {ref_check['dtraj']:.2e}")
+    runs = [("verlet", 0.04 / 2 ** 9), ("rk4", 0.04 / 2 ** 9)] if quick else \
+        [("verlet", 0.04 / 2 ** 12), ("verlet", 0.04 / 2 ** 15), ("rk4", 0.04 / 2 ** 13)]
+    log(f"independent check of the reference: plain schemes in C at {runs}")
+    chk = common.run_job("refcheck", dict(threads=1, t_long=t_long, avg_from=avg_from, runs=runs))
+    for r in chk["rows"]:
+        r["err_F"] = abs(r["F"] - F_ref) / abs(F_ref)
+    ref_check["independent"] = chk
     series = []
     for prec in precisions:
         for integ in INTEGRATORS:
@@ -79,7 +92,9 @@ def work_precision(quick=False):
                     series.append(pt)
                     continue
                 pt["status"] = lg["status"] if lg["status"] != "ok" else tr["status"]
-                pt["wall_long"], pt["wall_traj"] = lg["wall"], tr["wall"]
+                # run time = CPU time of the one-thread run (a shared machine's descheduling excluded)
+                pt["wall_long"], pt["wall_traj"] = lg["cpu"], tr["cpu"]
+                pt["real_long"] = lg["wall"]
                 pt["steps_long"] = lg["steps"]
                 if pt["status"] == "ok":
                     pos = np.array(tr["pos"])
@@ -96,14 +111,28 @@ def work_precision(quick=False):
                     horizon=dict(t_traj=t_traj, t_long=t_long, avg_from=avg_from))
 
 
+MARGIN = 4.0  # the recommended dt meets the targets with this factor to spare
+
+
+def _passes(p, margin=1.0):
+    return p.get("status") == "ok" and p["err_F"] * margin <= TOL_F and p["err_traj"] * margin <= TOL_TRAJ
+
+
 def recommend(series):
-    ok = [p for p in series if p.get("status") == "ok" and p["precision"] == "f64"
-          and p["err_F"] <= TOL_F and p["err_traj"] <= TOL_TRAJ]
+    """Per integrator: the largest dt that meets both targets with a factor MARGIN to spare,
+    and so does every smaller dt of the sweep (a safe region, not a lucky point)."""
     per = {}
-    for p in ok:
-        # cheapest: fewest seconds for the long run
-        if p["integrator"] not in per or p["wall_long"] < per[p["integrator"]]["wall_long"]:
-            per[p["integrator"]] = p
+    for integ in INTEGRATORS:
+        pts = sorted([p for p in series if p["integrator"] == integ and p["precision"] == "f64"],
+                     key=lambda p: p["dt"])
+        safe = None
+        for p in pts:
+            if _passes(p, MARGIN):
+                safe = p
+            else:
+                break
+        if safe is not None:
+            per[integ] = safe
     best = min(per.values(), key=lambda p: p["wall_long"]) if per else None
     stable = {}
     for p in series:
@@ -124,22 +153,32 @@ def wp_markdown(series, ref, rec, t_traj, t_long, avg_from):
              f"N = 1, h = 1.64, v = 0.02. Trajectory error: max |r - r_ref| over t <= {t_traj:g} "
              f"(sampled every 0.04); <F> error: relative, window [{avg_from:g}, {t_long:g}] "
              f"= {(t_long - avg_from) * 0.02:g} wall periods (1/v = 50). Run time: the long run, "
-             "one replica, one thread (wall clock, kernels compiled).", "",
+             "one replica, one thread, CPU seconds (kernels compiled).", "",
              f"Reference: rk4-event, float64, dt = {ref['dt_fine']:.4g}: <F> = {ref['F_fine']:.12g}, "
              f"V = {ref['V']} (V = 0: lower-wall trap, V = v: upper-wall trap). "
              f"dt-independence: against dt = {ref['dt_coarse']:.4g} the <F> differs by "
              f"{ref['dF']:.1e} (relative) and the trajectory by {ref['dtraj']:.1e}.", "",
+             "Independent check (the C peer, plain schemes, no event location, far below the sweep): " +
+             ("; ".join(f"{r['integrator']} dt = {r['dt']:.3g}: <F> = {r['F']:.12g} (rel. {r['err_F']:.1e})"
+                        for r in ref["independent"]["rows"]) or ref["independent"].get("skipped", "")) +
+             ". The plain schemes converge to the same <F>, but slowly and erratically (O(dt) at each "
+             "contact onset and end).", "",
              common.table(["integrator", "precision", "dt", "traj error", "<F> rel. error", "run time (s)", "<F>"],
                           rows), "",
              "![work-precision](work_precision.png)", ""]
     b = rec["best"]
     lines += ["### Recommendation", ""]
     lines.append(f"Targets: <F> relative error <= {rec['tol_F']:g} and trajectory error <= {rec['tol_traj']:g} "
-                 "at float64; cheapest long run wins.")
+                 f"at float64, met with a factor {MARGIN:g} to spare at that dt and at every smaller dt of "
+                 "the sweep; the cheapest long run wins.")
     for integ, p in sorted(rec["per_integrator"].items(), key=lambda kv: kv[1]["wall_long"]):
-        lines.append(f"- {integ}: largest grid dt meeting both: dt = {p['dt']:.4g} "
+        lines.append(f"- {integ}: largest safe dt = {p['dt']:.4g} "
                      f"(traj {p['err_traj']:.1e}, <F> {p['err_F']:.1e}, {p['wall_long']:.3g} s); "
                      f"largest stable grid dt {rec['largest_stable_dt'].get(integ, float('nan')):.4g}")
+    for integ in INTEGRATORS:
+        if integ not in rec["per_integrator"]:
+            lines.append(f"- {integ}: no safe dt in the sweep (largest stable grid dt "
+                         f"{rec['largest_stable_dt'].get(integ, float('nan')):.4g})")
     if b:
         lines.append(f"\n**Default: {b['integrator']} at dt = {b['dt']:.4g}** "
                      f"({b['wall_long']:.3g} s for the long run).")
@@ -167,7 +206,7 @@ def plot_work_precision(data, out):
                 e = np.maximum([p[key] for p in pts], 1e-17)
                 axes[row, 0].loglog(wall, e, style, color=colors[integ], label=f"{integ} {prec}", ms=4)
                 axes[row, 1].loglog(dt, e, style, color=colors[integ], label=f"{integ} {prec}", ms=4)
-                if prec == "f64":
+                if prec == "f64" and integ == "rk4-event":
                     for x, y, d in zip(wall, e, dt):
                         axes[row, 0].annotate(f"{d:.2g}", (x, y), fontsize=6, xytext=(2, 2),
                                               textcoords="offset points")
@@ -175,7 +214,7 @@ def plot_work_precision(data, out):
     axes[0, 0].set_ylabel(f"trajectory error, t <= {h['t_traj']:g}")
     axes[1, 0].set_ylabel(f"<F> relative error, [{h['avg_from']:g}, {h['t_long']:g}]")
     for ax in axes[:, 0]:
-        ax.set_xlabel("run time of the long run (s, 1 thread)")
+        ax.set_xlabel("run time of the long run (CPU s, 1 thread)")
     for ax in axes[:, 1]:
         ax.set_xlabel("dt")
     axes[0, 0].axhline(TOL_TRAJ, color="grey", lw=0.8, ls=":")
@@ -204,16 +243,18 @@ def throughput(quick=False, integrator="rk4-event", dt=None):
         res[th] = common.run_job("throughput", dict(p, threads=th))
     rows = []
     for r1 in res[1]["rows"]:
-        row = [r1["N"], r1["R"], f"{r1['rate'] / 1e6:.3g}", f"{r1['cpu']:.2f}"]
+        row = [r1["N"], r1["R"], f"{r1['cpu_rate'] / 1e6:.3g}", f"{r1['rate'] / 1e6:.3g}", f"{r1['cpu']:.2f}"]
         if 2 in res:
             r2 = next(r for r in res[2]["rows"] if r["N"] == r1["N"] and r["R"] == r1["R"])
             row += [f"{r2['rate'] / 1e6:.3g}", f"{r2['cpu']:.2f}", f"{r2['rate'] / r1['rate']:.2f}"]
         rows.append(row)
-    head = ["N", "replicas", "1 thread: M particle-steps/s", "cpu/wall", "2 threads: M particle-steps/s",
-            "cpu/wall", "2 vs 1"]
+    head = ["N", "replicas", "M particle-steps per CPU-second", "1 thread: M particle-steps/s (wall)", "cpu/wall",
+            "2 threads: M particle-steps/s (wall)", "cpu/wall", "2 vs 1 (wall)"]
     md = "\n".join(["## Throughput", "",
-                    f"{integrator}, dt = {dt:g}, kernels compiled before timing; one run per point; "
-                    "cpu/wall = process CPU time over wall time (how many cores worked).", "",
+                    f"{integrator}, dt = {dt:g}, kernels compiled before timing; best of the runs per point; "
+                    "cpu/wall = process CPU time over wall time (how many cores the process got: "
+                    "below 1 on one thread means the shared machine gave it part of a core, and the wall "
+                    "rates are then low by that factor). Per CPU-second: the single-thread rate per core.", "",
                     common.table(head[:len(rows[0])], rows), "", "![throughput](throughput.png)", ""])
     return md, dict(integrator=integrator, dt=dt, by_threads={str(k): v for k, v in res.items()})
 

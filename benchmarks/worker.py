@@ -120,10 +120,12 @@ def job_throughput(p):
             n_steps = common.steps_for(p["budget"], R, n, p["min_steps"])
             sims = [_sim(tf, n, R, integ, dt, n_steps) for _ in range(p.get("repeat", 1))]
             it = iter(sims)
-            wall, cpu, res = common.best_of(lambda: next(it).run(), len(sims))
+            cpu_t = []
+            wall, cpu, res = common.best_of(lambda: next(it).run(), len(sims), cpu_t)
             steps = sims[0].n_steps
-            out.append(dict(N=n, R=R, n_steps=steps, wall=wall, cpu=cpu,
-                            rate=n * R * steps / wall, ok=sum(s == "ok" for s in res.status)))
+            out.append(dict(N=n, R=R, n_steps=steps, wall=wall, cpu=cpu, cpu_time=cpu_t[0],
+                            rate=n * R * steps / wall, cpu_rate=n * R * steps / cpu_t[0],
+                            ok=sum(s == "ok" for s in res.status)))
     return dict(integrator=integ, dt=dt, threads=p["threads"], rows=out)
 
 
@@ -153,6 +155,10 @@ def job_workprecision(p):
     integ = p["integrator"]
     rows = []
     sc = tf.Scene(**common.SCENES[1])
+    if p.get("bypass_limit"):
+        # find the stability limit by running past the engine's refusal (3/4 of its measured limit)
+        import taifric.simulation as S
+        S.stability_limit = lambda scene, integrator: math.inf
     for dt in p["dts"]:
         row = dict(dt=dt)
         for kind in ("traj", "long"):
@@ -169,13 +175,15 @@ def job_workprecision(p):
                         tf.Simulation(sc, tf.Protocol(t_end=4 * dt), dt=dt, integrator=integ,
                                       record=("position",), record_every=dt).run()  # compile
                     t0 = time.perf_counter()
+                    c0 = time.process_time()
                     res = sim.run()
                     wall = time.perf_counter() - t0
+                    cpu = time.process_time() - c0
             except Exception as exc:  # noqa: BLE001 - ParameterError: dt above the engine's limit
                 row[kind] = dict(error=f"{type(exc).__name__}: {exc}")
                 continue
             status = res.status[0]
-            d = dict(wall=wall, status=status, steps=sim.n_steps)
+            d = dict(wall=wall, cpu=cpu, status=status, steps=sim.n_steps)
             if kind == "traj":
                 d["pos"] = np.asarray(res.series["position"][0], float).tolist()
                 d["times"] = np.asarray(res.times, float).tolist()
@@ -245,6 +253,30 @@ def job_simd(p):
                              dF=float(np.max(np.abs(F - F_tf) / np.abs(F_tf))))
         out["rows"].append(row)
     return out
+
+
+# ---------------------------------------------------------------------------- reference check
+def job_refcheck(p):
+    """<F> of plain verlet / rk4 at very small dt, in C (fast): an independent check of the
+    rk4-event reference (same scene, protocol and start)."""
+    tf = _init(p)
+    import taifric.simulation as S
+    from .peers import c_ref, problem_from_simulation
+    if c_ref.load("c") is None:
+        return dict(skipped=c_ref.last_error, rows=[])
+    S.stability_limit = lambda scene, integrator: math.inf
+    sc = tf.Scene(**common.SCENES[1])
+    rows = []
+    for integ, dt in p["runs"]:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            sim = tf.Simulation(sc, tf.Protocol(t_end=p["t_long"], average_from=p["avg_from"]), dt=dt,
+                                integrator=integ)
+        prob = problem_from_simulation(sim)
+        t0 = time.perf_counter()
+        st = c_ref.run(prob, 1, "c")
+        rows.append(dict(integrator=integ, dt=dt, F=float(prob.F_mean(st)[0]), wall=time.perf_counter() - t0))
+    return dict(rows=rows)
 
 
 def main(argv=None):
