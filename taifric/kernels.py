@@ -114,6 +114,27 @@ def build(features: Features):
 
     # ------------------------------------------------------------------ forces
     @ti.func
+    def contact_force(normal, overlap, relative_velocity, radius_i, spin_i, radius_j, spin_j,
+                      displacement, stiffness, damping, stiffness_t, damping_t):
+        """Force on i from a contact with j (paper eqs. 1 and 3, MODEL.md signs).
+
+        normal: unit vector from j to i; relative_velocity: v_j - v_i; displacement: ξ.
+        Returns (force on i, slip rate u_t = dξ/dt, f_t, elastic energy of the contact).
+        """
+        f = normal_force(overlap, relative_velocity.dot(normal), stiffness, damping, CLAMP) * normal
+        energy = spring_energy(overlap, stiffness)
+        slip = 0.0
+        ft = 0.0
+        if ti.static(TANG):
+            tangent = vec2(normal.y, -normal.x)
+            slip = slip_velocity(relative_velocity, tangent, radius_i, spin_i, radius_j, spin_j)
+            ft = tangential_force(displacement, slip, stiffness_t, damping_t)
+            f += ft * tangent
+            if ti.static(TSPRING):
+                energy += spring_energy(displacement, stiffness_t)
+        return f, slip, ft, energy
+
+    @ti.func
     def evaluate(y: ti.template(), xi: ti.template(), active: ti.template(), params: ti.template(),
                  body: ti.template(), tab_wall: ti.template(), tab_cells: ti.template(),
                  tab_count: ti.template(), r, src, dst, n, box_length, cell_width,
@@ -169,20 +190,14 @@ def build(features: Features):
                     if ti.static(EVENT):
                         touching = active[r, key] != 0
                     if touching:
-                        nrm = sep / dist
-                        relative_velocity = vec2(wall_velocity * w, 0.0) - vel_i
-                        f = normal_force(overlap, relative_velocity.dot(nrm), stiffness, damping,
-                                         CLAMP) * nrm
-                        elastic += spring_energy(overlap, stiffness)
+                        f, slip, ft, energy = contact_force(
+                            sep / dist, overlap, vec2(wall_velocity * w, 0.0) - vel_i, radius_i, spin_i,
+                            radius_j, 0.0, xi[r, src, key] if ti.static(TANG) else 0.0,
+                            stiffness, damping, stiffness_t, eta_t_now)
+                        elastic += energy
                         deepest = ti.max(deepest, overlap)
                         if ti.static(TANG):
-                            tangent = vec2(nrm.y, -nrm.x)
-                            slip = slip_velocity(relative_velocity, tangent, radius_i, spin_i, radius_j, 0.0)
-                            ft = tangential_force(xi[r, src, key], slip, stiffness_t, eta_t_now)
-                            f += ft * tangent
                             xi[r, dst, key] = slip
-                            if ti.static(TSPRING):
-                                elastic += spring_energy(xi[r, src, key], stiffness_t)
                             if ti.static(ROT):
                                 torque_i += lever_arm(radius_i, overlap, CPOINT) * ft
                         force_i += f
@@ -204,24 +219,18 @@ def build(features: Features):
                     if ti.static(EVENT):
                         touching = active[r, key] != 0
                     if touching:
-                        nrm = sep / dist
+                        spin_j = 0.0
+                        if ti.static(ROT):
+                            spin_j = y[r, src, bj + Lo.POM]
                         vel_j = vec2(y[r, src, bj + Lo.PVX], y[r, src, bj + Lo.PVY])
-                        relative_velocity = vel_j - vel_i
-                        f = normal_force(overlap, relative_velocity.dot(nrm), stiffness, damping,
-                                         CLAMP) * nrm
-                        elastic += spring_energy(overlap, stiffness)
+                        f, slip, ft, energy = contact_force(
+                            sep / dist, overlap, vel_j - vel_i, radius_i, spin_i, radius_j, spin_j,
+                            xi[r, src, key] if ti.static(TANG) else 0.0,
+                            stiffness, damping, stiffness_t, eta_t_now)
+                        elastic += energy
                         deepest = ti.max(deepest, overlap)
                         if ti.static(TANG):
-                            spin_j = 0.0
-                            if ti.static(ROT):
-                                spin_j = y[r, src, bj + Lo.POM]
-                            tangent = vec2(nrm.y, -nrm.x)
-                            slip = slip_velocity(relative_velocity, tangent, radius_i, spin_i, radius_j, spin_j)
-                            ft = tangential_force(xi[r, src, key], slip, stiffness_t, eta_t_now)
-                            f += ft * tangent
                             xi[r, dst, key] = slip
-                            if ti.static(TSPRING):
-                                elastic += spring_energy(xi[r, src, key], stiffness_t)
                             if ti.static(ROT):
                                 y[r, dst, b + Lo.POM] += lever_arm(radius_i, overlap, CPOINT) * ft
                                 y[r, dst, bj + Lo.POM] += lever_arm(radius_j, overlap, CPOINT) * ft
