@@ -1,0 +1,1 @@
+"""Reproduction of every experiment of Sakaguchi's paper: ``taifric paper`` (see cli.py)."""
