@@ -55,13 +55,86 @@ def _rhs(x, y, vx, vy, X, K, eta, rsum, m, h, s, V):
     return Fx / m, Fy / m, f3x + f4x
 
 
+@ti.func
+def _rhs_table(tab_wall: ti.template(), tab_cells: ti.template(), tab_count: ti.template(), cell_width,
+               x, y, vx, vy, X, K, eta, r1, m, h, s, V):
+    """_rhs with the engine's wall lookup: a cell table of candidates walked through ndarrays."""
+    n_cells = tab_count.shape[1]
+    Fx = 0.0
+    Fy = 0.0
+    R = 0.0
+    for w in range(2):
+        shift = 0.0
+        if w == 1:
+            shift = s + X
+        u = x - 1.0 - shift
+        c = ti.cast(ti.floor((u - ti.floor(u)) / cell_width), ti.i32)
+        c = ti.min(ti.max(c, 0), n_cells - 1)
+        for q in range(tab_count[w, c]):
+            k = tab_cells[w, c, q, 0]
+            image = ti.cast(ti.floor(u), ti.i32) + tab_cells[w, c, q, 1]
+            cx = tab_wall[w, k, 0] + image
+            cy = tab_wall[w, k, 1]
+            if w == 1:
+                cy += h
+            sx = u - cx
+            sy = y - cy
+            d = ti.sqrt(sx * sx + sy * sy)
+            ov = r1 + tab_wall[w, k, 2] - d
+            if ov > 0.0:
+                nx = sx / d
+                ny = sy / d
+                wv = 0.0
+                if w == 1:
+                    wv = V
+                f = K * ov + eta * ((wv - vx) * nx + (0.0 - vy) * ny)
+                Fx += f * nx
+                Fy += f * ny
+                if w == 1:
+                    R += f * nx
+    return Fx / m, Fy / m, R
+
+
+@ti.func
+def _sync_flags(active: ti.template(), r, x, y, X, rsum, h, s):
+    """The engine's per-step contact-flag pass (sync_contacts), for the cost experiment."""
+    u = x - 1.0
+    j0 = ti.floor(u)
+    uu = x - 1.0 - (s + X)
+    k0 = ti.floor(uu)
+    for q in ti.static(range(2)):
+        d0 = ti.sqrt((u - (j0 + q)) ** 2 + y ** 2)
+        now0 = 1 if rsum - d0 > 0.0 else 0
+        if now0 != active[r, q]:
+            active[r, q] = now0
+        d1 = ti.sqrt((uu - (k0 + q)) ** 2 + (y - h) ** 2)
+        now1 = 1 if rsum - d1 > 0.0 else 0
+        if now1 != active[r, 2 + q]:
+            active[r, 2 + q] = now1
+
+
 @functools.lru_cache(maxsize=None)
-def build(verlet: bool):
+def build(verlet: bool, sync: bool = False, table: bool = False):
+    @ti.func
+    def rhs(tab_wall: ti.template(), tab_cells: ti.template(), tab_count: ti.template(), cell_width,
+            x, y, vx, vy, X, K, eta, r1, rsum, m, h, s, V):
+        out = ti.Vector([0.0, 0.0, 0.0])
+        if ti.static(table):
+            a, b, c = _rhs_table(tab_wall, tab_cells, tab_count, cell_width, x, y, vx, vy, X, K, eta, r1,
+                                 m, h, s, V)
+            out = ti.Vector([a, b, c])
+        else:
+            a, b, c = _rhs(x, y, vx, vy, X, K, eta, rsum, m, h, s, V)
+            out = ti.Vector([a, b, c])
+        return out[0], out[1], out[2]
+
     @ti.kernel
     def advance(st: ti.types.ndarray(), par: ti.types.ndarray(), dt: ti.f64, n_steps: ti.i64,
-                n_window: ti.i64):
+                n_window: ti.i64, active: ti.types.ndarray(), tab_wall: ti.types.ndarray(),
+                tab_cells: ti.types.ndarray(), tab_count: ti.types.ndarray(), cell_width: ti.f64):
         K = par[0]
         eta = par[1]
+        r1 = par[2]
         rsum = par[2] + par[3]
         m = par[4]
         h = par[5]
@@ -80,7 +153,7 @@ def build(verlet: bool):
                 X = st[r, 4]
                 IF = st[r, 5]
                 if ti.static(verlet):
-                    ax, ay, f = _rhs(x, y, vx, vy, X, K, eta, rsum, m, h, s, V)
+                    ax, ay, f = rhs(tab_wall, tab_cells, tab_count, cell_width, x, y, vx, vy, X, K, eta, r1, rsum, m, h, s, V)
                     k = ti.i64(0)
                     while k < n_steps:
                         if k == n_window:
@@ -90,38 +163,42 @@ def build(verlet: bool):
                         x = x + dt * hx
                         y = y + dt * hy
                         X = X + dt * V
-                        bx, by, g = _rhs(x, y, hx + hh * ax, hy + hh * ay, X, K, eta, rsum, m, h, s, V)
+                        bx, by, g = rhs(tab_wall, tab_cells, tab_count, cell_width, x, y, hx + hh * ax, hy + hh * ay, X, K, eta, r1, rsum, m, h, s, V)
                         vx = hx + hh * bx
                         vy = hy + hh * by
                         IF = IF + hh * (f + g)
                         ax = bx
                         ay = by
                         f = g
+                        if ti.static(sync):
+                            _sync_flags(active, r, x, y, X, rsum, h, s)
                         k += 1
                 else:
                     k = ti.i64(0)
                     while k < n_steps:
                         if k == n_window:
                             IF = 0.0
-                        a1x, a1y, f1 = _rhs(x, y, vx, vy, X, K, eta, rsum, m, h, s, V)
+                        a1x, a1y, f1 = rhs(tab_wall, tab_cells, tab_count, cell_width, x, y, vx, vy, X, K, eta, r1, rsum, m, h, s, V)
                         v2x = vx + hh * a1x
                         v2y = vy + hh * a1y
-                        a2x, a2y, f2 = _rhs(x + hh * vx, y + hh * vy, v2x, v2y, X + hh * V,
-                                            K, eta, rsum, m, h, s, V)
+                        a2x, a2y, f2 = rhs(tab_wall, tab_cells, tab_count, cell_width, x + hh * vx, y + hh * vy, v2x, v2y, X + hh * V,
+                                            K, eta, r1, rsum, m, h, s, V)
                         v3x = vx + hh * a2x
                         v3y = vy + hh * a2y
-                        a3x, a3y, f3 = _rhs(x + hh * v2x, y + hh * v2y, v3x, v3y, X + hh * V,
-                                            K, eta, rsum, m, h, s, V)
+                        a3x, a3y, f3 = rhs(tab_wall, tab_cells, tab_count, cell_width, x + hh * v2x, y + hh * v2y, v3x, v3y, X + hh * V,
+                                            K, eta, r1, rsum, m, h, s, V)
                         v4x = vx + dt * a3x
                         v4y = vy + dt * a3y
-                        a4x, a4y, f4 = _rhs(x + dt * v3x, y + dt * v3y, v4x, v4y, X + dt * V,
-                                            K, eta, rsum, m, h, s, V)
+                        a4x, a4y, f4 = rhs(tab_wall, tab_cells, tab_count, cell_width, x + dt * v3x, y + dt * v3y, v4x, v4y, X + dt * V,
+                                            K, eta, r1, rsum, m, h, s, V)
                         x += sixth * (vx + 2.0 * v2x + 2.0 * v3x + v4x)
                         y += sixth * (vy + 2.0 * v2y + 2.0 * v3y + v4y)
                         vx += sixth * (a1x + 2.0 * a2x + 2.0 * a3x + a4x)
                         vy += sixth * (a1y + 2.0 * a2y + 2.0 * a3y + a4y)
                         X += sixth * (V + 2.0 * V + 2.0 * V + V)
                         IF += sixth * (f1 + 2.0 * f2 + 2.0 * f3 + f4)
+                        if ti.static(sync):
+                            _sync_flags(active, r, x, y, X, rsum, h, s)
                         k += 1
                 st[r, 0] = x
                 st[r, 1] = y
@@ -133,9 +210,96 @@ def build(verlet: bool):
     return advance
 
 
-def run(problem, threads=None):
-    """Advance ``problem`` (threads: those of the process's ti.init); final states [R, 6]."""
+_TABLES = {}
+
+
+def _tables():
+    if not _TABLES:
+        from taifric.geometry import PARTICLE_RADIUS, Wall, build_wall_tables
+        w = Wall.regular(1.0)
+        t = build_wall_tables(w, w, 1.0, reach=PARTICLE_RADIUS + 0.05)
+        _TABLES.update(wall=t["wall"].astype(np.float64), cells=t["cells"], count=t["cell_count"],
+                       width=float(t["cell_width"]))
+    return _TABLES
+
+
+def run(problem, threads=None, sync=False, table=False):
+    """Advance ``problem`` (threads: those of the process's ti.init); final states [R, 6].
+
+    Cost experiments: sync: also run the engine's per-step contact-flag pass; table: look the
+    wall semicircles up in the engine's cell table (ndarrays, dynamic candidate loop)."""
     st = np.ascontiguousarray(problem.state0, np.float64).copy()
-    build(problem.integrator == "verlet")(st, np.asarray(problem.par, np.float64), float(problem.dt),
-                                          int(problem.n_steps), int(problem.n_window))
+    active = np.zeros((st.shape[0], 4), np.int32)
+    t = _tables()
+    build(problem.integrator == "verlet", bool(sync), bool(table))(
+        st, np.asarray(problem.par, np.float64), float(problem.dt), int(problem.n_steps),
+        int(problem.n_window), active, t["wall"], t["cells"], t["count"], t["width"])
     return st
+
+
+# ---------------------------------------------------------------------------- ndarray-state variant
+# The same rk4 step, but the state and the stage derivatives live in an ndarray
+# y[r, slot, component] (slots: state, k1..k4, tmp), written and read back at every stage, as
+# in the engine. The only difference from ``build(False)``: where the numbers live.
+
+@ti.func
+def _rhs_slots(y: ti.template(), r, src, dst, K, eta, rsum, m, h, s, V):
+    ax, ay, f = _rhs(y[r, src, 0], y[r, src, 1], y[r, src, 2], y[r, src, 3], y[r, src, 4],
+                     K, eta, rsum, m, h, s, V)
+    y[r, dst, 0] = y[r, src, 2]
+    y[r, dst, 1] = y[r, src, 3]
+    y[r, dst, 2] = ax
+    y[r, dst, 3] = ay
+    y[r, dst, 4] = V
+    y[r, dst, 5] = f
+
+
+@functools.lru_cache(maxsize=None)
+def build_slots():
+    @ti.kernel
+    def advance(y: ti.types.ndarray(), par: ti.types.ndarray(), dt: ti.f64, n_steps: ti.i64,
+                n_window: ti.i64):
+        K = par[0]
+        eta = par[1]
+        rsum = par[2] + par[3]
+        m = par[4]
+        h = par[5]
+        s = par[6]
+        V = par[7]
+        hh = 0.5 * dt
+        sixth = dt / 6.0
+        ti.loop_config(block_dim=BLOCK)
+        for it in range(y.shape[0] * BLOCK):
+            if it % BLOCK == 0:
+                r = it // BLOCK
+                k = ti.i64(0)
+                while k < n_steps:
+                    if k == n_window:
+                        y[r, 0, 5] = 0.0
+                    for stage in range(4):
+                        src = 0 if stage == 0 else 5
+                        _rhs_slots(y, r, src, 1 + stage, K, eta, rsum, m, h, s, V)
+                        if stage < 3:
+                            c = hh if stage < 2 else dt
+                            for q in range(y.shape[2]):
+                                y[r, 5, q] = y[r, 0, q] + c * y[r, 1 + stage, q]
+                    for q in range(y.shape[2]):
+                        if q == 4:
+                            y[r, 0, q] += sixth * (V + 2.0 * V + 2.0 * V + V)
+                        else:
+                            y[r, 0, q] += sixth * (y[r, 1, q] + 2.0 * y[r, 2, q] + 2.0 * y[r, 3, q] + y[r, 4, q])
+                    k += 1
+
+    return advance
+
+
+def run_slots(problem):
+    """rk4 only: the ndarray-state variant (see build_slots)."""
+    if problem.integrator != "rk4":
+        raise ValueError("the slot variant implements rk4")
+    R = problem.state0.shape[0]
+    y = np.zeros((R, 6, 6), np.float64)
+    y[:, 0, :] = problem.state0
+    build_slots()(y, np.asarray(problem.par, np.float64), float(problem.dt), int(problem.n_steps),
+                  int(problem.n_window))
+    return y[:, 0, :].copy()

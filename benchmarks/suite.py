@@ -409,8 +409,23 @@ def specialisation(quick=False):
     return md, out
 
 
+# ============================================================================ anatomy
+def anatomy(quick=False):
+    p = dict(threads=1, replicas=8 if quick else 64, integrators=["rk4", "verlet"], dt=ENGINE_DT,
+             budget=2e4 if quick else 5e5, min_steps=100, repeat=1 if quick else 3)
+    log("anatomy of the engine's cost")
+    res = common.run_job("anatomy", p)
+    rows = [[r["integrator"], r["case"], f"{r['cpu_ns']:.1f}", f"{r['dF']:.1e}"] for r in res["rows"]]
+    md = "\n".join(["## Where the engine's time goes", "",
+                    f"N = 1, {res['replicas']} replicas, one thread, CPU ns per particle-step (best of the repeats). "
+                    "benchmarks/proto_kernel.py with one trait of the engine's kernel added at a time; "
+                    "every variant gives taifric's <F> (last column: relative difference).", "",
+                    common.table(["integrator", "kernel", "ns/particle-step", "<F> vs taifric"], rows), ""])
+    return md, res
+
+
 # ============================================================================ all
-SECTIONS = ("workprecision", "throughput", "compile", "peers", "simd", "special")
+SECTIONS = ("workprecision", "throughput", "compile", "peers", "simd", "special", "anatomy")
 
 
 def run_all(out="renders/bench", quick=False, only=None):
@@ -422,7 +437,7 @@ def run_all(out="renders/bench", quick=False, only=None):
         if only and name not in only:
             continue
         fn = {"workprecision": work_precision, "throughput": throughput, "compile": compile_time,
-              "peers": peers, "simd": simd, "special": specialisation}[name]
+              "peers": peers, "simd": simd, "special": specialisation, "anatomy": anatomy}[name]
         md, d = fn(quick=quick)
         parts[name], data[name] = md, d
         print(md, flush=True)

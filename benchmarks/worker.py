@@ -255,6 +255,46 @@ def job_simd(p):
     return out
 
 
+# ---------------------------------------------------------------------------- anatomy
+def job_anatomy(p):
+    """Where the engine's time goes: the register prototype with one engine trait added at a time."""
+    tf = _init(p)
+    from . import proto_kernel
+    from .peers import problem_from_simulation
+    R, out = p["replicas"], []
+    for integ in p["integrators"]:
+        dt = p["dt"][integ]
+        n_steps = common.steps_for(p["budget"], R, 1, p["min_steps"])
+        mk = lambda: _sim(tf, 1, R, integ, dt, n_steps)
+        prob = problem_from_simulation(mk())
+        mk().advance(2)
+        cases = [("prototype: state in registers, wall by floor()", lambda: proto_kernel.run(prob)),
+                 ("+ the engine's per-step contact-flag pass", lambda: proto_kernel.run(prob, sync=True)),
+                 ("+ the engine's cell-table wall lookup", lambda: proto_kernel.run(prob, table=True))]
+        if integ == "rk4":
+            cases.append(("state in ndarray slots (as the engine), wall by floor()",
+                          lambda: proto_kernel.run_slots(prob)))
+        cases.append(("taifric engine", None))
+        for _, fn in cases:
+            if fn is not None:
+                fn()
+        best, F = {}, {}
+        for _ in range(p.get("repeat", 3)):
+            for name, fn in cases:
+                with common.Timer() as t:
+                    if fn is None:
+                        res = mk().run()
+                    else:
+                        st = fn()
+                best[name] = min(best.get(name, math.inf), t.cpu)
+                F[name] = np.asarray(res.F_mean, float) if fn is None else prob.F_mean(st)
+        F_tf = F["taifric engine"]
+        for name, _ in cases:
+            out.append(dict(integrator=integ, case=name, cpu_ns=best[name] / (R * prob.n_steps) * 1e9,
+                            dF=float(np.max(np.abs(F[name] - F_tf) / np.abs(F_tf)))))
+    return dict(replicas=R, rows=out)
+
+
 # ---------------------------------------------------------------------------- reference check
 def job_refcheck(p):
     """<F> of plain verlet / rk4 at very small dt, in C (fast): an independent check of the

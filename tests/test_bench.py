@@ -62,10 +62,17 @@ def test_c_peer_matches_taifric(integrator, variant, simd):
 
 
 @pytest.mark.parametrize("integrator", ["rk4", "verlet"])
-def test_taichi_prototype_matches_taifric(integrator):
+@pytest.mark.parametrize("variant", ["registers", "flags", "table"])
+def test_taichi_prototype_matches_taifric(integrator, variant):
     from benchmarks import proto_kernel
     prob, F = _problem(integrator)
-    _check(prob, F, proto_kernel.run(prob))
+    _check(prob, F, proto_kernel.run(prob, sync=variant == "flags", table=variant == "table"))
+
+
+def test_taichi_prototype_slots_matches_taifric():
+    from benchmarks import proto_kernel
+    prob, F = _problem("rk4")
+    _check(prob, F, proto_kernel.run_slots(prob))
 
 
 def test_peer_problem_refuses_other_scenes():
