@@ -126,6 +126,8 @@ def run_paper(mode="quick", only=None, out="renders/paper", progress=True, figur
     wall = time.time() - t0
     report.write(results, os.path.join(out, "REPORT.md"), mode=mode, wall=wall, times=times,
                  ensembles=runner.ensembles)
+    with open(os.path.join(out, "data", "run.json"), "w") as f:
+        json.dump(dict(mode=mode, figures=names, wall_s=wall, ensembles=runner.ensembles, times=times), f)
     return results, wall
 
 
@@ -160,8 +162,17 @@ def report_only(out, only=None, figures=True):
             Fg.draw(r, out)
     times = {r.name: float(r.params.get("wall_time_s", np.nan)) for r in results}
     mode = "/".join(sorted(modes))
-    report.write(results, os.path.join(out, "REPORT.md"), mode=mode, wall=float(np.nansum(list(times.values()))),
-                 times=times, wall_label="wall time (sum of the figures' own runs, made separately)")
+    run = {}
+    p = os.path.join(out, "data", "run.json")
+    if os.path.exists(p):
+        with open(p) as f:
+            run = json.load(f)
+    if run.get("figures") == [r.name for r in results] and run.get("mode") == mode:
+        report.write(results, os.path.join(out, "REPORT.md"), mode=mode, wall=run["wall_s"], times=times,
+                     ensembles=run.get("ensembles"))
+    else:
+        report.write(results, os.path.join(out, "REPORT.md"), mode=mode, wall=float(np.nansum(list(times.values()))),
+                     times=times, wall_label="wall time (sum of the figures' own runs, made separately)")
     return results
 
 

@@ -44,7 +44,8 @@ def _quick():
         fig6=dict(h=1.46, v=0.02, replicas=16, t_end=1800.0, rec=0.05, window=300.0,
                   snaps=(1700.0, 1710.0), seed_replicas=6, t_seed=900.0,
                   variants=dict(replicas=4, t_end=1200.0)),
-        fig7=dict(h=1.46, replicas=8, ramp=[0.01, 0.02, 0.03, 0.04], stage=1200.0, window=600.0, rec=0.05, span=2.0),
+        fig7=dict(h=1.46, replicas=8, ramp=[0.01, 0.02, 0.03, 0.04], stage=1200.0, window=600.0, rec=0.05, span=2.0,
+                  t_hold=3000.0),
         fig8=dict(h=1.3, v=0.03, replicas=4, t_end=700.0, rec=0.5, snap=700.0),
         fig9=dict(h=[1.68, 1.64, 1.60], v=[0.005, 0.01, 0.02, 0.04, 0.08], t_end=600.0, avg_from=200.0,
                   k0=3, ramp_v=0.05, de=0.0005, e_max=0.1, hold=60.0, window=40.0, ramp_replicas=1),
@@ -71,7 +72,7 @@ def _full():
                   snaps=(2400.0, 2410.0), seed_replicas=16, t_seed=5000.0,
                   variants=dict(replicas=16, t_end=5000.0)),
         fig7=dict(h=1.46, replicas=32, ramp=[0.01 * (n + 1) for n in range(10)], stage=2500.0, window=1200.0, rec=0.1,
-                  span=6.0),
+                  span=6.0, t_hold=10000.0),
         fig8=dict(h=1.3, v=0.03, replicas=16, t_end=5000.0, rec=0.5, snap=2500.0),
         fig9=dict(h=[1.68, 1.64, 1.60], v=[0.0025, 0.005, 0.01, 0.02, 0.04, 0.08, 0.16], t_end=2500.0,
                   avg_from=500.0, k0=3, ramp_v=0.05, de=0.0005, e_max=0.1, hold=200.0, window=120.0, ramp_replicas=4),
@@ -92,7 +93,7 @@ def _smoke():
     q["fig5"].update(h=[1.46, 1.51, 1.56], replicas=2, stage=200.0, window=100.0, ramp=[0.01, 0.02, 0.03])
     q["fig6"].update(replicas=2, t_end=600.0, snaps=(500.0, 510.0), seed_replicas=2, t_seed=300.0,
                      variants=dict(replicas=2, t_end=300.0))
-    q["fig7"].update(replicas=2, stage=400.0, window=200.0, span=1.0, ramp=[0.01, 0.02, 0.03])
+    q["fig7"].update(replicas=2, stage=400.0, window=200.0, span=1.0, ramp=[0.01, 0.02, 0.03], t_hold=600.0)
     q["fig8"].update(replicas=1, t_end=240.0, snap=240.0)
     q["fig9"].update(v=[0.01, 0.02, 0.04], e_max=0.01, de=0.005, hold=30.0, window=20.0)
     q["fig10"].update(replicas=1, stage=200.0, window=100.0, ramp=[0.01, 0.02, 0.03])
@@ -137,7 +138,7 @@ def estimate(name: str, c) -> float:
         return 2 * ((c.replicas + 2) * s(c.t_end) + c.seed_replicas * s(c.t_seed)
                     + 2 * c.variants["replicas"] * s(c.variants["t_end"]))
     if name == "fig7":
-        return 2 * (c.replicas + 1) * s(c.stage * len(c.ramp))
+        return 2 * (c.replicas + 1) * (s(c.stage * len(c.ramp)) + s(c.t_hold))
     if name == "fig8":
         return weight(10) * c.replicas * s(c.t_end)
     if name == "fig9":
@@ -715,6 +716,26 @@ def _window_labels(res, v, window):
     return out, rats
 
 
+def _seed_test(run, res, scenes, r, v, window, count, t_end, rec):
+    """Start ``count`` replicas (perturbation 1e-3) from replica r's final state (in 2/3) and
+    measure whether they stay in 2/3 in every window."""
+    y = res.final_state[r]
+    ini = tf.InitialState.make([[y[0], y[1]], [y[6], y[7]]], [[y[2], y[3]], [y[8], y[9]]], wall_position=y[12])
+    b = scenes[r].replace(initial=ini, velocity=v)
+    sc = tf.replicate(b, count, perturb=1e-3, seed=601)
+    rs = run(sc, tf.Protocol(t_end=t_end, average_from=t_end / 2), record=("position",), record_every=rec)
+    sl, _ = _window_labels(rs, v, window)
+    stay = sum(len(l) > 0 and all(x == "2/3" for x in l) for l in sl)
+    p = stay / len(sl)
+    cl = claim("6/7", f"a run started in the 2/3 state stays in it (v={v:g})", "stable (multistable states)",
+               f"{stay}/{len(sl)} runs seeded from a 2/3 state (perturbation 1e-3) stay for {t_end:g} t.u.; "
+               f"windows: {'; '.join('/'.join(l) for l in sl[:4])}", p,
+               math.sqrt(max(p * (1 - p), 1 / len(sl)) / len(sl)),
+               "reproduces" if p >= 0.9 else ("partly" if p > 0 else "does not"),
+               "" if p >= 0.9 else "the 2/3 state decays", "≥ 90 % stay in 2/3 in every window")
+    return cl, np.array(["/".join(l) for l in sl], dtype=str)
+
+
 def fig6(run, c, context):
     base = _paper_two(c.h, c.v)
     scenes = [base, _kick(c.h, c.v)] + broad_scenes(base, c.replicas, seed=600)
@@ -772,24 +793,9 @@ def fig6(run, c, context):
     seeds = [r for r, f in enumerate(final) if f == "2/3"]
     notes = []
     if seeds:
-        r = seeds[0]
-        y = res.final_state[r]
-        sc0 = scenes[r]
-        ini = tf.InitialState.make([[y[0], y[1]], [y[6], y[7]]], [[y[2], y[3]], [y[8], y[9]]],
-                                   wall_position=y[12])
-        b = sc0.replace(initial=ini)
-        sc = tf.replicate(b, c.seed_replicas, perturb=1e-3, seed=601)
-        rs = run(sc, tf.Protocol(t_end=c.t_seed, average_from=c.t_seed / 2), record=("position",),
-                 record_every=c.rec * 4)
-        sl, _ = _window_labels(rs, c.v, c.window)
-        stay = sum(all(x == "2/3" for x in l) for l in sl)
-        p = stay / len(sl)
-        data["seed_labels"] = np.array(["/".join(l) for l in sl], dtype=str)
-        claims.append(claim("6/7", "a run started in the 2/3 state stays in it", "stable (multistable states)",
-                            f"{stay}/{len(sl)} runs seeded from replica {r}'s 2/3 state (perturbation 1e-3) stay "
-                            f"for {c.t_seed:g} t.u.", p, math.sqrt(max(p * (1 - p), 1 / len(sl)) / len(sl)),
-                            "reproduces" if p >= 0.9 else ("partly" if p > 0 else "does not"),
-                            "" if p >= 0.9 else "the 2/3 state decays", "≥ 90 % stay in 2/3 in every window"))
+        cl, sl = _seed_test(run, res, scenes, seeds[0], c.v, c.window, c.seed_replicas, c.t_seed, c.rec * 4)
+        data["seed_labels"] = sl
+        claims.append(cl)
     else:
         claims.append(claim("6/7", "a run started in the 2/3 state stays in it", "stable",
                             "no run of the ensemble ended in 2/3, so none could seed the test; a start kicked "
@@ -900,8 +906,47 @@ def fig7(run, c, context):
                         f"; in 2/3: {fmt(np.mean(F3m[in23]), np.std(F3m[in23])) if in23.any() else 'none'}",
                         F3m[0], np.nanstd(F3m), v_, "" if v_ == "reproduces" else "different state or force",
                         "within 10 % of 11.7 in the 2/3 state"))
-    params = dict(h=c.h, ramp=list(c.ramp), stage=c.stage, replicas=len(scenes), rec=c.rec,
-                  initial="0: paper start; others broad random")
+    # force in the 2/3 state at the smallest v of the ramp
+    i0 = int(np.argmin(v))
+    in0 = labels[:, i0] == "2/3"
+    if in0.any():
+        F23 = res.stage_F_mean[in0, i0]
+        others = res.stage_F_mean[~in0, i0]
+        claims.append(claim("7b", f"kinetic friction in the 2/3 state: ⟨F⟩ stays finite at small v (v={v[i0]:g})",
+                            "F_0 > 0 (⟨F⟩ = 11.7 at v=0.03)",
+                            f"{in0.sum()} starts at 2/3 in the v={v[i0]:g} stage: ⟨F⟩ = {fmt(F23.mean(), F23.std())}; "
+                            f"other states there: {fmt(others.mean() if len(others) else np.nan, others.std() if len(others) > 1 else None)}",
+                            float(F23.mean()), float(F23.std()),
+                            "reproduces" if F23.mean() > 0.5 * 11.7 else ("partly" if F23.mean() > 1 else "does not"),
+                            "" if F23.mean() > 0.5 * 11.7 else "⟨F⟩ in the 2/3 state much smaller than the paper's",
+                            "mean ⟨F⟩ of the runs in 2/3 at the smallest v > half the paper's 11.7"))
+    # lifetime of the states at constant v = min(ramp), same starts, longer
+    vh = float(v[i0])
+    hold = [s.replace(velocity=vh) for s in scenes]
+    rh = run(hold, tf.Protocol(t_end=c.t_hold, average_from=c.t_hold / 2), record=("position",), record_every=1.0)
+    W = 3.0 / vh
+    hl, _ = _window_labels(rh, vh, W)
+    life = A.lifetimes(hl, W)
+    fin = [l[-1] if len(l) else "n/a" for l in hl]
+    ever = sum("2/3" in l for l in hl)
+    l23 = life.get("2/3")
+    data["hold_labels"] = np.array(["/".join(l) for l in hl], dtype=str)
+    life_s = ", ".join(f"{k}: mean {d['mean']:.0f} t.u. ({d['runs']} runs, {d['censored']} to the end)"
+                       for k, d in life.items())
+    v_ = "reproduces" if l23 and l23["censored"] > 0 and l23["max"] >= c.t_hold / 2 else ("partly" if ever else "does not")
+    claims.append(claim("6/7", f"the 2/3 state is a lasting locked state (constant v = {vh:g}, {c.t_hold:g} t.u.)",
+                        "locked (lasting)",
+                        f"{ever}/{len(hl)} starts visit 2/3; final: {_state_summary(fin)}; lifetimes: {life_s}",
+                        float(l23["mean"]) if l23 else 0.0, np.nan, v_,
+                        "" if v_ == "reproduces" else ("2/3 is a transient: it decays" if ever else "2/3 not reached"),
+                        f"some run in 2/3 for at least the last half of the run and to its end (windows of 3/v = {W:g} t.u.)"))
+    seeds = [r for r, f in enumerate(fin) if f == "2/3"]
+    if seeds:
+        cl, sl = _seed_test(run, rh, hold, seeds[0], vh, W, 4, c.t_hold / 2, 1.0)
+        data["hold_seed_labels"] = sl
+        claims.append(cl)
+    params = dict(h=c.h, ramp=list(c.ramp), stage=c.stage, window=c.window, replicas=len(scenes), rec=c.rec,
+                  t_hold=c.t_hold, initial="0: paper start; others broad random")
     return FigureData("fig7", data, params, claims)
 
 

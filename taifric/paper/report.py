@@ -52,6 +52,11 @@ def write(results, path, mode, wall, times=None, ensembles=None, wall_label="wal
         "its uncertainty (fit standard error, spread over replicas or initial conditions, or grid resolution).",
         "",
     ]
+    import os
+    here = os.path.dirname(os.path.abspath(path))
+    if os.path.exists(os.path.join(here, "full", "REPORT.md")):
+        lines += ["Full-mode results (the paper's lengths; the figures that were run): "
+                  "[full/REPORT.md](full/REPORT.md)", ""]
     if times:
         lines += ["| figure | wall time (s) |", "| --- | --- |"]
         lines += [f"| [{k}]({k}.png) | {v:.0f} |" for k, v in times.items()]
