@@ -279,6 +279,44 @@ def plot_throughput(data, out):
     plt.close(fig)
 
 
+# ============================================================================ thread scaling
+def scaling(quick=False, integrator="rk4-event", dt=None):
+    """1 vs 2 threads, alternating fresh processes; each keeps its best wall time.
+
+    On a shared machine a 2-thread run only scales when the other core is free during it:
+    alternating several rounds and keeping the best of each makes that likely."""
+    dt = dt or ENGINE_DT[integrator]
+    rounds = 1 if quick else 4
+    Ns = [1] if quick else [1, 2, 10]
+    Rs = [8] if quick else [8, 64, 512]
+    p = dict(integrator=integrator, dt=dt, particles=Ns, replicas=Rs, budget=2e4 if quick else 4e5,
+             min_steps=50 if quick else 200, repeat=1)
+    best = {}
+    for k in range(rounds):
+        for th in _threads_list(quick):
+            log(f"scaling round {k + 1}/{rounds}, {th} thread(s)")
+            for row in common.run_job("throughput", dict(p, threads=th))["rows"]:
+                key = (th, row["N"], row["R"])
+                if key not in best or row["rate"] > best[key]["rate"]:
+                    best[key] = row
+    rows = []
+    for n in Ns:
+        for R in Rs:
+            a, b = best.get((1, n, R)), best.get((2, n, R))
+            if a is None or b is None:
+                continue
+            rows.append([n, R, f"{a['rate'] / 1e6:.3g}", f"{b['rate'] / 1e6:.3g}", f"{b['rate'] / a['rate']:.2f}",
+                         f"{b['cpu']:.2f}"])
+    md = "\n".join(["## Thread scaling", "",
+                    f"{integrator}, dt = {dt:g}: 1 and 2 threads in alternating fresh processes, {rounds} round(s), "
+                    "best wall-clock rate of each. cpu/wall of the best 2-thread run: 2.0 when both cores "
+                    "worked for the whole run; less means the other core was busy with someone else's work, "
+                    "and the ratio is then a lower bound.", "",
+                    common.table(["N", "replicas", "1 thread M particle-steps/s", "2 threads M particle-steps/s",
+                                  "2 vs 1", "cpu/wall (2 threads)"], rows), ""])
+    return md, {f"{k[0]}-{k[1]}-{k[2]}": v for k, v in best.items()}
+
+
 # ============================================================================ compile time
 def compile_time(quick=False):
     integs = list(INTEGRATORS)
@@ -425,7 +463,7 @@ def anatomy(quick=False):
 
 
 # ============================================================================ all
-SECTIONS = ("workprecision", "throughput", "compile", "peers", "simd", "special", "anatomy")
+SECTIONS = ("workprecision", "throughput", "scaling", "compile", "peers", "simd", "special", "anatomy")
 
 
 def run_all(out="renders/bench", quick=False, only=None):
@@ -437,7 +475,8 @@ def run_all(out="renders/bench", quick=False, only=None):
         if only and name not in only:
             continue
         fn = {"workprecision": work_precision, "throughput": throughput, "compile": compile_time,
-              "peers": peers, "simd": simd, "special": specialisation, "anatomy": anatomy}[name]
+              "peers": peers, "simd": simd, "special": specialisation, "anatomy": anatomy,
+              "scaling": scaling}[name]
         md, d = fn(quick=quick)
         parts[name], data[name] = md, d
         print(md, flush=True)
