@@ -306,14 +306,17 @@ def scaling(quick=False, integrator="rk4-event", dt=None):
             if a is None or b is None:
                 continue
             rows.append([n, R, f"{a['rate'] / 1e6:.3g}", f"{b['rate'] / 1e6:.3g}", f"{b['rate'] / a['rate']:.2f}",
-                         f"{b['cpu']:.2f}"])
+                         f"{b['cpu']:.2f}", f"{b['split']:.2f}"])
     md = "\n".join(["## Thread scaling", "",
                     f"{integrator}, dt = {dt:g}: 1 and 2 threads in alternating fresh processes, {rounds} round(s), "
                     "best wall-clock rate of each. cpu/wall of the best 2-thread run: 2.0 when both cores "
                     "worked for the whole run; less means the other core was busy with someone else's work, "
-                    "and the ratio is then a lower bound.", "",
+                    "and the ratio is then a lower bound. Work split: the 2-thread run's total CPU time over its "
+                    "busiest thread's (from /proc/self/task): 2.00 when the replicas were shared evenly "
+                    "between the two threads: the speed-up two free cores would give if the threads did not slow "
+                    "each other (shared cache, clock), measured independently of the machine's other tenants.", "",
                     common.table(["N", "replicas", "1 thread M particle-steps/s", "2 threads M particle-steps/s",
-                                  "2 vs 1", "cpu/wall (2 threads)"], rows), ""])
+                                  "2 vs 1 (wall)", "cpu/wall (2 threads)", "work split (2 threads)"], rows), ""])
     return md, {f"{k[0]}-{k[1]}-{k[2]}": v for k, v in best.items()}
 
 

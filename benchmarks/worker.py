@@ -110,6 +110,29 @@ def job_peers(p):
 
 
 # ---------------------------------------------------------------------------- throughput
+def _thread_ticks():
+    """CPU clock ticks (user + system) of every thread of this process (Linux; {} elsewhere)."""
+    out = {}
+    try:
+        tids = os.listdir("/proc/self/task")
+    except OSError:
+        return out
+    for tid in tids:
+        try:
+            with open(f"/proc/self/task/{tid}/stat") as f:
+                fields = f.read().rsplit(")", 1)[1].split()
+            out[tid] = int(fields[11]) + int(fields[12])
+        except (OSError, IndexError, ValueError):
+            pass
+    return out
+
+
+def _split(before, after):
+    """(total ticks, ticks of the busiest thread) between two _thread_ticks() snapshots."""
+    d = [after[k] - before.get(k, 0) for k in after]
+    return sum(d), max(d) if d else 0
+
+
 def job_throughput(p):
     tf = _init(p)
     integ, dt = p["integrator"], p["dt"]
@@ -119,12 +142,20 @@ def job_throughput(p):
         for R in p["replicas"]:
             n_steps = common.steps_for(p["budget"], R, n, p["min_steps"])
             sims = [_sim(tf, n, R, integ, dt, n_steps) for _ in range(p.get("repeat", 1))]
-            it = iter(sims)
-            cpu_t = []
-            wall, cpu, res = common.best_of(lambda: next(it).run(), len(sims), cpu_t)
+            best = None
+            for sim in sims:
+                before = _thread_ticks()
+                with common.Timer() as t:
+                    res = sim.run()
+                total, busiest = _split(before, _thread_ticks())
+                if best is None or t.wall < best["wall"]:
+                    best = dict(wall=t.wall, cpu=t.cpu / t.wall, cpu_time=t.cpu,
+                                split=(total / busiest) if busiest else float("nan"))
+                best["cpu_time"] = min(best["cpu_time"], t.cpu)
             steps = sims[0].n_steps
-            out.append(dict(N=n, R=R, n_steps=steps, wall=wall, cpu=cpu, cpu_time=cpu_t[0],
-                            rate=n * R * steps / wall, cpu_rate=n * R * steps / cpu_t[0],
+            out.append(dict(N=n, R=R, n_steps=steps, wall=best["wall"], cpu=best["cpu"],
+                            cpu_time=best["cpu_time"], rate=n * R * steps / best["wall"],
+                            cpu_rate=n * R * steps / best["cpu_time"], split=best["split"],
                             ok=sum(s == "ok" for s in res.status)))
     return dict(integrator=integ, dt=dt, threads=p["threads"], rows=out)
 
