@@ -303,3 +303,131 @@ def run_slots(problem):
     build_slots()(y, np.asarray(problem.par, np.float64), float(problem.dt), int(problem.n_steps),
                   int(problem.n_window))
     return y[:, 0, :].copy()
+
+
+# ---------------------------------------------------------------------------- replicas in lanes
+# W replicas advance together: every variable is a W-vector, contacts are masked (ti.select)
+# instead of branched on. With ti.init(real_matrix_scalarize=False) LLVM sees vector
+# arithmetic and can emit SIMD; with the default (scalarized) it still interleaves W
+# independent dependency chains.
+
+@functools.lru_cache(maxsize=None)
+def build_lanes(verlet: bool, width: int):
+    vec = ti.types.vector(width, ti.f64)
+
+    @ti.func
+    def contact(sx, sy, wv, vx, vy, K, eta, rsum):
+        d = ti.sqrt(sx * sx + sy * sy)
+        ov = rsum - d
+        nx = sx / d
+        ny = sy / d
+        f = K * ov + eta * ((wv - vx) * nx + (0.0 - vy) * ny)
+        f = ti.select(ov > 0.0, f, 0.0)
+        return f * nx, f * ny
+
+    @ti.func
+    def rhs(x, y, vx, vy, X, K, eta, rsum, m, h, s, V):
+        u = x - 1.0
+        j0 = ti.floor(u)
+        ax_, ay_ = contact(u - j0, y, 0.0, vx, vy, K, eta, rsum)
+        bx_, by_ = contact(u - (j0 + 1.0), y, 0.0, vx, vy, K, eta, rsum)
+        uu = x - 1.0 - (s + X)
+        k0 = ti.floor(uu)
+        cx_, cy_ = contact(uu - k0, y - h, V, vx, vy, K, eta, rsum)
+        dx_, dy_ = contact(uu - (k0 + 1.0), y - h, V, vx, vy, K, eta, rsum)
+        Fx = 0.0 + ax_ + bx_ + cx_ + dx_
+        Fy = 0.0 + ay_ + by_ + cy_ + dy_
+        return Fx / m, Fy / m, 0.0 + cx_ + dx_
+
+    @ti.kernel
+    def advance(st: ti.types.ndarray(), par: ti.types.ndarray(), dt: ti.f64, n_steps: ti.i64,
+                n_window: ti.i64):
+        K = par[0]
+        eta = par[1]
+        rsum = par[2] + par[3]
+        m = par[4]
+        h = par[5]
+        s = par[6]
+        V = par[7]
+        hh = 0.5 * dt
+        sixth = dt / 6.0
+        R = st.shape[0]
+        groups = (R + width - 1) // width
+        ti.loop_config(block_dim=BLOCK)
+        for it in range(groups * BLOCK):
+            if it % BLOCK == 0:
+                g0 = (it // BLOCK) * width
+                x = vec(0.0)
+                y = vec(0.0)
+                vx = vec(0.0)
+                vy = vec(0.0)
+                X = vec(0.0)
+                IF = vec(0.0)
+                for l in ti.static(range(width)):
+                    r = ti.min(g0 + l, R - 1)   # pad with copies of the last replica
+                    x[l] = st[r, 0]
+                    y[l] = st[r, 1]
+                    vx[l] = st[r, 2]
+                    vy[l] = st[r, 3]
+                    X[l] = st[r, 4]
+                    IF[l] = st[r, 5]
+                if ti.static(verlet):
+                    ax, ay, f = rhs(x, y, vx, vy, X, K, eta, rsum, m, h, s, V)
+                    k = ti.i64(0)
+                    while k < n_steps:
+                        if k == n_window:
+                            IF = vec(0.0)
+                        hx = vx + hh * ax
+                        hy = vy + hh * ay
+                        x = x + dt * hx
+                        y = y + dt * hy
+                        X = X + dt * V
+                        bx, by, g = rhs(x, y, hx + hh * ax, hy + hh * ay, X, K, eta, rsum, m, h, s, V)
+                        vx = hx + hh * bx
+                        vy = hy + hh * by
+                        IF = IF + hh * (f + g)
+                        ax = bx
+                        ay = by
+                        f = g
+                        k += 1
+                else:
+                    k = ti.i64(0)
+                    while k < n_steps:
+                        if k == n_window:
+                            IF = vec(0.0)
+                        a1x, a1y, f1 = rhs(x, y, vx, vy, X, K, eta, rsum, m, h, s, V)
+                        v2x = vx + hh * a1x
+                        v2y = vy + hh * a1y
+                        a2x, a2y, f2 = rhs(x + hh * vx, y + hh * vy, v2x, v2y, X + hh * V, K, eta, rsum, m, h, s, V)
+                        v3x = vx + hh * a2x
+                        v3y = vy + hh * a2y
+                        a3x, a3y, f3 = rhs(x + hh * v2x, y + hh * v2y, v3x, v3y, X + hh * V, K, eta, rsum, m, h, s, V)
+                        v4x = vx + dt * a3x
+                        v4y = vy + dt * a3y
+                        a4x, a4y, f4 = rhs(x + dt * v3x, y + dt * v3y, v4x, v4y, X + dt * V, K, eta, rsum, m, h, s, V)
+                        x += sixth * (vx + 2.0 * v2x + 2.0 * v3x + v4x)
+                        y += sixth * (vy + 2.0 * v2y + 2.0 * v3y + v4y)
+                        vx += sixth * (a1x + 2.0 * a2x + 2.0 * a3x + a4x)
+                        vy += sixth * (a1y + 2.0 * a2y + 2.0 * a3y + a4y)
+                        X += sixth * (V + 2.0 * V + 2.0 * V + V)
+                        IF += sixth * (f1 + 2.0 * f2 + 2.0 * f3 + f4)
+                        k += 1
+                for l in ti.static(range(width)):
+                    r = g0 + l
+                    if r < R:
+                        st[r, 0] = x[l]
+                        st[r, 1] = y[l]
+                        st[r, 2] = vx[l]
+                        st[r, 3] = vy[l]
+                        st[r, 4] = X[l]
+                        st[r, 5] = IF[l]
+
+    return advance
+
+
+def run_lanes(problem, width=8):
+    """Advance ``problem`` with ``width`` replicas per lane group; final states [R, 6]."""
+    st = np.ascontiguousarray(problem.state0, np.float64).copy()
+    build_lanes(problem.integrator == "verlet", int(width))(
+        st, np.asarray(problem.par, np.float64), float(problem.dt), int(problem.n_steps), int(problem.n_window))
+    return st

@@ -425,6 +425,44 @@ def simd(quick=False, integrators=("rk4", "verlet")):
     return md, out
 
 
+def lanes(quick=False):
+    """Replicas in Taichi lanes (W-vectors), with and without real_matrix_scalarize."""
+    res = []
+    for scal in (True, False):
+        for th in ([1] if quick else _threads_list(quick)):
+            p = dict(threads=th, scalarize=scal, integrators=["rk4", "verlet"], dt=ENGINE_DT,
+                     replicas=[16] if quick else [64, 512], widths=[8] if quick else [4, 8, 16],
+                     budget=2e4 if quick else 5e5, min_steps=100, repeat=1 if quick else 3)
+            log(f"Taichi lanes, real_matrix_scalarize={scal}, {th} thread(s)")
+            res.append(common.run_job("lanes", p))
+    rows, worst = [], 0.0
+    for r in res:
+        base = {}
+        for row in r["rows"]:
+            if row["case"] == "C -O3 scalar" and "ns" in row:
+                base[(row["integrator"], row["R"])] = row["ns"]
+        for row in r["rows"]:
+            cb = base.get((row["integrator"], row["R"]))
+            if "error" in row:
+                rows.append([row["integrator"], r["threads"], row["R"], str(r["scalarize"]), row["case"],
+                             "failed: " + row["error"], "", ""])
+                continue
+            worst = max(worst, row["dF"])
+            rows.append([row["integrator"], r["threads"], row["R"], str(r["scalarize"]), row["case"],
+                         f"{row['ns']:.1f}", f"{cb / row['ns']:.2f}" if cb else "–", f"{row['dF']:.1e}"])
+    md = "\n".join(["## Beyond the peers in Taichi: replicas in vector lanes", "",
+                    "benchmarks/proto_kernel.py `build_lanes`: W replicas per lane group, every quantity a "
+                    "W-vector (`ti.types.vector(W, f64)`), contacts masked with `ti.select`, the padded replica "
+                    "loop of the engine over lane groups. Taichi initialised with `real_matrix_scalarize` True "
+                    "(Taichi's default: vectors become W scalars) or False (vector IR kept, so LLVM can emit "
+                    "SIMD). ns per particle-step: CPU time on one thread, wall on two; speed-up against C -O3 "
+                    "scalar in the same process. The engine row is taifric's kernel compiled under the same "
+                    f"setting. <F> agreement with the engine: worst {worst:.1e}.", "",
+                    common.table(["integrator", "threads", "replicas", "scalarize", "kernel", "ns/particle-step",
+                                  "speed-up vs C -O3", "<F> vs engine"], rows), ""])
+    return md, res
+
+
 # ============================================================================ specialisation
 def specialisation(quick=False):
     out = []
@@ -466,7 +504,7 @@ def anatomy(quick=False):
 
 
 # ============================================================================ all
-SECTIONS = ("workprecision", "throughput", "scaling", "compile", "peers", "simd", "special", "anatomy")
+SECTIONS = ("workprecision", "throughput", "scaling", "compile", "peers", "simd", "lanes", "special", "anatomy")
 
 
 def run_all(out="renders/bench", quick=False, only=None):
@@ -479,7 +517,7 @@ def run_all(out="renders/bench", quick=False, only=None):
             continue
         fn = {"workprecision": work_precision, "throughput": throughput, "compile": compile_time,
               "peers": peers, "simd": simd, "special": specialisation, "anatomy": anatomy,
-              "scaling": scaling}[name]
+              "scaling": scaling, "lanes": lanes}[name]
         md, d = fn(quick=quick)
         parts[name], data[name] = md, d
         print(md, flush=True)

@@ -286,6 +286,61 @@ def job_simd(p):
     return out
 
 
+# ---------------------------------------------------------------------------- Taichi lanes
+def job_lanes(p):
+    """Replicas in lanes in Taichi (benchmarks/proto_kernel.build_lanes) against C and the engine.
+
+    Taichi is initialised here directly, so that ``real_matrix_scalarize`` can be chosen
+    (taifric.init does not expose it); taifric's runtime is told it is initialised.
+    """
+    import taichi as ti
+    import taifric as tf
+    from taifric import runtime
+    ti.init(arch=ti.cpu, default_fp=ti.f64, cpu_max_num_threads=p["threads"], log_level=ti.WARN,
+            real_matrix_scalarize=p["scalarize"])
+    runtime._state.update(initialised=True, arch="cpu", precision="f64", threads=p["threads"])
+    from . import proto_kernel
+    from .peers import c_ref, problem_from_simulation
+    rows = []
+    for integ in p["integrators"]:
+        dt = p["dt"][integ]
+        for R in p["replicas"]:
+            n_steps = common.steps_for(p["budget"], R, 1, p["min_steps"])
+            mk = lambda: _sim(tf, 1, R, integ, dt, n_steps)
+            prob = problem_from_simulation(mk())
+            cases = [("taifric engine", None)]
+            if c_ref.load("c") is not None:
+                cases += [("C -O3 scalar", lambda: c_ref.run(prob, p["threads"], "c")),
+                          ("C lanes 8 (native)", lambda: c_ref.run(prob, p["threads"], "c-native", simd=True))]
+            cases += [("Taichi registers", lambda: proto_kernel.run(prob))]
+            cases += [(f"Taichi lanes {w}", (lambda w=w: proto_kernel.run_lanes(prob, w))) for w in p["widths"]]
+            best, F, err = {}, {}, {}
+            for name, fn in cases:
+                try:
+                    mk().advance(2) if fn is None else fn()
+                except Exception as exc:  # noqa: BLE001 - report, go on
+                    err[name] = f"{type(exc).__name__}: {str(exc)[:120]}"
+            for _ in range(p.get("repeat", 3)):
+                for name, fn in cases:
+                    if name in err:
+                        continue
+                    with common.Timer() as t:
+                        if fn is None:
+                            res = mk().run()
+                        else:
+                            st = fn()
+                    best[name] = min(best.get(name, math.inf), t.cpu if p["threads"] == 1 else t.wall)
+                    F[name] = np.asarray(res.F_mean, float) if fn is None else prob.F_mean(st)
+            for name, _ in cases:
+                if name in err:
+                    rows.append(dict(integrator=integ, R=R, case=name, error=err[name]))
+                    continue
+                ref = F.get("taifric engine", F.get("C -O3 scalar"))
+                rows.append(dict(integrator=integ, R=R, case=name, ns=best[name] / (R * prob.n_steps) * 1e9,
+                                 dF=float(np.max(np.abs(F[name] - ref) / np.abs(ref)))))
+    return dict(scalarize=p["scalarize"], threads=p["threads"], rows=rows)
+
+
 # ---------------------------------------------------------------------------- anatomy
 def job_anatomy(p):
     """Where the engine's time goes: the register prototype with one engine trait added at a time."""

@@ -9,7 +9,7 @@ import argparse
 import os
 import sys
 
-SECTIONS = ("workprecision", "throughput", "scaling", "compile", "peers", "simd", "special", "anatomy")
+SECTIONS = ("workprecision", "throughput", "scaling", "compile", "peers", "simd", "lanes", "special", "anatomy")
 
 
 def _configure(p: argparse.ArgumentParser):

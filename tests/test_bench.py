@@ -108,3 +108,20 @@ def test_bench_subcommand_registers():
     bench_cli.add_parser(sub)
     args = parser.parse_args(["bench", "--quick", "--out", "x", "--only", "peers"])
     assert args.quick and args.out == "x" and args.only == ["peers"] and callable(args.func)
+
+
+@pytest.mark.parametrize("integrator", ["rk4", "verlet"])
+def test_taichi_lanes_match_taifric(integrator):
+    """Replicas in vector lanes (5 replicas: the last lane group is padded)."""
+    from benchmarks import proto_kernel
+    prob, F = _problem(integrator, replicas=5)
+    _check(prob, F, proto_kernel.run_lanes(prob, width=4))
+
+
+def test_lanes_job_runs_unscalarized():
+    """The lanes job initialises Taichi itself (real_matrix_scalarize=False) in a worker."""
+    res = common.run_job("lanes", dict(threads=1, scalarize=False, integrators=["verlet"], dt={"verlet": 5e-4},
+                                       replicas=[3], widths=[4], budget=300, min_steps=100, repeat=1))
+    rows = {r["case"]: r for r in res["rows"]}
+    assert "error" not in rows["Taichi lanes 4"], rows["Taichi lanes 4"]
+    assert rows["Taichi lanes 4"]["dF"] <= TOL
