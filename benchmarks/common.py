@@ -117,11 +117,27 @@ def machine() -> dict:
             info["cc"] = cc
     else:
         info["cc"] = "none"
+    info["taifric engine"] = engine_revision()
     try:
         info["load"] = " ".join(f"{x:.2f}" for x in os.getloadavg())
     except OSError:
         pass
     return info
+
+
+def engine_revision() -> str:
+    """The commit of the engine measured (TAIFRIC_ENGINE_REV, else git; '+dirty' with local edits)."""
+    rev = os.environ.get("TAIFRIC_ENGINE_REV")
+    if rev:
+        return rev
+    try:
+        rev = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=REPO, capture_output=True,
+                             text=True, check=True).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "--", "taifric"], cwd=REPO,
+                               capture_output=True, text=True).stdout.strip()
+        return rev + ("+dirty (uncommitted engine edits)" if dirty else "")
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
 
 
 def table(headers, rows, floatfmt="{:.3g}") -> str:
