@@ -264,11 +264,15 @@ def plot_throughput(data, out):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     fig, ax = plt.subplots(figsize=(7, 4.5))
+    colors = ["tab:blue", "tab:orange", "tab:green", "tab:red"]
     for th, res in data["by_threads"].items():
-        for n, mk in zip(sorted({r["N"] for r in res["rows"]}), "os^"):
+        for k, n in enumerate(sorted({r["N"] for r in res["rows"]})):
             rows = [r for r in res["rows"] if r["N"] == n]
-            ax.loglog([r["R"] for r in rows], [r["rate"] for r in rows], ("-" if th == "1" else "--") + mk,
-                      label=f"N = {n}, {th} thread(s)")
+            ax.loglog([r["R"] for r in rows], [r["rate"] for r in rows], ("-o" if th == "1" else "--s"),
+                      color=colors[k % 4], label=f"N = {n}, {th} thread(s) (wall)")
+            if th == "1" and "cpu_rate" in rows[0]:
+                ax.loglog([r["R"] for r in rows], [r["cpu_rate"] for r in rows], ":", color=colors[k % 4],
+                          label=f"N = {n}, per CPU-second")
     ax.set_xlabel("replicas")
     ax.set_ylabel("particle-steps / s")
     ax.set_title(f"taifric throughput ({data['integrator']}, dt = {data['dt']:g})")
@@ -505,6 +509,16 @@ def anatomy(quick=False):
 
 # ============================================================================ all
 SECTIONS = ("workprecision", "throughput", "scaling", "compile", "peers", "simd", "lanes", "special", "anatomy")
+
+
+def replot(out="renders/bench"):
+    """Redraw the plots from ``out``/results.json."""
+    with open(os.path.join(out, "results.json")) as f:
+        data = json.load(f)
+    if "workprecision" in data:
+        plot_work_precision(data["workprecision"], out)
+    if "throughput" in data:
+        plot_throughput(data["throughput"], out)
 
 
 def run_all(out="renders/bench", quick=False, only=None):
