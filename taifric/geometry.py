@@ -76,7 +76,8 @@ class Wall:
 
 def build_wall_tables(lower: Wall, upper: Wall, box_length: float, reach: float,
                       cell_width: float = 0.25):
-    """Arrays the kernels read: semicircles [2, S, 3] (x, y offset, r) and the cell table.
+    """Arrays the kernels read: semicircles [2, S, 3] (x, y offset, r), the cell table, and
+    for regular walls their period, radius, count and lookup reach (``geom`` [2, 4]).
 
     reach: the largest particle radius plus a margin. Returns a dict of NumPy arrays:
     ``wall`` [2, S, 3], ``wall_count`` [2], ``cells`` [2, n_cells, max_candidates, 2]
@@ -104,6 +105,15 @@ def build_wall_tables(lower: Wall, upper: Wall, box_length: float, reach: float,
                     gap = max(lo - c, c - hi, 0.0)
                     if gap <= reach + wl.radii[k]:
                         lists[w][a].append((k, shift))
+    # regular walls (evenly spaced equal semicircles at height offset 0) are looked up by floor()
+    geom = np.zeros((2, 4))
+    regular = True
+    for w, wl in enumerate(walls):
+        period = L / wl.count
+        even = np.allclose(wl.centres, np.arange(wl.count) * period, rtol=0, atol=1e-12)
+        flat = all(hh == 0.0 for hh in wl.heights) and len(set(wl.radii)) == 1
+        regular = regular and even and flat
+        geom[w] = (period, wl.radii[0], wl.count, reach + max(wl.radii))
     mc = max(1, max(len(l) for lw in lists for l in lw))
     cells = np.zeros((2, n_cells, mc, 2), dtype=np.int32)
     cell_count = np.zeros((2, n_cells), dtype=np.int32)
@@ -113,7 +123,8 @@ def build_wall_tables(lower: Wall, upper: Wall, box_length: float, reach: float,
             for q, (k, shift) in enumerate(lists[w][a]):
                 cells[w, a, q] = (k, shift)
     return dict(wall=wall, wall_count=np.array([lower.count, upper.count], dtype=np.int32),
-                cells=cells, cell_count=cell_count, cell_width=cw, max_semicircles=S)
+                cells=cells, cell_count=cell_count, cell_width=cw, max_semicircles=S,
+                geom=geom, regular=regular)
 
 
 @ti.func

@@ -46,6 +46,7 @@ class Features:
     clamp: bool = False             # normal force clamped at 0
     contact_lever: bool = False     # lever arm r - δ/2 instead of r
     collisions: bool = False        # log particle-pair contact events
+    regular_walls: bool = True      # evenly spaced equal semicircles: lookup by floor()
     replica_block: int = REPLICA_BLOCK  # 1 on CUDA (a GPU thread per replica)
 
 
@@ -63,6 +64,7 @@ def build(features: Features):
     VERLET = features.integrator == "verlet"
     EVENT = features.integrator == "rk4-event"
     BLOCK = features.replica_block
+    REGULAR = features.regular_walls
     # contact flags are needed for rk4-event, tangential history resets and the collision log
     TRACK = EVENT or TANG or features.collisions
     THREAD_BLOCK = BLOCK if BLOCK > 1 else 128  # CUDA: 128 threads (replicas) per block
@@ -79,26 +81,57 @@ def build(features: Features):
             y[r, s, Lo.PARTICLE_STRIDE * i + Lo.PY]
 
     @ti.func
-    def wall_candidate(tab_wall: ti.template(), tab_cells: ti.template(), params: ti.template(),
-                       r, i, w, u, yy, cell, q, box_length, n_semi):
-        """Candidate q of the cell table for a particle at (u, yy) in wall w's frame.
+    def candidate_range(tab_count: ti.template(), tab_geom: ti.template(), w, u, box_length,
+                        cell_width, n_cells):
+        """The semicircles of wall w that a particle at wall-frame x = u can touch: (first, count).
+
+        Regular walls (compiled in): semicircles j with |u - j p| <= reach, from floor()
+        arithmetic; otherwise the cell table's list for the particle's cell (first = cell).
+        """
+        first = 0
+        count = 0
+        if ti.static(REGULAR):
+            period = tab_geom[w, Lo.G_PERIOD]
+            reach = tab_geom[w, Lo.G_REACH]
+            first = ti.cast(ti.ceil((u - reach) / period), ti.i32)
+            count = ti.cast(ti.floor((u + reach) / period), ti.i32) - first + 1
+        else:
+            c = ti.cast(ti.floor(wrap(u, box_length) / cell_width), ti.i32)
+            first = ti.min(ti.max(c, 0), n_cells - 1)
+            count = tab_count[w, first]
+        return first, count
+
+    @ti.func
+    def wall_candidate(tab_wall: ti.template(), tab_cells: ti.template(), tab_geom: ti.template(),
+                       params: ti.template(), r, i, w, u, yy, first, q, box_length, n_semi):
+        """Candidate q of the range from ``candidate_range`` for a particle at (u, yy).
 
         Returns the contact key, the vector from the semicircle centre to the particle,
-        and the semicircle radius.
+        and the semicircle radius. The key (particle, wall, semicircle, image parity) is
+        the same whichever lookup found the semicircle.
         """
-        k = tab_cells[w, cell, q, 0]
-        image = ti.cast(ti.floor(u / box_length), ti.i32) + tab_cells[w, cell, q, 1]
-        cx = tab_wall[w, k, 0] + image * box_length
-        cy = tab_wall[w, k, 1]
+        k = 0
+        image = 0
+        cx = 0.0
+        cy = 0.0
+        radius = 0.0
+        if ti.static(REGULAR):
+            j = first + q
+            n_wall = ti.cast(tab_geom[w, Lo.G_COUNT], ti.i32)
+            image = j // n_wall
+            k = j - image * n_wall
+            cx = j * tab_geom[w, Lo.G_PERIOD]
+            radius = tab_geom[w, Lo.G_RADIUS]
+        else:
+            k = tab_cells[w, first, q, 0]
+            image = ti.cast(ti.floor(u / box_length), ti.i32) + tab_cells[w, first, q, 1]
+            cx = tab_wall[w, k, 0] + image * box_length
+            cy = tab_wall[w, k, 1]
+            radius = tab_wall[w, k, 2]
         if w == 1:
             cy += params[r, Lo.P_HEIGHT]
         key = ((i * 2 + w) * n_semi + k) * 2 + parity(image)
-        return key, vec2(u - cx, yy - cy), tab_wall[w, k, 2]
-
-    @ti.func
-    def cell_of(u, box_length, cell_width, n_cells):
-        c = ti.cast(ti.floor(wrap(u, box_length) / cell_width), ti.i32)
-        return ti.min(ti.max(c, 0), n_cells - 1)
+        return key, vec2(u - cx, yy - cy), radius
 
     @ti.func
     def pair_key(i, j, n, wall_keys):
@@ -137,7 +170,7 @@ def build(features: Features):
     @ti.func
     def evaluate(y: ti.template(), xi: ti.template(), active: ti.template(), params: ti.template(),
                  body: ti.template(), tab_wall: ti.template(), tab_cells: ti.template(),
-                 tab_count: ti.template(), r, src, dst, n, box_length, cell_width,
+                 tab_count: ti.template(), tab_geom: ti.template(), r, src, dst, n, box_length, cell_width,
                  velocity_now, eta_t_now):
         """Right-hand side: y[dst] = dy/dt at y[src]; xi[dst] = dξ/dt.
 
@@ -180,10 +213,10 @@ def build(features: Features):
             torque_i = 0.0
             for w in range(2):
                 u, yy = wall_frame(y, params, r, src, i, w, n)
-                cell = cell_of(u, box_length, cell_width, n_cells)
-                for q in range(tab_count[w, cell]):
-                    key, sep, radius_j = wall_candidate(tab_wall, tab_cells, params, r, i, w, u, yy,
-                                                        cell, q, box_length, n_semi)
+                first, count = candidate_range(tab_count, tab_geom, w, u, box_length, cell_width, n_cells)
+                for q in range(count):
+                    key, sep, radius_j = wall_candidate(tab_wall, tab_cells, tab_geom, params, r, i, w, u, yy,
+                                                        first, q, box_length, n_semi)
                     dist = sep.norm()
                     overlap = radius_i + radius_j - dist
                     touching = overlap > 0.0
@@ -279,7 +312,7 @@ def build(features: Features):
     @ti.func
     def sync_contacts(y: ti.template(), xi: ti.template(), active: ti.template(), params: ti.template(),
                       body: ti.template(), tab_wall: ti.template(), tab_cells: ti.template(),
-                      tab_count: ti.template(), events: ti.template(), ist: ti.template(),
+                      tab_count: ti.template(), tab_geom: ti.template(), events: ti.template(), ist: ti.template(),
                       r, s, n, box_length, cell_width, t, band):
         """Set each contact flag to δ > 0 at y[s]; a contact that begins or ends gets ξ = 0.
 
@@ -294,10 +327,10 @@ def build(features: Features):
             radius_i = body[i, 0]
             for w in range(2):
                 u, yy = wall_frame(y, params, r, s, i, w, n)
-                cell = cell_of(u, box_length, cell_width, n_cells)
-                for q in range(tab_count[w, cell]):
-                    key, sep, radius_j = wall_candidate(tab_wall, tab_cells, params, r, i, w, u, yy,
-                                                        cell, q, box_length, n_semi)
+                first, count = candidate_range(tab_count, tab_geom, w, u, box_length, cell_width, n_cells)
+                for q in range(count):
+                    key, sep, radius_j = wall_candidate(tab_wall, tab_cells, tab_geom, params, r, i, w, u, yy,
+                                                        first, q, box_length, n_semi)
                     now = flag_for(radius_i + radius_j - sep.norm(), active[r, key], band)
                     if now != active[r, key]:
                         active[r, key] = now
@@ -316,7 +349,7 @@ def build(features: Features):
 
     @ti.func
     def contact_overlap(y: ti.template(), params: ti.template(), body: ti.template(),
-                        tab_wall: ti.template(), tab_cells: ti.template(), tab_count: ti.template(),
+                        tab_wall: ti.template(), tab_cells: ti.template(), tab_count: ti.template(), tab_geom: ti.template(),
                         r, s, n, key, box_length, cell_width):
         """δ of the contact ``key`` at y[s] (-1 if the pair is out of reach)."""
         n_semi = tab_wall.shape[1]
@@ -335,10 +368,10 @@ def build(features: Features):
             i = key // (4 * n_semi)
             w = (key // (2 * n_semi)) % 2
             u, yy = wall_frame(y, params, r, s, i, w, n)
-            cell = cell_of(u, box_length, cell_width, n_cells)
-            for q in range(tab_count[w, cell]):
-                k2, sep, radius_j = wall_candidate(tab_wall, tab_cells, params, r, i, w, u, yy,
-                                                   cell, q, box_length, n_semi)
+            first, count = candidate_range(tab_count, tab_geom, w, u, box_length, cell_width, n_cells)
+            for q in range(count):
+                k2, sep, radius_j = wall_candidate(tab_wall, tab_cells, tab_geom, params, r, i, w, u, yy,
+                                                   first, q, box_length, n_semi)
                 if k2 == key:
                     overlap = body[i, 0] + radius_j - sep.norm()
         return overlap
@@ -346,7 +379,7 @@ def build(features: Features):
     @ti.func
     def earliest_crossing(y: ti.template(), active: ti.template(), params: ti.template(),
                           body: ti.template(), tab_wall: ti.template(), tab_cells: ti.template(),
-                          tab_count: ti.template(), r, n, box_length, cell_width):
+                          tab_count: ti.template(), tab_geom: ti.template(), r, n, box_length, cell_width):
         """Contact whose δ changed sign between y[S_STATE] and y[S_END] first (linear estimate).
 
         Returns (key or -1, δ at the start, δ at the end).
@@ -362,13 +395,13 @@ def build(features: Features):
             radius_i = body[i, 0]
             for w in range(2):
                 u, yy = wall_frame(y, params, r, Lo.S_END, i, w, n)
-                cell = cell_of(u, box_length, cell_width, n_cells)
-                for q in range(tab_count[w, cell]):
-                    key, sep, radius_j = wall_candidate(tab_wall, tab_cells, params, r, i, w, u, yy,
-                                                        cell, q, box_length, n_semi)
+                first, count = candidate_range(tab_count, tab_geom, w, u, box_length, cell_width, n_cells)
+                for q in range(count):
+                    key, sep, radius_j = wall_candidate(tab_wall, tab_cells, tab_geom, params, r, i, w, u, yy,
+                                                        first, q, box_length, n_semi)
                     end = radius_i + radius_j - sep.norm()
                     if (1 if end > 0.0 else 0) != active[r, key]:
-                        start = contact_overlap(y, params, body, tab_wall, tab_cells, tab_count,
+                        start = contact_overlap(y, params, body, tab_wall, tab_cells, tab_count, tab_geom,
                                                 r, Lo.S_STATE, n, key, box_length, cell_width)
                         frac = start / (start - end) if start != end else 0.0
                         if frac < best_frac:
@@ -414,7 +447,7 @@ def build(features: Features):
     @ti.func
     def rk4(y: ti.template(), xi: ti.template(), active: ti.template(), params: ti.template(),
             body: ti.template(), tab_wall: ti.template(), tab_cells: ti.template(),
-            tab_count: ti.template(), r, n, box_length, cell_width, v_now, eta_t_now, h):
+            tab_count: ti.template(), tab_geom: ti.template(), r, n, box_length, cell_width, v_now, eta_t_now, h):
         """Classic RK4 from y[S_STATE] over h into y[S_END]. Returns (F, N, δmax, E_el) at the start.
 
         Stages k1..k4 go to slots S_K1..S_K4; one loop over the stages keeps a single
@@ -426,7 +459,7 @@ def build(features: Features):
         el = 0.0
         for stage in range(4):
             src = Lo.S_STATE if stage == 0 else Lo.S_TMP
-            F_s, N_s, deep_s, el_s = evaluate(y, xi, active, params, body, tab_wall, tab_cells, tab_count,
+            F_s, N_s, deep_s, el_s = evaluate(y, xi, active, params, body, tab_wall, tab_cells, tab_count, tab_geom,
                                               r, src, Lo.S_K1 + stage, n, box_length, cell_width,
                                               v_now, eta_t_now)
             if stage == 0:
@@ -449,7 +482,7 @@ def build(features: Features):
     @ti.func
     def verlet(y: ti.template(), xi: ti.template(), active: ti.template(), params: ti.template(),
                body: ti.template(), tab_wall: ti.template(), tab_cells: ti.template(),
-               tab_count: ti.template(), r, n, box_length, cell_width, v_now, eta_t_now, h):
+               tab_count: ti.template(), tab_geom: ti.template(), r, n, box_length, cell_width, v_now, eta_t_now, h):
         """Velocity Verlet over h; y[S_K1] holds dy/dt at the start and is updated.
 
         Positions (x, y, θ, X) advance with the half-step velocities; forces are taken at
@@ -474,7 +507,7 @@ def build(features: Features):
         if ti.static(TSPRING):
             for c in range(xi.shape[2]):
                 xi[r, Lo.S_TMP, c] = xi[r, Lo.S_STATE, c] + h * xi[r, Lo.S_K1, c]
-        _, _, deep, el = evaluate(y, xi, active, params, body, tab_wall, tab_cells, tab_count, r,
+        _, _, deep, el = evaluate(y, xi, active, params, body, tab_wall, tab_cells, tab_count, tab_geom, r,
                                   Lo.S_TMP, Lo.S_K2, n, box_length, cell_width, v_now, eta_t_now)
         for i in range(n):
             b = Lo.PARTICLE_STRIDE * i
@@ -495,7 +528,7 @@ def build(features: Features):
     @ti.func
     def rk4_event(y: ti.template(), xi: ti.template(), active: ti.template(), params: ti.template(),
                   body: ti.template(), tab_wall: ti.template(), tab_cells: ti.template(),
-                  tab_count: ti.template(), events: ti.template(), ist: ti.template(),
+                  tab_count: ti.template(), tab_geom: ti.template(), events: ti.template(), ist: ti.template(),
                   r, n, box_length, cell_width, v_now, eta_t_now, h, t, tolerance, synced):
         """RK4 over h with the step split where a contact begins or ends.
 
@@ -532,10 +565,10 @@ def build(features: Features):
         trial = remaining
         while remaining > 0.0:
             if need_sync:
-                sync_contacts(y, xi, active, params, body, tab_wall, tab_cells, tab_count, events, ist,
+                sync_contacts(y, xi, active, params, body, tab_wall, tab_cells, tab_count, tab_geom, events, ist,
                               r, Lo.S_STATE, n, box_length, cell_width, t + elapsed, tolerance)
                 need_sync = False
-            F1, N1, d1, e1 = rk4(y, xi, active, params, body, tab_wall, tab_cells, tab_count, r, n,
+            F1, N1, d1, e1 = rk4(y, xi, active, params, body, tab_wall, tab_cells, tab_count, tab_geom, r, n,
                                  box_length, cell_width, v_now, eta_t_now, trial)
             if first:
                 F = F1
@@ -549,7 +582,7 @@ def build(features: Features):
                 accept = True
                 toggle = True
             elif not searching:
-                key, ga, gb = earliest_crossing(y, active, params, body, tab_wall, tab_cells, tab_count,
+                key, ga, gb = earliest_crossing(y, active, params, body, tab_wall, tab_cells, tab_count, tab_geom,
                                                 r, n, box_length, cell_width)
                 if key < 0 or sub >= MAX_SUBSTEPS - 1:
                     accept = True
@@ -575,7 +608,7 @@ def build(features: Features):
                         toggle = True
             else:
                 iterations += 1
-                gm = contact_overlap(y, params, body, tab_wall, tab_cells, tab_count,
+                gm = contact_overlap(y, params, body, tab_wall, tab_cells, tab_count, tab_geom,
                                      r, Lo.S_END, n, key, box_length, cell_width)
                 at_tb = (1 if gm > 0.0 else 0) == new_flag
                 if at_tb:
@@ -629,11 +662,11 @@ def build(features: Features):
     @ti.func
     def record(y: ti.template(), xi: ti.template(), active: ti.template(), params: ti.template(),
                body: ti.template(), tab_wall: ti.template(), tab_cells: ti.template(),
-               tab_count: ti.template(), rec: ti.template(), rec_cols: ti.template(),
+               tab_count: ti.template(), tab_geom: ti.template(), rec: ti.template(), rec_cols: ti.template(),
                r, row, n, box_length, cell_width, v_now, eta_t_now):
         """Write the requested quantities of y[S_STATE] into rec[r, row, :]."""
         wb = Lo.PARTICLE_STRIDE * n
-        F, N, _, elastic = evaluate(y, xi, active, params, body, tab_wall, tab_cells, tab_count, r,
+        F, N, _, elastic = evaluate(y, xi, active, params, body, tab_wall, tab_cells, tab_count, tab_geom, r,
                                     Lo.S_STATE, Lo.S_AUX, n, box_length, cell_width, v_now, eta_t_now)
         if rec_cols[Lo.Q_F] >= 0:
             rec[r, row, rec_cols[Lo.Q_F]] = F
@@ -677,7 +710,7 @@ def build(features: Features):
     def advance(y: ti.types.ndarray(), xi: ti.types.ndarray(), active: ti.types.ndarray(),
                 params: ti.types.ndarray(), sched: ti.types.ndarray(), stage_steps: ti.types.ndarray(),
                 body: ti.types.ndarray(), tab_wall: ti.types.ndarray(), tab_cells: ti.types.ndarray(),
-                tab_count: ti.types.ndarray(), acc: ti.types.ndarray(), ist: ti.types.ndarray(),
+                tab_count: ti.types.ndarray(), tab_geom: ti.types.ndarray(), acc: ti.types.ndarray(), ist: ti.types.ndarray(),
                 fst: ti.types.ndarray(), rec: ti.types.ndarray(), rec_cols: ti.types.ndarray(),
                 events: ti.types.ndarray(),
                 n: ti.i32, box_length: float, cell_width: float, dt: float,
@@ -693,7 +726,7 @@ def build(features: Features):
                 if ist[r, Lo.I_STATUS] == Lo.STATUS_OK:
                     stage = ist[r, Lo.I_STAGE]
                     if ti.static(TRACK):
-                        sync_contacts(y, xi, active, params, body, tab_wall, tab_cells, tab_count, events,
+                        sync_contacts(y, xi, active, params, body, tab_wall, tab_cells, tab_count, tab_geom, events,
                                       ist, r, Lo.S_STATE, n, box_length, cell_width, step_begin * dt, tolerance)
                     synced = True
                     # Verlet keeps dy/dt of the state in S_K1 between calls (and in
@@ -718,34 +751,34 @@ def build(features: Features):
                             for i in range(n):
                                 acc[r, stage, Lo.ACC_FIXED + i] = y[r, Lo.S_STATE, Lo.PARTICLE_STRIDE * i + Lo.PX]
                         if rec_every > 0 and s % rec_every == 0:
-                            record(y, xi, active, params, body, tab_wall, tab_cells, tab_count, rec,
+                            record(y, xi, active, params, body, tab_wall, tab_cells, tab_count, tab_geom, rec,
                                    rec_cols, r, ti.cast(s // rec_every - rec_first, ti.i32), n,
                                    box_length, cell_width, v_now, eta_t_now)
                         F = 0.0
                         deep = 0.0
                         if ti.static(EVENT):
                             F, _, deep, _, synced = rk4_event(y, xi, active, params, body, tab_wall, tab_cells,
-                                                              tab_count, events, ist, r, n, box_length,
+                                                              tab_count, tab_geom, events, ist, r, n, box_length,
                                                               cell_width, v_now, eta_t_now, dt, t, tolerance,
                                                               synced)
                         elif ti.static(VERLET):
                             if refresh:
-                                evaluate(y, xi, active, params, body, tab_wall, tab_cells, tab_count,
+                                evaluate(y, xi, active, params, body, tab_wall, tab_cells, tab_count, tab_geom,
                                          r, Lo.S_STATE, Lo.S_K1, n, box_length, cell_width, v_now, eta_t_now)
                                 refresh = False
                             F, _, deep, _ = verlet(y, xi, active, params, body, tab_wall, tab_cells,
-                                                   tab_count, r, n, box_length, cell_width, v_now,
+                                                   tab_count, tab_geom, r, n, box_length, cell_width, v_now,
                                                    eta_t_now, dt)
                             if ti.static(TRACK):
-                                sync_contacts(y, xi, active, params, body, tab_wall, tab_cells, tab_count,
+                                sync_contacts(y, xi, active, params, body, tab_wall, tab_cells, tab_count, tab_geom,
                                               events, ist, r, Lo.S_STATE, n, box_length, cell_width, t + dt, 0.0)
                         else:
                             F, _, deep, _ = rk4(y, xi, active, params, body, tab_wall, tab_cells,
-                                                tab_count, r, n, box_length, cell_width, v_now,
+                                                tab_count, tab_geom, r, n, box_length, cell_width, v_now,
                                                 eta_t_now, dt)
                             copy_slot(y, xi, r, Lo.S_STATE, Lo.S_END)
                             if ti.static(TRACK):
-                                sync_contacts(y, xi, active, params, body, tab_wall, tab_cells, tab_count,
+                                sync_contacts(y, xi, active, params, body, tab_wall, tab_cells, tab_count, tab_geom,
                                               events, ist, r, Lo.S_STATE, n, box_length, cell_width, t + dt, 0.0)
                         if s >= stage_steps[stage, Lo.ST_WINDOW]:
                             acc[r, stage, Lo.A_FMAX] = ti.max(acc[r, stage, Lo.A_FMAX], F)
@@ -777,7 +810,7 @@ def build(features: Features):
     @ti.kernel
     def probe(y: ti.types.ndarray(), xi: ti.types.ndarray(), active: ti.types.ndarray(),
               params: ti.types.ndarray(), sched: ti.types.ndarray(), body: ti.types.ndarray(),
-              tab_wall: ti.types.ndarray(), tab_cells: ti.types.ndarray(), tab_count: ti.types.ndarray(),
+              tab_wall: ti.types.ndarray(), tab_cells: ti.types.ndarray(), tab_count: ti.types.ndarray(), tab_geom: ti.types.ndarray(),
               out: ti.types.ndarray(), n: ti.i32, box_length: float, cell_width: float):
         """out[r] = (F, N, deepest overlap, elastic energy) at y[r, S_STATE] (flags from δ > 0)."""
         for r in range(y.shape[0]):
@@ -788,10 +821,10 @@ def build(features: Features):
             for i in range(n):
                 for w in range(2):
                     u, yy = wall_frame(y, params, r, Lo.S_STATE, i, w, n)
-                    cell = cell_of(u, box_length, cell_width, n_cells)
-                    for q in range(tab_count[w, cell]):
-                        key, sep, radius_j = wall_candidate(tab_wall, tab_cells, params, r, i, w, u, yy,
-                                                            cell, q, box_length, n_semi)
+                    first, count = candidate_range(tab_count, tab_geom, w, u, box_length, cell_width, n_cells)
+                    for q in range(count):
+                        key, sep, radius_j = wall_candidate(tab_wall, tab_cells, tab_geom, params, r, i, w, u, yy,
+                                                            first, q, box_length, n_semi)
                         if body[i, 0] + radius_j - sep.norm() > 0.0:
                             active[r, key] = 1
                 if ti.static(PAIRS):
@@ -800,7 +833,7 @@ def build(features: Features):
                         if body[i, 0] + body[j, 0] - sep.norm() > 0.0:
                             active[r, pair_key(i, j, n, n * 4 * n_semi)] = 1
             stage = 0
-            F, N, deep, el = evaluate(y, xi, active, params, body, tab_wall, tab_cells, tab_count, r,
+            F, N, deep, el = evaluate(y, xi, active, params, body, tab_wall, tab_cells, tab_count, tab_geom, r,
                                       Lo.S_STATE, Lo.S_AUX, n, box_length, cell_width,
                                       sched[r, stage, Lo.SCH_V], sched[r, stage, Lo.SCH_ETA_T])
             out[r, 0] = F

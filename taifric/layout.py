@@ -22,6 +22,9 @@ WALL_BLOCK = 5
 S_STATE, S_K1, S_K2, S_K3, S_K4, S_TMP, S_AUX, S_END = range(8)
 NSLOT = 8
 
+# regular-wall geometry geom[w, :]: period, radius, semicircles per box, reach of a lookup
+G_PERIOD, G_RADIUS, G_COUNT, G_REACH = range(4)
+
 # per-replica parameters params[r, :]
 P_HEIGHT, P_FORCE, P_WALL_MASS, P_SPRING, P_K, P_ETA, P_KT, P_OFFSET = range(8)
 NPARAM = 8

@@ -159,7 +159,11 @@ class Simulation:
                              record_every=record_every, collisions=bool(collisions),
                              overlap_limit=overlap_limit, event_tolerance=event_tolerance,
                              max_events=int(max_events), chunk_steps=int(chunk_steps))
-        self.features = _features(scenes, integrator, collisions)
+        lower, upper = scenes[0].walls()
+        regular = build_wall_tables(lower, upper, scenes[0].length,
+                                    reach=scenes[0].particle_radius + 0.05)["regular"]
+        self.features = dataclasses.replace(_features(scenes, integrator, collisions),
+                                            regular_walls=regular)
         self._advance = build(self.features)["advance"]
         self._probe = build(self.features)["probe"]
         self.record_names = tuple(record)
@@ -238,6 +242,7 @@ class Simulation:
         self.tab_wall = tables["wall"].astype(fp)
         self.tab_cells = tables["cells"]
         self.tab_count = tables["cell_count"]
+        self.tab_geom = tables["geom"].astype(fp)
         self.acc = np.zeros((R, S, Lo.ACC_FIXED + n), fp)
         self.ist = np.zeros((R, Lo.NIST), np.int32)
         self.fst = np.zeros((R, Lo.NFST), fp)
@@ -266,7 +271,7 @@ class Simulation:
 
     def _kernel_args(self, step_begin, step_end, rec, rec_first):
         return (self.y, self.xi, self.active, self.params, self.sched, self.stage_steps, self.body,
-                self.tab_wall, self.tab_cells, self.tab_count, self.acc, self.ist, self.fst, rec,
+                self.tab_wall, self.tab_cells, self.tab_count, self.tab_geom, self.acc, self.ist, self.fst, rec,
                 self.rec_cols, self.events, self.n_particles, self.box_length,
                 self.tables["cell_width"], self.dt, step_begin, step_end, self.rec_every, rec_first,
                 self.overlap_limit * self.scenes[0].particle_radius,
@@ -276,7 +281,7 @@ class Simulation:
         """Forces at the current state: array [R, 4] of (F, N, deepest overlap, elastic energy)."""
         out = np.zeros((len(self.scenes), 4), self.fp)
         self._probe(self.y, self.xi, self.active, self.params, self.sched, self.body, self.tab_wall,
-                    self.tab_cells, self.tab_count, out, self.n_particles, self.box_length,
+                    self.tab_cells, self.tab_count, self.tab_geom, out, self.n_particles, self.box_length,
                     self.tables["cell_width"])
         return out
 

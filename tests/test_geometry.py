@@ -66,3 +66,30 @@ def test_unequal_wall_periods_are_only_another_table():
     res = run(scene, 20.0)
     assert res.status == ["ok"]
     assert np.isfinite(res.F_mean[0])
+
+
+def test_cell_table_lookup_agrees_with_the_regular_wall_lookup():
+    """The same scene through the general cell-table path (irregular walls) and the
+    compiled-in floor() path for regular walls: the same trajectory to round-off."""
+    import dataclasses
+
+    from taifric.kernels import build
+
+    scene = tf.Scene(particles=2, height=1.5, velocity=0.05, kt=42.0, eta_t=8.0, rotation=True)
+    proto = tf.Protocol(t_end=30.0, average_from=10.0)
+    fast = tf.Simulation(scene, proto, collisions=True)
+    table = tf.Simulation(scene, proto, collisions=True)
+    assert fast.features.regular_walls
+    table.features = dataclasses.replace(table.features, regular_walls=False)
+    table._advance = build(table.features)["advance"]
+    a, b = fast.run(), table.run()
+    assert np.allclose(a.final_state, b.final_state, rtol=0, atol=1e-9)
+    assert a.F_mean[0] == pytest.approx(b.F_mean[0], rel=1e-9)
+    assert len(a.events[0]) == len(b.events[0])
+
+
+def test_irregular_walls_are_detected():
+    from taifric.geometry import Wall, build_wall_tables
+    rough = Wall(centres=(0.0, 0.4, 1.3), heights=(0.0, 0.1, -0.05), radii=(0.5, 0.3, 0.45))
+    assert not build_wall_tables(rough, Wall.regular(2.0), 2.0, reach=0.475)["regular"]
+    assert build_wall_tables(Wall.regular(2.0), Wall.regular(2.0, 0.5), 2.0, reach=0.475)["regular"]
