@@ -251,7 +251,8 @@ def throughput(quick=False, integrator="rk4-event", dt=None):
     head = ["N", "replicas", "M particle-steps per CPU-second", "1 thread: M particle-steps/s (wall)", "cpu/wall",
             "2 threads: M particle-steps/s (wall)", "cpu/wall", "2 vs 1 (wall)"]
     md = "\n".join(["## Throughput", "",
-                    f"{integrator}, dt = {dt:g}, kernels compiled before timing; best of the runs per point; "
+                    f"{integrator}, dt = {dt:g}, kernels compiled before timing, `Simulation.advance` timed (Result "
+                    "packing excluded); best of the runs per point; "
                     "cpu/wall = process CPU time over wall time (how many cores the process got: "
                     "below 1 on one thread means the shared machine gave it part of a core, and the wall "
                     "rates are then low by that factor). Per CPU-second: the single-thread rate per core.", "",
@@ -389,7 +390,8 @@ def peers(quick=False, integrators=("rk4", "verlet"), dts=None):
                     "N = 1, h = 1.64, v = 0.02, same start (taifric's packed states, perturbed by 1e-3 per replica), "
                     "same integrator and dt, in one process, interleaved (taifric, C, ..., taifric, C, ...) and "
                     "best of the repeats. Entries: ns per particle-step and taifric's time over the peer's "
-                    "(> 1: taifric is slower). One thread: CPU time (per core; a shared machine deschedules "
+                    "(> 1: taifric is slower). taifric is timed as its kernel work (`Simulation.advance` to the end); "
+                    "building the Result afterwards (Python, ~23 µs per replica) is not counted. One thread: CPU time (per core; a shared machine deschedules "
                     "processes, CPU time does not count that); two threads: wall clock. "
                     "'C SIMD lanes' pads R up to a multiple of 8 lanes (R = 1 does 8 replicas' work). "
                     "'taichi register-local prototype' is benchmarks/proto_kernel.py (not the engine). "
