@@ -47,6 +47,9 @@ def init(arch: str = "cpu", precision: str = "f64", threads: int | None = None, 
             ti.init(arch=ti.cuda, **kwargs)
         else:
             ti.init(arch=ti.cpu, **kwargs)
+    if arch == "cuda" and ti.lang.impl.current_cfg().arch != ti.cuda:
+        # Taichi falls back to the CPU when CUDA is missing: say so instead
+        raise ParameterError("arch", "CUDA is not available on this machine", "cpu")
     _state.update(initialised=True, arch=arch, precision=precision,
                   threads=None if threads is None else int(threads))
 
