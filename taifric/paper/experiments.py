@@ -34,7 +34,7 @@ def _quick():
         fig1=dict(h=[1.68, 1.64, 1.60], v=[0.005, 0.01, 0.015, 0.02, 0.03, 0.05, 0.08],
                   h_nu=[1.50, 1.53, 1.56, 1.59, 1.62, 1.65, 1.68], v_nu=[0.005, 0.01],
                   v_slow=0.005, v_fast=4.0, t_end=300.0, avg_from=100.0, rec=0.005, k0=4),
-        fig2=dict(h=1.75, v=[0.05, 0.1, 0.2, 0.4], replicas=4, t_end=1500.0, avg_from=100.0,
+        fig2=dict(h=1.75, v=[0.05, 0.1, 0.2, 0.4], replicas=6, t_end=2500.0, avg_from=100.0,
                   rec=0.25, v_series=0.1),
         fig3=dict(h=[1.44, 1.48, 1.52, 1.56, 1.60, 1.64, 1.68], v=0.02, t_const=200.0, rec=0.02,
                   grid=np.linspace(0.80, 1.10, 13), refine=9, t_hold=100.0),
@@ -138,7 +138,7 @@ def estimate(name: str, c) -> float:
         return 2 * ((c.replicas + 2) * s(c.t_end) + c.seed_replicas * s(c.t_seed) + 2 * s(min(c.t_end, 1200.0)) + c.kicks["replicas"] * s(c.t_end)
                     + 2 * c.variants["replicas"] * s(c.variants["t_end"]))
     if name == "fig7":
-        return 2 * (c.replicas + 1) * (s(c.stage * len(c.ramp)) + s(c.t_hold))
+        return 2 * (c.replicas + 1) * (s(c.stage * len(c.ramp)) + s(c.t_hold)) + 2 * 6 * s(c.t_hold / 2)
     if name == "fig8":
         return weight(10) * c.replicas * (s(c.t_end) + s(3 * c.ramp_stage))
     if name == "fig9":
@@ -442,12 +442,17 @@ def fig2(run, c, context):
                         "" if p >= 0.5 else "most runs do not switch between the two levels",
                         "≥ half of the runs switch at least twice and spend >10 % at each level"))
     d = abs(b - 2)
-    v = "reproduces" if d <= 2 * be else ("partly" if d <= 0.5 else "does not")
+    if be > 0.25:  # inconclusive: the error bar alone spans exponents 1.5-2.5
+        v = "partly" if d <= 2 * be else "does not"
+    else:
+        v = "reproduces" if d <= 2 * be else ("partly" if d <= 0.5 else "does not")
     claims.append(claim("2c", "⟨F⟩ ∝ v² at h=1.75 (Bagnold-like)", "exponent 2",
                         f"exponent {fmt(b, be)} over v ∈ [{min(c.v)}, {max(c.v)}] "
                         f"({c.replicas} starts per v, averages over {c.t_end - c.avg_from:g} t.u.)", b, be, v,
-                        "" if v == "reproduces" else f"fitted exponent {b:.2f}, not 2",
-                        "|b − 2| <= 2σ (partly: <= 0.5); weighted log-log fit of the mean over starts"))
+                        "" if v == "reproduces" else (f"inconclusive: σ = {be:.2f} > 0.25" if be > 0.25 and d <= 2 * be
+                                                      else f"fitted exponent {b:.2f}, not 2"),
+                        "|b − 2| <= 2σ with σ <= 0.25 (σ > 0.25: at best partly; |b − 2| <= 0.5: partly); "
+                        "weighted log-log fit of the mean over starts"))
     params = dict(h=c.h, t_end=c.t_end, average_from=c.avg_from, replicas=c.replicas,
                   initial="replica 0: MODEL.md default; others broad random (wall phase, position, velocity ±0.2)")
     return FigureData("fig2", data, params, claims)
@@ -671,7 +676,7 @@ def fig5(run, c, context):
             claims.append(claim("5a", f"N=2, h={h}: nonzero F_0", "F_0 > 0",
                                 f"F_0 = {fmt(tab[p, 0], tab[p, 1])} (paper start, fitted in state "
                                 f"{_state_of_fit(labels[p])} on {int(tab[p, 4])} stages; V/v by stage "
-                                f"{'/'.join(labels[p])}; ⟨F⟩(v={v[0]:g}) = {res.stage_F_mean[p, 0]:.3g} at "
+                                f"{' '.join(labels[p])}; ⟨F⟩(v={v[0]:g}) = {res.stage_F_mean[p, 0]:.3g} at "
                                 f"V/v = {ratio[p, 0]:.2f}); {nz}/{m.sum()} starts with F_0 > 0", tab[p, 0], tab[p, 1],
                                 v_, "" if v_ == "reproduces" else "F_0 not clearly above 0 with the paper's start",
                                 "F_0 − 3σ > 0.1 ⟨F⟩(v=0.02); line through the smallest-v stages of the ramp's "
@@ -749,11 +754,11 @@ def _seed_test(run, res, scenes, r, v, window, count, t_end, rec):
     p = stay / len(sl)
     cl = claim("6/7", f"a run started in the 2/3 state stays in it (v={v:g})", "stable (multistable states)",
                f"{stay}/{len(sl)} runs seeded from a 2/3 state (perturbation 1e-3) stay for {t_end:g} t.u.; "
-               f"windows: {'; '.join('/'.join(l) for l in sl[:4])}", p,
+               f"windows: {'; '.join(' '.join(l) for l in sl[:4])}", p,
                math.sqrt(max(p * (1 - p), 1 / len(sl)) / len(sl)),
                "reproduces" if p >= 0.9 else ("partly" if p > 0 else "does not"),
                "" if p >= 0.9 else "the 2/3 state decays", "≥ 90 % stay in 2/3 (or 1/3) in every window")
-    return cl, np.array(["/".join(l) for l in sl], dtype=str)
+    return cl, np.array([" ".join(l) for l in sl], dtype=str)
 
 
 def kicked(run, scenes, t_total, chunk, eps, rec, seed=0):
@@ -814,7 +819,7 @@ def fig6(run, c, context):
     ratio0 = float(res.V[0, 0] / c.v)
     claims.append(claim("6a", "paper start, h=1.46, v=0.02: V ≈ 0.0133 = (2/3) v", "V/v = 2/3",
                         f"paper start: V/v = {ratio0:.3f} over the second half ({p0} in the last window); "
-                        f"window states {'/'.join(labs[0])}", ratio0, np.nan,
+                        f"window states {' '.join(labs[0])}", ratio0, np.nan,
                         "reproduces" if p0 in LOCK23 else "does not",
                         "" if p0 in LOCK23 else f"the paper's start ends in state {p0}",
                         f"V/v of the last {c.window:g}-t.u. window within 0.02 of 2/3 or its mirror 1/3"))
@@ -899,7 +904,7 @@ def fig6(run, c, context):
     kfin = [l[-1] if len(l) else "n/a" for l in kl]
     klife = A.lifetimes(kl, c.window)
     kever = sum(any(x in LOCK23 for x in l) for l in kl)
-    data["kick_labels"] = np.array(["/".join(l) for l in kl], dtype=str)
+    data["kick_labels"] = np.array([" ".join(l) for l in kl], dtype=str)
     p23k = _frac_of(kfin, LOCK23)
     klife_s = ", ".join(f"{k_}: mean {d['mean']:.0f} t.u. ({d['runs']} runs, {d['censored']} to the end)"
                         for k_, d in klife.items())
@@ -963,7 +968,7 @@ def fig7(run, c, context):
     is23 = np.isin(labels.astype(str), LOCK23)
     frac23 = np.mean(is23, axis=0)
     claims.append(claim("7a", "V = (2/3) v over the ramp (paper start)", "V/v = 2/3 for all v",
-                        f"paper start by stage: {'/'.join(labels[0])}; fraction of {len(scenes)} starts at 2/3 "
+                        f"paper start by stage: {' '.join(labels[0])}; fraction of {len(scenes)} starts at 2/3 "
                         f"per stage (or mirror 1/3): {', '.join(f'{x:.0%}' for x in frac23)}", float(np.mean(labels[0] == '2/3')),
                         np.nan, "reproduces" if np.all(is23[0]) else
                         ("partly" if np.any(is23) else "does not"),
@@ -1044,14 +1049,15 @@ def fig7(run, c, context):
     # lifetime of the states at constant v = min(ramp), same starts, longer
     vh = float(v[i0])
     hold = [s.replace(velocity=vh) for s in scenes]
-    rh = run(hold, tf.Protocol(t_end=c.t_hold, average_from=c.t_hold / 2), record=("position",), record_every=1.0)
+    rh = run(hold, tf.Protocol(t_end=c.t_hold, average_from=c.t_hold / 2), record=("position", "velocity"),
+             record_every=1.0)
     W = 3.0 / vh
     hl, _ = _window_labels(rh, vh, W)
     life = A.lifetimes(hl, W)
     fin = [l[-1] if len(l) else "n/a" for l in hl]
     ever = sum(any(x in LOCK23 for x in l) for l in hl)
     l23 = life.get("2/3") or life.get("1/3")
-    data["hold_labels"] = np.array(["/".join(l) for l in hl], dtype=str)
+    data["hold_labels"] = np.array([" ".join(l) for l in hl], dtype=str)
     life_s = ", ".join(f"{k}: mean {d['mean']:.0f} t.u. ({d['runs']} runs, {d['censored']} to the end)"
                        for k, d in life.items())
     v_ = "reproduces" if l23 and l23["censored"] > 0 and l23["max"] >= c.t_hold / 2 else ("partly" if ever else "does not")
@@ -1066,6 +1072,37 @@ def fig7(run, c, context):
         cl, sl = _seed_test(run, rh, hold, seeds[0], vh, W, 4, c.t_hold / 2, 1.0)
         data["hold_seed_labels"] = sl
         claims.append(cl)
+    else:
+        # start replicas in the middle of a window where a run was in 2/3 (or 1/3): the recorded
+        # positions and velocities are the whole state (no tangential history here)
+        hit = [(r, k) for r, l in enumerate(hl) for k, x in enumerate(l) if x in LOCK23]
+        if hit:
+            r, k = hit[0]
+            tt = rh.times
+            i = int(np.argmin(np.abs(tt - (k + 0.5) * W)))
+            p_ = rh.series["position"][r, i]
+            u_ = rh.series["velocity"][r, i]
+            X0 = hold[r].initial.wall_position if hold[r].initial is not None else 0.0
+            ini = tf.InitialState.make([[p_[0], p_[1]], [p_[2], p_[3]]], [[u_[0], u_[1]], [u_[2], u_[3]]],
+                                       wall_position=X0 + vh * tt[i])
+            b0 = hold[r].replace(initial=ini)
+            sc = tf.replicate(b0, 6, perturb=1e-4, seed=701)
+            rs = run(sc, tf.Protocol(t_end=c.t_hold / 2, average_from=c.t_hold / 4), record=("position",),
+                     record_every=1.0)
+            sl, _ = _window_labels(rs, vh, W)
+            stay = sum(len(l) > 0 and all(x in LOCK23 for x in l) for l in sl)
+            first = sum(len(l) > 0 and l[0] in LOCK23 for l in sl)
+            p = stay / len(sl)
+            data["hold_seed_labels"] = np.array([" ".join(l) for l in sl], dtype=str)
+            claims.append(claim("6/7", f"replicas started inside the 2/3 (or 1/3) state stay in it (v={vh:g})",
+                                "stable (multistable states)",
+                                f"6 runs started at t={tt[i]:g} of run {r} (in {hl[r][k]}), perturbation 1e-4: {first}/6 "
+                                f"still there in the first window, {stay}/6 in every window of {c.t_hold / 2:g} t.u.; "
+                                f"windows: {'; '.join(' '.join(l) for l in sl[:3])}", p,
+                                math.sqrt(max(p * (1 - p), 1 / 6) / 6),
+                                "reproduces" if p >= 0.9 else ("partly" if p > 0 else "does not"),
+                                "" if p >= 0.9 else "the state decays from inside it: a transient",
+                                "≥ 90 % in 2/3 (or 1/3) in every window"))
     params = dict(h=c.h, ramp=list(c.ramp), stage=c.stage, window=c.window, replicas=len(scenes), rec=c.rec,
                   t_hold=c.t_hold, initial="0: paper start; others broad random")
     return FigureData("fig7", data, params, claims)
@@ -1132,7 +1169,7 @@ def fig8(run, c, context):
     v_ = "reproduces" if f0 in LOCK37 else ("partly" if ever else "does not")
     claims.append(claim("8b", "N=10, L=10, h=1.3, v=0.03: all particles at V ≈ (3/7) v", "V/v = 3/7 ≈ 0.429",
                         f"default start (x_i = 1.05+i, our choice): window V/v "
-                        f"{'/'.join(f'{x:.2f}' for x in mean_rat[0])}, last window {f0}; spread over particles "
+                        f"{' '.join(f'{x:.2f}' for x in mean_rat[0])}, last window {f0}; spread over particles "
                         f"(second half) {allsame:.3f}; {len(final)} starts end in {_state_summary(final)}; 3/7 "
                         f"or 4/7 seen in {ever}; lifetimes: {life_s}", float(mean_rat[0][-1]) if len(mean_rat[0]) else np.nan,
                         allsame, v_, "" if v_ == "reproduces" else
@@ -1312,7 +1349,7 @@ def fig10(run, c, context):
         lab = labels[m][:, small].ravel()
         p_ = float(np.mean(lab == "1/2"))
         claims.append(claim("10b", "h=1.56: V = v/2 for v < 0.34", "V/v = 1/2",
-                            f"{p_:.0%} of (start, stage) points at 1/2; paper start {'/'.join(labels[p][small])}",
+                            f"{p_:.0%} of (start, stage) points at 1/2; paper start {' '.join(labels[p][small])}",
                             p_, np.nan, "reproduces" if p_ == 1 else ("partly" if p_ > 0.5 else "does not"),
                             "" if p_ == 1 else "not all at v/2", "every stage with v < 0.34 at 1/2"))
     for h in (1.51, 1.46):
@@ -1342,6 +1379,7 @@ def fig10(run, c, context):
 def fig11(run, c, context):
     claims = []
     data = {}
+    F0_norot = {}
     for rot, panel in ((False, "11a"), (True, "11b")):
         pts = [(h, v, kt) for h in c.h for v in c.v for kt in c.kt]
         scenes = [tf.Scene(particles=1, height=h, velocity=v, kt=kt * K, eta_t=ETA, rotation=rot) for h, v, kt in pts]
@@ -1362,7 +1400,11 @@ def fig11(run, c, context):
         data.update({f"{key}_h": H, f"{key}_v": Vw, f"{key}_kt": KT, f"{key}_F": F, f"{key}_F0": tab,
                      f"{key}_ratio": res.V[:, 0] / Vw})
         main = tab[tab[:, 1] == 0.01]
-        desc = "; ".join(f"h={r[0]}: F_0 = {fmt(r[2], r[3])} (⟨F⟩(0.02) = {r[4]:.3g})" for r in main)
+        if not rot:
+            F0_norot.update({r[0]: r[2] for r in main})
+        desc = "; ".join(f"h={r[0]}: F_0 = {fmt(r[2], r[3])} (⟨F⟩(0.02) = {r[4]:.3g}"
+                         + (f"; {r[2] / F0_norot[r[0]]:.1%} of the F_0 without rotation" if rot and r[0] in F0_norot else "")
+                         + ")" for r in main)
         if not rot:
             ok = all(nonzero_verdict(r[2], r[3], r[4]) == "reproduces" for r in main)
             claims.append(claim(panel, "K_t=0.01K, η_t=η, no rotation: nonzero F_0", "F_0 > 0", desc,
