@@ -97,8 +97,8 @@ def run_paper(mode="quick", only=None, out="renders/paper", progress=True, figur
     import taifric as tf
     from . import experiments as E
     from . import report
+    names = select(only)  # validate before Taichi starts
     tf.init()
-    names = select(only)
     cfg = E.config(mode, overrides)
     os.makedirs(os.path.join(out, "data"), exist_ok=True)
     runner = Runner(sum(E.estimate(n, cfg[n]) for n in names), progress=progress)
