@@ -527,7 +527,17 @@ def run_all(out="renders/bench", quick=False, only=None):
     os.makedirs(out, exist_ok=True)
     t0 = time.time()
     info = common.machine()
-    parts, data = {}, {"machine": info, "quick": quick}
+    parts, data = {}, {"machine": info, "quick": quick, "md": {}}
+    if only:
+        # keep the other sections of an earlier full run in the same folder
+        try:
+            with open(os.path.join(out, "results.json")) as f:
+                old = json.load(f)
+            if old.get("quick") == quick and "md" in old:
+                data.update({k: v for k, v in old.items() if k not in ("machine", "quick")})
+                parts.update(old["md"])
+        except (OSError, ValueError):
+            pass
     for name in SECTIONS:
         if only and name not in only:
             continue
@@ -536,6 +546,7 @@ def run_all(out="renders/bench", quick=False, only=None):
               "scaling": scaling, "lanes": lanes}[name]
         md, d = fn(quick=quick)
         parts[name], data[name] = md, d
+        data["md"][name] = md
         print(md, flush=True)
         if name == "workprecision":
             plot_work_precision(d, out)

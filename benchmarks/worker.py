@@ -377,8 +377,10 @@ def job_anatomy(p):
         prob = problem_from_simulation(mk())
         mk().advance(2)
         cases = [("prototype: state in registers, wall by floor()", lambda: proto_kernel.run(prob)),
-                 ("+ the engine's per-step contact-flag pass", lambda: proto_kernel.run(prob, sync=True)),
-                 ("+ the engine's cell-table wall lookup", lambda: proto_kernel.run(prob, table=True))]
+                 ("+ a per-step contact-flag pass (the engine's before 701f562)",
+                  lambda: proto_kernel.run(prob, sync=True)),
+                 ("+ the cell-table wall lookup (the engine's before e8ca351; irregular walls)",
+                  lambda: proto_kernel.run(prob, table=True))]
         if integ == "rk4":
             cases.append(("state in ndarray slots (as the engine), wall by floor()",
                           lambda: proto_kernel.run_slots(prob)))
