@@ -17,8 +17,8 @@ import numpy as np
 from . import common
 
 INTEGRATORS = ("verlet", "rk4", "rk4-event")
-#: the engine's provisional defaults (taifric.integrators.DEFAULT_DT)
-ENGINE_DT = {"rk4-event": 2e-3, "rk4": 5e-4, "verlet": 5e-4}
+#: the engine's defaults for N = 1 (taifric.integrators.DEFAULT_DT)
+ENGINE_DT = {"rk4-event": 5e-3, "rk4": 5e-4, "verlet": 2.5e-4}
 #: dt grid: 0.04 / 2^k, so every dt divides the record interval 0.04 and the stage times
 GRID_TOP = 0.04
 #: accuracy targets for the recommendation

@@ -27,7 +27,9 @@ fig = figure((640, 360))
 axes = fig.subplots(1, 2, sharey=True)
 for (v, (t_end, spacing, every)), ax, name in zip(runs.items(), axes, ("small", "large")):
     scene = tf.Scene(particles=1, height=H, velocity=v)
-    rec = render.record(scene, t_end + spacing, spacing, progress=args.progress)
+    # at v = 3.5 the path is recorded every 0.002: a time step that divides it
+    rec = render.record(scene, t_end + spacing, spacing, progress=args.progress,
+                        **({"dt": 1e-3} if spacing < 5e-3 else {}))
     t_start = t_end - frames * every
     report(render.animate(scene, path(args, f"demo_slip_{name}_v.gif"), t_end=t_end, t_start=t_start,
                           every=every, fps=15, size=size, recording=rec, progress=args.progress))

@@ -791,6 +791,11 @@ def build(features: Features):
                                 bad = Lo.STATUS_NONFINITE
                         if bad == 0 and deep > overlap_limit:
                             bad = Lo.STATUS_OVERLAP
+                        if bad == 0:
+                            for i in range(n):
+                                height_i = y[r, Lo.S_STATE, Lo.PARTICLE_STRIDE * i + Lo.PY]
+                                if height_i < 0.0 or height_i > params[r, Lo.P_HEIGHT]:
+                                    bad = Lo.STATUS_ESCAPED
                         if bad != 0:
                             ist[r, Lo.I_STATUS] = bad
                             fst[r, Lo.F_STOP_TIME] = t + dt

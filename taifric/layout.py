@@ -37,9 +37,10 @@ ST_START, ST_WINDOW, ST_END = range(3)
 # integer status ist[r, :]
 I_STATUS, I_EVENTS, I_STAGE, I_EVENTS_TOTAL = range(4)
 NIST = 4
-STATUS_OK, STATUS_NONFINITE, STATUS_OVERLAP = 0, 1, 2
+STATUS_OK, STATUS_NONFINITE, STATUS_OVERLAP, STATUS_ESCAPED = 0, 1, 2, 3
 STATUS_NAMES = {STATUS_OK: "ok", STATUS_NONFINITE: "non-finite state (NaN or Inf)",
-                STATUS_OVERLAP: "overlap deeper than the limit"}
+                STATUS_OVERLAP: "overlap deeper than the limit",
+                STATUS_ESCAPED: "a particle left the channel (y < 0 or y > h: tunnelled through a wall)"}
 # float status fst[r, :]: guard stop time and value, deepest overlap seen in the run
 F_STOP_TIME, F_STOP_VALUE, F_DEEPEST = range(3)
 NFST = 3

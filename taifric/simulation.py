@@ -25,7 +25,8 @@ from . import layout as Lo
 from . import runtime
 from .errors import ParameterError, check_positive
 from .geometry import build_wall_tables
-from .integrators import DEFAULT_DT, INTEGRATORS, STABILITY_FACTOR, check_integrator
+from .integrators import (INTEGRATORS, STABILITY_FACTOR, TANGENTIAL_STABILITY, check_integrator,
+                          default_dt, tangential_rate)
 from .kernels import Features, build
 from .scene import Scene
 
@@ -105,12 +106,17 @@ def _features(scenes: Sequence[Scene], integrator: str, collisions: bool) -> Fea
 
 
 def stability_limit(scene: Scene, integrator: str) -> float:
-    """Largest accepted dt: factor × sqrt(m / (2 K)) (measured: integrators.STABILITY_FACTOR).
+    """Largest accepted dt: factor × sqrt(m / (2 K)) (measured: integrators.STABILITY_FACTOR),
+    and 3/4 of the tangential-damping limit c / λ_t (integrators.TANGENTIAL_STABILITY).
 
     The pair contact (reduced mass m/2) is the stiffest; the factor was measured on runs
     where several contacts act at once, so it holds for N = 1 as well.
     """
-    return STABILITY_FACTOR[integrator] * math.sqrt(scene.mass / 2 / scene.stiffness)
+    limit = STABILITY_FACTOR[integrator] * math.sqrt(scene.mass / 2 / scene.stiffness)
+    rate = tangential_rate(scene)
+    if rate > 0:  # tangential damping (with rotation: effective mass m/3)
+        limit = min(limit, 0.75 * TANGENTIAL_STABILITY[integrator] / rate)
+    return limit
 
 
 class Simulation:
@@ -139,14 +145,15 @@ class Simulation:
                 raise ParameterError("scenes", f"expected Scene, got {type(s).__name__}", "Scene objects")
         self.scenes = scenes
         self.integrator = check_integrator(integrator)
-        self.dt = DEFAULT_DT[integrator] if dt is None else dt
+        default = default_dt(integrator, scenes)
+        self.dt = default if dt is None else dt
         check_positive("dt", self.dt)
         limit = min(stability_limit(s, integrator) for s in scenes)
         if self.dt > limit:
             raise ParameterError("dt", f"{self.dt} above the stability limit of {integrator} "
                                  f"for the stiffest contact", f"(0, {limit:.4g}]")
-        if self.dt > 1.001 * DEFAULT_DT[integrator]:
-            warnings.warn(f"dt = {self.dt} is above the accuracy default {DEFAULT_DT[integrator]} "
+        if self.dt > 1.001 * default:
+            warnings.warn(f"dt = {self.dt} is above the accuracy default {default} "
                           f"of {integrator}: averages may be off (README, Choosing dt)", stacklevel=2)
         check_positive("overlap_limit", overlap_limit)
         if event_tolerance is None:  # on δ, in length units: near round-off of the precision

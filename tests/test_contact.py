@@ -53,10 +53,16 @@ def test_head_on_wall_restitution_matches_linear_spring_dashpot(integrator, dt):
     assert vy / 1.0 == pytest.approx(e, rel=0.01)
 
 
-def test_event_located_restitution_is_exact_to_tolerance():
+def test_event_located_restitution_converges_at_fourth_order():
+    """Events are located exactly, so only RK4's truncation inside the contact is left:
+    the error falls as dt^4 (measured 1.8e-4 at the default dt = 5e-3, 8.6e-6 at 2e-3,
+    6.1e-7 at 1e-3, 4.0e-8 at 5e-4: ratios 14 and 15 per halving)."""
     scene = free_scene([[1.0, 0.95]], [[0.0, -1.0]])
-    res = run(scene, 0.2, integrator="rk4-event")
-    assert res.final_state[0, 3] == pytest.approx(analytic_restitution(scene.mass), rel=1e-4)
+    e = analytic_restitution(scene.mass)
+    err = [abs(run(scene, 0.2, integrator="rk4-event", dt=dt).final_state[0, 3] / e - 1)
+           for dt in (5e-3, 2e-3, 1e-3)]
+    assert err[0] < 1e-3
+    assert err[1] / err[2] > 10
 
 
 def test_force_repels_and_dissipates_sign_typo_not_reproduced():

@@ -179,11 +179,11 @@ def animate(scene, output: str, t_end=None, every=None, fps=None, duration=None,
     instead of simulating (its record spacing must divide ``every``).
     """
     from .frames import FrameRenderer, FrameSource, record
-    from ..integrators import DEFAULT_DT
+    from ..integrators import default_dt
 
     video_format(output)
     t_end, every, fps, n_frames = resolve_timing(t_end, every, fps, duration, t_start)
-    sim_dt = dt if dt is not None else DEFAULT_DT["rk4-event"]
+    sim_dt = dt if dt is not None else default_dt("rk4-event", [scene])
     if recording is None:
         if trace_every is None:
             sub = every / 4
