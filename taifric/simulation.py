@@ -167,10 +167,10 @@ class Simulation:
                              overlap_limit=overlap_limit, event_tolerance=event_tolerance,
                              max_events=int(max_events), chunk_steps=int(chunk_steps))
         lower, upper = scenes[0].walls()
-        regular = build_wall_tables(lower, upper, scenes[0].length,
-                                    reach=scenes[0].particle_radius + 0.05)["regular"]
+        self.tables = build_wall_tables(lower, upper, scenes[0].length,
+                                        reach=scenes[0].particle_radius + 0.05)
         self.features = dataclasses.replace(_features(scenes, integrator, collisions),
-                                            regular_walls=regular)
+                                            regular_walls=self.tables["regular"])
         self._advance = build(self.features)["advance"]
         self._probe = build(self.features)["probe"]
         self.record_names = tuple(record)
@@ -217,9 +217,7 @@ class Simulation:
 
         fp = np.float64 if runtime.precision() == "f64" else np.float32
         self.fp = fp
-        lower, upper = first.walls()
-        tables = build_wall_tables(lower, upper, first.length, reach=first.particle_radius + 0.05)
-        self.tables = tables
+        tables = self.tables
         D = Lo.state_size(n)
         C = Lo.contact_slots(n, tables["max_semicircles"])
         self.y = np.zeros((R, Lo.NSLOT, D), fp)
