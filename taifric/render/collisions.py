@@ -126,12 +126,18 @@ def collision_plot(rec: Recording, path=None, size=(480, 640), t_range=None, ax=
     sc = rec.scene
     ax.set_title(f"collisions, N = {sc.particles}, L = {sc.length:g}, h = {sc.height:g}, "
                  f"v = {sc.velocity[0]:g}", fontsize=9)
-    if fig is not None:
-        fig.tight_layout()
-        if path is not None:
-            fig.savefig(path)
-        return fig
-    return ax
+    return _finish(fig, ax, path)
+
+
+def _finish(fig, ax, path):
+    """A figure made here is laid out, saved when ``path`` is given, and returned; an axis
+    handed in by the caller is returned as it is."""
+    if fig is None:
+        return ax
+    fig.tight_layout()
+    if path is not None:
+        fig.savefig(path)
+    return fig
 
 
 def trajectory_plot(rec: Recording, path=None, size=(640, 480), ratio: float = 3.0 / 7.0, ax=None):
@@ -160,12 +166,7 @@ def trajectory_plot(rec: Recording, path=None, size=(640, 480), ratio: float = 3
     ax.set_xlabel("t")
     ax.set_ylabel("x̃ (unwrapped)")
     ax.set_title(f"N = {sc.particles}, L = {sc.length:g}, h = {sc.height:g}, v = {v:g}", fontsize=9)
-    if fig is not None:
-        fig.tight_layout()
-        if path is not None:
-            fig.savefig(path)
-        return fig
-    return ax
+    return _finish(fig, ax, path)
 
 
 def _fraction(x):
