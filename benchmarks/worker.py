@@ -333,26 +333,14 @@ def job_lanes(p):
                           ("C lanes 8 (native)", lambda: c_ref.run(prob, p["threads"], "c-native", simd=True))]
             cases += [("Taichi registers", lambda: proto_kernel.run(prob))]
             cases += [(f"Taichi lanes {w}", (lambda w=w: proto_kernel.run_lanes(prob, w))) for w in p["widths"]]
-            best, F, err = {}, {}, {}
+            err = {}
             for name, fn in cases:
                 try:
                     mk().advance(2) if fn is None else fn()
                 except Exception as exc:  # noqa: BLE001 - report, go on
                     err[name] = f"{type(exc).__name__}: {str(exc)[:120]}"
-            for _ in range(p.get("repeat", 3)):
-                for name, fn in cases:
-                    if name in err:
-                        continue
-                    run = _Kernel(mk()) if fn is None else None
-                    with common.Timer() as t:
-                        if fn is None:
-                            run()
-                        else:
-                            st = fn()
-                    if fn is None:
-                        res = run.result()
-                    best[name] = min(best.get(name, math.inf), t.cpu if p["threads"] == 1 else t.wall)
-                    F[name] = np.asarray(res.F_mean, float) if fn is None else prob.F_mean(st)
+            best, F = _best_of([c for c in cases if c[0] not in err], mk, prob, p.get("repeat", 3),
+                               cpu_clock=p["threads"] == 1)
             for name, _ in cases:
                 if name in err:
                     rows.append(dict(integrator=integ, R=R, case=name, error=err[name]))
@@ -364,6 +352,25 @@ def job_lanes(p):
 
 
 # ---------------------------------------------------------------------------- anatomy
+def _best_of(cases, mk, prob, repeat, cpu_clock):
+    """Time the cases interleaved (engine when fn is None: a fresh Simulation each time).
+
+    Returns ({name: best time}, {name: <F> per replica}); CPU time or wall time.
+    """
+    best, F = {}, {}
+    for _ in range(repeat):
+        for name, fn in cases:
+            run = _Kernel(mk()) if fn is None else None
+            with common.Timer() as t:
+                if fn is None:
+                    run()
+                else:
+                    st = fn()
+            best[name] = min(best.get(name, math.inf), t.cpu if cpu_clock else t.wall)
+            F[name] = np.asarray(run.result().F_mean, float) if fn is None else prob.F_mean(st)
+    return best, F
+
+
 def job_anatomy(p):
     """Where the engine's time goes: the register prototype with one engine trait added at a time."""
     tf = _init(p)
@@ -388,19 +395,7 @@ def job_anatomy(p):
         for _, fn in cases:
             if fn is not None:
                 fn()
-        best, F = {}, {}
-        for _ in range(p.get("repeat", 3)):
-            for name, fn in cases:
-                run = _Kernel(mk()) if fn is None else None
-                with common.Timer() as t:
-                    if fn is None:
-                        run()
-                    else:
-                        st = fn()
-                if fn is None:
-                    res = run.result()
-                best[name] = min(best.get(name, math.inf), t.cpu)
-                F[name] = np.asarray(res.F_mean, float) if fn is None else prob.F_mean(st)
+        best, F = _best_of(cases, mk, prob, p.get("repeat", 3), cpu_clock=True)
         F_tf = F["taifric engine"]
         for name, _ in cases:
             out.append(dict(integrator=integ, case=name, cpu_ns=best[name] / (R * prob.n_steps) * 1e9,
