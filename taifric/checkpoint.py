@@ -20,7 +20,7 @@ import numpy as np
 from .errors import ParameterError
 from .results import write_npz_atomic
 
-FORMAT = "taifric-checkpoint-1"
+FORMAT = "taifric-checkpoint-2"  # 2: acc keeps x̃ at the window start beside V
 
 
 def save_checkpoint(sim, path: str, extra: dict | None = None):
@@ -28,7 +28,7 @@ def save_checkpoint(sim, path: str, extra: dict | None = None):
     snap = sim.snapshot()
     meta = dict(format=FORMAT, scenes=[s.parameters() for s in sim.scenes],
                 protocol=dataclasses.asdict(sim.protocol), settings=sim.settings,
-                step=int(snap["step"]), time=sim.time, n_records=[len(r[0]) if len(r) else 0 for r in snap["records"]],
+                step=int(snap["step"]), time=sim.time, stage_steps=sim.stage_steps.tolist(), n_records=[len(r[0]) if len(r) else 0 for r in snap["records"]],
                 n_events=[[len(e) for e in log] for log in snap["event_log"]])
     from . import __version__
     meta["version"] = __version__
@@ -44,9 +44,13 @@ def save_checkpoint(sim, path: str, extra: dict | None = None):
     write_npz_atomic(path, arrays)
 
 
-def load_checkpoint(path: str, t_end: float | None = None):
-    """Rebuild the Simulation of a checkpoint; ``t_end`` extends a one-stage run.
+def load_checkpoint(path: str, t_end: float | None = None, average_from: float | None = None):
+    """Rebuild the Simulation of a checkpoint; ``t_end`` (and ``average_from``) extend a one-stage run.
 
+    The averages stay right wherever the new window starts: at or after the checkpoint
+    (its reset runs after the resume), or exactly where the checkpoint's window began (the
+    integrals carry on). A window that would start before the checkpoint anywhere else
+    cannot be right (what it needs was never integrated) and is refused in one line.
     Returns (simulation, meta)."""
     from .scene import Scene
     from .simulation import Protocol, Simulation
@@ -55,7 +59,8 @@ def load_checkpoint(path: str, t_end: float | None = None):
         with np.load(path, allow_pickle=False) as z:
             meta = json.loads(str(z["meta"]))
             if meta.get("format") != FORMAT:
-                raise ParameterError("--resume", f"{path} is not a taifric checkpoint", FORMAT)
+                raise ParameterError("--resume", f"{path} is not a taifric checkpoint of this version "
+                                     f"(format {meta.get('format')!r})", FORMAT)
             arrays = {k: z[k] for k in z.files if k != "meta"}
     except ParameterError:
         raise
@@ -63,17 +68,25 @@ def load_checkpoint(path: str, t_end: float | None = None):
         raise ParameterError("--resume", f"cannot read {path}: {type(exc).__name__}",
                              "a checkpoint written by taifric") from None
     protocol = Protocol(**meta["protocol"])
-    if t_end is not None:
+    if t_end is not None or average_from is not None:
         if protocol.stage_duration is not None:
-            raise ParameterError("--t-end", "cannot extend a staged run on resume", "one-stage runs only")
-        if t_end < meta["time"]:
+            name = "--t-end" if t_end is not None else "--average-from"
+            raise ParameterError(name, "cannot change a staged run on resume", "one-stage runs only")
+        if t_end is not None and t_end < meta["time"]:
             raise ParameterError("--t-end", f"{t_end} is before the checkpoint time {meta['time']}",
                                  f">= {meta['time']}")
-        protocol = dataclasses.replace(protocol, t_end=t_end)
+        changes = {}
+        if t_end is not None:
+            changes["t_end"] = t_end  # average_from unset: the window is the new run's second half
+        if average_from is not None:
+            changes["average_from"] = average_from
+        protocol = dataclasses.replace(protocol, **changes)
     scenes = [Scene.from_parameters(p) for p in meta["scenes"]]
     sim = Simulation(scenes, protocol, **meta["settings"])
     if sim.n_steps < meta["step"]:
         raise ParameterError("--t-end", "ends before the checkpoint", f">= {meta['time']}")
+    _check_windows(sim, np.asarray(meta["stage_steps"], np.int64), int(meta["step"]),
+                   "--average-from" if average_from is not None else "--t-end")
     rec = arrays["records"]
     steps = arrays["record_steps"]
     snap = {k: arrays[k] for k in sim._STATE_ARRAYS}
@@ -84,6 +97,19 @@ def load_checkpoint(path: str, t_end: float | None = None):
                          for r in range(len(scenes))]
     sim.restore(snap)
     return sim, meta
+
+
+def _check_windows(sim, old_steps, step, name):
+    """Refuse a resumed protocol whose averaging window starts before the checkpoint step
+    anywhere but where the checkpointed run's window started."""
+    dt = sim.dt
+    for k, (new, old) in enumerate(zip(sim.stage_steps, old_steps)):
+        if new[1] < step and new[1] != old[1]:
+            raise ParameterError(
+                name, f"the resumed window of stage {k} would start at t = {new[1] * dt:.6g}, before the "
+                f"checkpoint at t = {step * dt:.6g}, but the checkpoint has averaged from t = {old[1] * dt:.6g}: "
+                "the averages would be wrong",
+                f"--average-from {old[1] * dt:.6g}, or a window starting at t >= {step * dt:.6g}")
 
 
 class Checkpointer:
@@ -97,14 +123,23 @@ class Checkpointer:
         self.every_steps = max(1, int(round(every / sim.dt)))
         self.every = every
         self.argv = list(argv or [])
+        self.failed = None
 
     def maybe_write(self, sim):
         if sim.step % self.every_steps == 0 or sim.step >= sim.n_steps:
             self.write()
 
     def write(self):
-        save_checkpoint(self.sim, self.path, dict(checkpoint=self.path, checkpoint_every=self.every,
-                                                  argv=self.argv))
+        """Write the checkpoint. A write that fails (a full disk) names the file and keeps the
+        previous checkpoint (writes are atomic); the run goes on."""
+        try:
+            save_checkpoint(self.sim, self.path, dict(checkpoint=self.path, checkpoint_every=self.every,
+                                                      argv=self.argv))
+            self.failed = None
+        except OSError as exc:
+            self.failed = exc.strerror or str(exc)
+            print(f"taifric: warning: cannot write the checkpoint {self.path!r} at t = {self.sim.time:.6g} "
+                  f"({self.failed}); the previous checkpoint there is kept", file=sys.stderr)
 
 
 @contextlib.contextmanager

@@ -15,32 +15,48 @@ import sys
 
 import numpy as np
 
+from .cli import EXIT_OK, EXIT_OUTPUT_MOVED, EXIT_REPLICA_STOPPED
 from .errors import ParameterError
 
 SWEEPABLE = ("height", "velocity", "force", "wall_mass", "spring", "kt", "eta_t")
 
 
 def _floats(name):
+    """Comma-separated real numbers (negative ones too: they are then range-checked by name)."""
     def parse(text):
         try:
             vals = [float(v) for v in text.split(",") if v.strip() != ""]
         except ValueError:
-            raise argparse.ArgumentTypeError(f"{name}: expected numbers separated by commas, got {text!r}")
+            raise argparse.ArgumentTypeError(f"expected numbers separated by commas, got {text!r}")
         if not vals:
-            raise argparse.ArgumentTypeError(f"{name}: no value given")
+            raise argparse.ArgumentTypeError(f"expected at least one number, got {text!r}")
         return vals
     return parse
+
+
+def _number(text):
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}")
+
+
+def _integer(text):
+    try:
+        return int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}")
 
 
 def add_parser(sub):
     p = sub.add_parser("simulate", help="run an ensemble and print or save its averages",
                        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     g = p.add_argument_group("scene (comma lists: one replica per value)")
-    g.add_argument("--particles", type=int, default=1, help="number of discs N (default 1)")
+    g.add_argument("--particles", type=_integer, default=1, help="number of discs N (default 1)")
     g.add_argument("--height", type=_floats("height"), default=[1.64], help="wall separation h")
     g.add_argument("--velocity", type=_floats("velocity"), default=[0.02],
                    help="wall velocity v; several values with --stage-duration: a stepped ramp")
-    g.add_argument("--box-length", type=float, default=None, help="box length L (default N)")
+    g.add_argument("--box-length", type=_number, default=None, help="box length L (default N)")
     g.add_argument("--kt", type=_floats("kt"), default=[0.0], help="tangential stiffness K_t")
     g.add_argument("--eta-t", type=_floats("eta-t"), default=[0.0], help="tangential damping η_t (absolute)")
     g.add_argument("--rotation", action=argparse.BooleanOptionalAction, default=False,
@@ -54,20 +70,20 @@ def add_parser(sub):
     g.add_argument("--wall-mass", type=_floats("wall-mass"), default=[5.0], help="upper wall mass M")
     g.add_argument("--spring", type=_floats("spring"), default=[5.0], help="spring constant k (--drive spring)")
     g.add_argument("--sweep", action="store_true", help="outer product of the listed values")
-    g.add_argument("--replicas", type=int, default=1, help="copies of every parameter point")
-    g.add_argument("--perturb", type=float, default=0.0,
+    g.add_argument("--replicas", type=_integer, default=1, help="copies of every parameter point")
+    g.add_argument("--perturb", type=_number, default=0.0,
                    help="amplitude of the seeded uniform perturbation of positions and velocities")
-    g.add_argument("--seed", type=int, default=0, help="seed of the perturbations")
+    g.add_argument("--seed", type=_integer, default=0, help="seed of the perturbations")
     t = p.add_argument_group("protocol")
-    t.add_argument("--t-end", type=float, default=None, help="end time (one stage)")
-    t.add_argument("--average-from", type=float, default=None, help="start of the average (default t_end/2)")
-    t.add_argument("--stage-duration", type=float, default=None, help="duration of each schedule stage")
-    t.add_argument("--stage-discard", type=float, default=None,
+    t.add_argument("--t-end", type=_number, default=None, help="end time (one stage)")
+    t.add_argument("--average-from", type=_number, default=None, help="start of the average (default t_end/2)")
+    t.add_argument("--stage-duration", type=_number, default=None, help="duration of each schedule stage")
+    t.add_argument("--stage-discard", type=_number, default=None,
                    help="time discarded at the start of each stage (default half a stage)")
     n = p.add_argument_group("numerics and output")
-    n.add_argument("--dt", type=float, default=None, help="time step (default: the integrator's)")
+    n.add_argument("--dt", type=_number, default=None, help="time step (default: the integrator's)")
     n.add_argument("--integrator", default="rk4-event", help="rk4-event | rk4 | verlet")
-    n.add_argument("--threads", type=int, default=None, help="CPU threads (default: all)")
+    n.add_argument("--threads", type=_integer, default=None, help="CPU threads (default: all)")
     n.add_argument("--arch", default="cpu", help="cpu | cuda")
     n.add_argument("--precision", default="f64", help="f64 | f32")
     n.add_argument("--json", action="store_true", help="print one JSON object")
@@ -75,14 +91,18 @@ def add_parser(sub):
     n.add_argument("--progress", action="store_true", help="show a progress bar")
     c = p.add_argument_group("checkpoints")
     c.add_argument("--checkpoint", default=None, help="write a checkpoint FILE.npz during the run")
-    c.add_argument("--checkpoint-every", type=float, default=None, help="simulation time between checkpoints")
+    c.add_argument("--checkpoint-every", type=_number, default=None, help="simulation time between checkpoints")
     c.add_argument("--resume", default=None, help="continue from a checkpoint FILE.npz")
     p.set_defaults(func=run_command)
+    p.set_defaults(parser_defaults={a.dest: a.default for a in p._actions})
     return p
 
 
-def scenes_from_args(args):
-    """The ensemble that the options describe (a list of Scene)."""
+def scenes_from_args(args, protocol=None):
+    """The ensemble that the options describe (a list of Scene).
+
+    With ``protocol``, the memory the run will need is checked before the replicas are made
+    (``--replicas 100000000`` is refused in one line instead of filling the machine)."""
     from .scene import Scene, replicate
 
     if args.replicas < 1:
@@ -107,50 +127,92 @@ def scenes_from_args(args):
         points = [{k: (v[i] if len(v) > 1 else v[0]) for k, v in lists.items()} for i in range(count)]
     base = dict(particles=args.particles, box_length=args.box_length, rotation=args.rotation,
                 clamp=args.clamp, lever=args.lever, drive=args.drive, perturb=args.perturb, seed=args.seed)
+    points = [Scene(**base, **pt) for pt in points]
+    if protocol is not None:
+        _check_memory(points, args, protocol)
     scenes = []
-    for pt in points:
-        scene = Scene(**base, **pt)
+    for scene in points:
         scenes.extend(replicate(scene, args.replicas) if args.replicas > 1 else [scene])
     return scenes
+
+
+def _check_memory(points, args, protocol):
+    from .integrators import check_integrator, default_dt
+    from .simulation import check_memory, memory_estimate
+
+    check_integrator(args.integrator)
+    dt = args.dt if args.dt is not None and args.dt > 0 else default_dt(args.integrator, points)
+    n_schedule = max(max(len(s.velocity), len(s.eta_t)) for s in points)
+    stages = protocol.stages(n_schedule)
+    n_steps = int(round(stages[-1][2] / dt))
+    need = len(points) * memory_estimate(points[0], args.replicas, n_steps, len(stages))
+    check_memory(need, "--replicas")
+
+
+#: options that describe a new run; with --resume the checkpoint holds them
+_NEW_RUN_ONLY = ("particles", "height", "velocity", "box_length", "kt", "eta_t", "rotation", "clamp",
+                 "lever", "drive", "force", "wall_mass", "spring", "sweep", "replicas", "perturb", "seed",
+                 "stage_duration", "stage_discard", "dt", "integrator")
+
+
+def _check_options(args, parser_defaults):
+    """Range checks that need no scene: checkpoint cadence, and options unused with --resume."""
+    if args.checkpoint_every is not None and not args.checkpoint_every > 0:
+        raise ParameterError("--checkpoint-every", f"got {args.checkpoint_every!r}", "(0, inf) time units")
+    if args.resume:
+        for name in _NEW_RUN_ONLY:
+            if getattr(args, name) != parser_defaults.get(name):
+                raise ParameterError("--" + name.replace("_", "-"), "not used with --resume "
+                                     "(the checkpoint holds the scenes and the protocol)",
+                                     "--t-end, --average-from and output options")
+    elif (args.checkpoint is None) != (args.checkpoint_every is None):
+        raise ParameterError("--checkpoint-every", "needs --checkpoint FILE (and the other way round)",
+                             "both or neither")
 
 
 def run_command(args) -> int:
     from . import runtime
     from .simulation import Protocol, Simulation
     from . import checkpoint
+    from .results import check_output_path, save_or_fallback
 
+    _check_options(args, args.parser_defaults)
+    # every path this run will write is checked before its first step
+    if args.output:
+        check_output_path(args.output, "--output")
+    if args.checkpoint:
+        check_output_path(args.checkpoint, "--checkpoint")
     runtime.init(args.arch, args.precision, args.threads)
     if args.resume:
-        sim, meta = checkpoint.load_checkpoint(args.resume, t_end=args.t_end)
-        every = meta.get("checkpoint_every")
-        path = meta.get("checkpoint") or args.resume
-        if args.checkpoint:
-            path = args.checkpoint
-        if args.checkpoint_every:
-            every = args.checkpoint_every
+        sim, meta = checkpoint.load_checkpoint(args.resume, t_end=args.t_end, average_from=args.average_from)
+        path = args.checkpoint or meta.get("checkpoint") or args.resume
+        every = args.checkpoint_every or meta.get("checkpoint_every")
+        check_output_path(path, "--checkpoint")
     else:
-        scenes = scenes_from_args(args)
         protocol = Protocol(t_end=args.t_end, stage_duration=args.stage_duration,
                             stage_discard=args.stage_discard, average_from=args.average_from)
+        scenes = scenes_from_args(args, protocol)
         sim = Simulation(scenes, protocol, dt=args.dt, integrator=args.integrator)
         path, every = args.checkpoint, args.checkpoint_every
-    if (path is None) != (every is None) and not args.resume:
-        raise ParameterError("--checkpoint-every", "needs --checkpoint FILE (and the other way round)", "")
     writer = checkpoint.Checkpointer(sim, path, every, argv=sys.argv[1:]) if path and every else None
     with checkpoint.graceful_stop(sim, path):
-        result = sim.run(progress=args.progress,
-                         on_chunk=writer.maybe_write if writer else None)
+        result = sim.run(progress=args.progress, on_chunk=writer.maybe_write if writer else None,
+                         every_steps=writer.every_steps if writer else None)
     if writer:
         writer.write()
-    if args.output:
-        result.save(args.output)
+    status = EXIT_OK
+    if args.output and not save_or_fallback(result, args.output, "--output"):
+        status = EXIT_OUTPUT_MOVED
     if args.json:
         print(json.dumps(result.to_dict()))
     else:
         _print_table(result)
-    for r, t, why in result.stopped():
+    stopped = result.stopped()
+    for r, t, why in stopped:
         print(f"taifric simulate: replica {r} stopped at t = {t:.6g}: {why}", file=sys.stderr)
-    return 0
+    if stopped and status == EXIT_OK:
+        status = EXIT_REPLICA_STOPPED
+    return status
 
 
 def _print_table(result):

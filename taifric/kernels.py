@@ -806,7 +806,7 @@ def build(features: Features):
                             acc[r, stage, Lo.A_F] = y[r, Lo.S_STATE, wb + Lo.WIF] / window
                             acc[r, stage, Lo.A_N] = y[r, Lo.S_STATE, wb + Lo.WIN] / window
                             for i in range(n):
-                                acc[r, stage, Lo.ACC_FIXED + i] = (
+                                acc[r, stage, Lo.ACC_FIXED + n + i] = (
                                     y[r, Lo.S_STATE, Lo.PARTICLE_STRIDE * i + Lo.PX]
                                     - acc[r, stage, Lo.ACC_FIXED + i]) / window
                         s += 1

@@ -45,9 +45,20 @@ STATUS_NAMES = {STATUS_OK: "ok", STATUS_NONFINITE: "non-finite state (NaN or Inf
 F_STOP_TIME, F_STOP_VALUE, F_DEEPEST = range(3)
 NFST = 3
 
-# accumulators acc[r, stage, :], then one V per particle
+# accumulators acc[r, stage, :]: A_F .. A_FMIN, then x̃_i at the window start (N values),
+# then V_i (N values). x̃ at the window start is kept after the stage ends, so a run resumed
+# from a checkpoint and extended recomputes V from the same start.
 A_F, A_N, A_FMAX, A_FMIN = range(4)
 ACC_FIXED = 4
+
+
+def acc_size(n_particles: int) -> int:
+    return ACC_FIXED + 2 * n_particles
+
+
+def acc_velocity(n_particles: int) -> int:
+    """First column of V_i in acc[r, stage, :]."""
+    return ACC_FIXED + n_particles
 
 # recordable quantities, in the order of the kernel's column-offset array
 RECORDABLE = ("F", "N", "X", "wall_velocity", "pull", "energy",

@@ -81,7 +81,7 @@ class Result:
             stage_eta_t=sim.sched[:, :, Lo.SCH_ETA_T].astype(np.float64),
             stage_F_mean=F, stage_N_mean=N, stage_mu=mu,
             stage_F_max=acc[:, :, Lo.A_FMAX] * nan, stage_F_min=acc[:, :, Lo.A_FMIN] * nan,
-            stage_V=acc[:, :, Lo.ACC_FIXED:Lo.ACC_FIXED + n] * nan[:, :, None],
+            stage_V=acc[:, :, Lo.acc_velocity(n):Lo.acc_velocity(n) + n] * nan[:, :, None],
             times=times, series=series, events=events,
             events_lost=sim.events_lost.copy(),
             max_overlap=sim.fst[:, Lo.F_DEEPEST].astype(np.float64).copy(),
@@ -125,6 +125,7 @@ class Result:
                                    t_start=float(t0), t_average_from=float(tw), t_end=float(t1),
                                    F_mean=_num(self.stage_F_mean[r, k]), N_mean=_num(self.stage_N_mean[r, k]),
                                    mu=_num(self.stage_mu[r, k]), F_max=_num(self.stage_F_max[r, k]),
+                                   F_min=_num(self.stage_F_min[r, k]),
                                    V=[_num(v) for v in self.stage_V[r, k]]))
             d = dict(self.parameters[r])
             d.update(stages=stages, F_mean=_num(self.F_mean[r]), N_mean=_num(self.N_mean[r]),
@@ -134,7 +135,8 @@ class Result:
             if self.run.get("collisions"):
                 d["collision_events"] = int(len(self.events[r]))
             reps.append(d)
-        return dict(version=self.version, run=self.run, replicas=reps)
+        return dict(version=self.version, run=self.run, replicas=reps,
+                    stopped=[dict(replica=r, time=t, cause=why) for r, t, why in self.stopped()])
 
     # ------------------------------------------------------------------ files
     _ARRAYS = ("stage_times", "stage_velocity", "stage_eta_t", "stage_F_mean", "stage_N_mean",
@@ -178,6 +180,49 @@ class Result:
 def _num(x):
     x = float(x)
     return None if not np.isfinite(x) else x
+
+
+def check_output_path(path: str, option: str = "output"):
+    """Refuse, before a run starts, a path that cannot be written: a folder, a missing folder,
+    a folder without write permission (tried with a real temporary file)."""
+    if os.path.isdir(path):
+        raise ParameterError(option, f"{path!r} is a folder", "a file path, e.g. " + os.path.join(path, "result.npz"))
+    folder = os.path.dirname(os.path.abspath(path))
+    if not os.path.isdir(folder):
+        raise ParameterError(option, f"folder {folder!r} of {path!r} does not exist", "a file in an existing folder")
+    try:
+        fd, probe = tempfile.mkstemp(dir=folder, suffix=".tmp.npz")
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as exc:
+        raise ParameterError(option, f"cannot write in {folder!r}: {exc.strerror or exc}",
+                             "a file in a writable folder") from None
+
+
+def save_or_fallback(result, path: str, option: str = "output") -> bool:
+    """Save ``result`` to ``path``; if that fails, save it under a printed name in the working
+    folder (else the temporary folder) so that a finished run is never lost. Returns True if
+    ``path`` was written."""
+    import sys
+    import time
+
+    try:
+        result.save(path)
+        return True
+    except OSError as exc:
+        reason = exc.strerror or str(exc)
+    name = f"taifric-result-{time.strftime('%Y%m%d-%H%M%S')}-{os.getpid()}.npz"
+    for folder in (os.getcwd(), tempfile.gettempdir()):
+        fallback = os.path.join(folder, name)
+        try:
+            result.save(fallback)
+        except OSError:
+            continue
+        print(f"taifric: error: {option}: cannot write {path!r} ({reason}); the result was saved to "
+              f"{fallback}", file=sys.stderr)
+        return False
+    raise ParameterError(option, f"cannot write {path!r} ({reason}), nor a copy in {os.getcwd()!r} "
+                         f"or {tempfile.gettempdir()!r}", "a writable path")
 
 
 def write_npz_atomic(path: str, arrays: dict):

@@ -23,8 +23,10 @@ def init(arch: str = "cpu", precision: str = "f64", threads: int | None = None, 
         raise ParameterError("arch", f"unknown backend {arch!r}", ", ".join(ARCHS))
     if precision not in PRECISIONS:
         raise ParameterError("precision", f"unknown precision {precision!r}", ", ".join(PRECISIONS))
-    if threads is not None and (int(threads) != threads or threads < 1):
-        raise ParameterError("threads", f"got {threads!r}", "integers >= 1")
+    cores = available_cores()
+    if threads is not None and (int(threads) != threads or not 1 <= threads <= cores):
+        raise ParameterError("threads", f"got {threads!r}, this machine has {cores} CPU threads",
+                             f"integers 1..{cores}")
     wanted = (arch, precision, None if threads is None else int(threads))
     if _state["initialised"]:
         have = (_state["arch"], _state["precision"], _state["threads"])
@@ -52,6 +54,14 @@ def init(arch: str = "cpu", precision: str = "f64", threads: int | None = None, 
         raise ParameterError("arch", "CUDA is not available on this machine", "cpu")
     _state.update(initialised=True, arch=arch, precision=precision,
                   threads=None if threads is None else int(threads))
+
+
+def available_cores() -> int:
+    """CPU threads this process may run on (its affinity mask, else os.cpu_count())."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        return os.cpu_count() or 1
 
 
 def ensure_init():

@@ -105,6 +105,49 @@ def _features(scenes: Sequence[Scene], integrator: str, collisions: bool) -> Fea
                     replica_block=1 if runtime.settings()["arch"] == "cuda" else 1024)
 
 
+#: Python objects per replica (the Scene, its parameter dict in the Result, JSON): measured
+#: 1.4 kB with tracemalloc, taken with margin.
+PYTHON_BYTES_PER_REPLICA = 4096
+
+
+def memory_estimate(scene: Scene, replicas: int, n_steps: int, n_stages: int, record_columns: int = 0,
+                    record_every_steps: int = 0, max_events: int = 0) -> int:
+    """Bytes a run of ``replicas`` copies of ``scene`` needs: state slots, contact history,
+    accumulators, records (kept per chunk, then joined in the Result: twice) and the event
+    buffer, plus the Python objects of every replica. Checked before anything is allocated."""
+    n = scene.particles
+    semicircles = int(math.ceil(scene.length / min(scene.wall_period, scene.upper_wall_period
+                                                   or scene.wall_period))) + 1
+    contacts = Lo.contact_slots(n, semicircles)
+    per_replica = (Lo.NSLOT * (Lo.state_size(n) * 8 + contacts * 8) + contacts * 4
+                   + n_stages * (Lo.acc_size(n) * 8 + 2 * 8) + (Lo.NPARAM + Lo.NFST) * 8 + Lo.NIST * 4
+                   + 2 * Lo.state_size(n) * 8 + max_events * 3 * 8 + PYTHON_BYTES_PER_REPLICA)
+    if record_every_steps > 0 and record_columns > 0:
+        per_replica += 2 * (n_steps // record_every_steps + 1) * record_columns * 8
+    return int(replicas) * int(per_replica)
+
+
+def available_memory() -> int:
+    """Bytes the system can still give (MemAvailable of /proc/meminfo; else a large number)."""
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    return 1 << 62
+
+
+def check_memory(need: int, what: str = "replicas"):
+    """Refuse, in one line, a run that needs more than 90 % of the available memory."""
+    have = available_memory()
+    if need > 0.9 * have:
+        raise ParameterError(what, f"the run needs about {need / 2**30:.3g} GiB, "
+                             f"{have / 2**30:.3g} GiB of memory are available",
+                             "fewer replicas, fewer records (record_every larger) or a shorter run")
+
+
 def stability_limit(scene: Scene, integrator: str) -> float:
     """Largest accepted dt: factor × sqrt(m / (2 K)) (measured: integrators.STABILITY_FACTOR),
     and 3/4 of the tangential-damping limit c / λ_t (integrators.TANGENTIAL_STABILITY).
@@ -215,6 +258,14 @@ class Simulation:
         self.stage_steps = steps.astype(np.int64)
         self.n_steps = int(steps[-1, 2])
 
+        rec_cols = sum(Lo.columns(q, n) for q in self.record_names)
+        rec_steps = 0
+        if self.record_names:
+            every = record_every if record_every is not None else max(self.dt, self.n_steps * self.dt / 2000)
+            check_positive("record_every", every)
+            rec_steps = max(1, int(round(every / self.dt)))
+        check_memory(memory_estimate(first, R, self.n_steps, S, rec_cols, rec_steps, self.max_events))
+
         fp = np.float64 if runtime.precision() == "f64" else np.float32
         self.fp = fp
         tables = self.tables
@@ -248,7 +299,7 @@ class Simulation:
         self.tab_cells = tables["cells"]
         self.tab_count = tables["cell_count"]
         self.tab_geom = tables["geom"].astype(fp)
-        self.acc = np.zeros((R, S, Lo.ACC_FIXED + n), fp)
+        self.acc = np.zeros((R, S, Lo.acc_size(n)), fp)
         self.ist = np.zeros((R, Lo.NIST), np.int32)
         self.fst = np.zeros((R, Lo.NFST), fp)
         self.step = 0
@@ -262,12 +313,7 @@ class Simulation:
             self.rec_layout[q] = (col, k)
             col += k
         self.n_rec_cols = max(col, 1)
-        if self.record_names:
-            every = record_every if record_every is not None else max(self.dt, self.n_steps * self.dt / 2000)
-            check_positive("record_every", every)
-            self.rec_every = max(1, int(round(every / self.dt)))
-        else:
-            self.rec_every = 0
+        self.rec_every = rec_steps
         self._records = []
         self._record_steps = []
         self.events = np.zeros((R, self.max_events, 3), fp)

@@ -90,3 +90,54 @@ def test_result_files_round_trip_and_reject_foreign_files(tmp_path):
     with pytest.raises(tf.ParameterError, match="result file"):
         tf.load(str(tmp_path / "missing.npz"))
     assert not [f for f in os.listdir(tmp_path) if f.endswith(".tmp.npz")]
+
+
+def test_a_failing_checkpoint_write_names_the_file_and_keeps_the_previous_one(tmp_path, monkeypatch, capsys):
+    from taifric import results
+    from taifric.checkpoint import Checkpointer
+
+    sim = tf.Simulation(tf.Scene(), tf.Protocol(t_end=30.0))
+    path = str(tmp_path / "ck.npz")
+    writer = Checkpointer(sim, path, every=10.0)
+    sim.advance(writer.every_steps)
+    writer.write()
+    good = np.load(path)["y"].copy()
+
+    def full_disk(*a, **k):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(results.np, "savez", full_disk)
+    sim.run(on_chunk=writer.maybe_write, every_steps=writer.every_steps)
+    writer.write()
+    err = capsys.readouterr().err
+    assert path in err and "No space left" in err and "previous checkpoint" in err
+    monkeypatch.undo()
+    sim2, meta = load_checkpoint(path)
+    assert meta["time"] == pytest.approx(10.0) and np.array_equal(sim2.y, good)
+    assert not [f for f in os.listdir(tmp_path) if f.endswith(".tmp.npz")]
+
+
+_WRITER = """
+import sys, taifric as tf
+from taifric.checkpoint import save_checkpoint
+tf.init()
+sim = tf.Simulation(tf.replicate(tf.Scene(particles=2), 4000), tf.Protocol(t_end=1.0))
+k = 0
+while True:
+    sim.advance(sim.step + 1)
+    save_checkpoint(sim, sys.argv[1])
+    k += 1
+    print(k, flush=True)
+"""
+
+
+@pytest.mark.parametrize("delay", [0.05, 0.2, 0.45])
+def test_sigkill_in_the_middle_of_a_checkpoint_write_leaves_the_previous_file_resumable(tmp_path, delay):
+    path = str(tmp_path / "ck.npz")
+    proc = subprocess.Popen([sys.executable, "-c", _WRITER, path], stdout=subprocess.PIPE, text=True, env=ENV)
+    assert proc.stdout.readline().strip() == "1"   # one checkpoint is complete
+    time.sleep(delay)                               # then kill during a later write (each takes ~0.3 s of a ~0.3 s loop)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait(timeout=60)
+    sim, meta = load_checkpoint(path)
+    assert sim.step == meta["step"] >= 1 and np.all(np.isfinite(sim.y))

@@ -94,3 +94,67 @@ def test_bad_input_is_one_line_with_status_2(args, name):
 def test_argparse_errors_are_one_line_too():
     out = taifric("simulate", "--height", "abc", check=False)
     assert out.returncode == 2 and "Traceback" not in out.stderr
+
+
+def one_line(out):
+    lines = [l for l in out.stderr.splitlines() if not l.startswith("[Taichi]")]
+    assert len(lines) == 1 and "Traceback" not in out.stderr, out.stderr
+    return lines[0]
+
+
+@pytest.mark.parametrize("args, names", [
+    (["--dt", "-1e-3"], ["dt", "-0.001", "(0, inf)"]),            # a negative number is a value
+    (["--height", "-1.5,1.6"], ["height", "-1.5"]),
+    (["--velocity", "0.01,abc"], ["--velocity", "0.01,abc", "--help"]),
+    (["--particles", "2.5"], ["--particles", "integer", "2.5", "--help"]),
+    (["--replicas", "x"], ["--replicas", "integer"]),
+    (["--nonsense"], ["--nonsense", "--help"]),
+    (["--checkpoint-every", "0", "--checkpoint", "c.npz"], ["--checkpoint-every", "(0, inf)"]),
+    (["--checkpoint-every", "-5", "--checkpoint", "c.npz"], ["--checkpoint-every"]),
+    (["--threads", "1000"], ["threads", "1000", "1.."]),
+    (["--replicas", "100000000"], ["--replicas", "GiB", "available"]),
+    (["--output", "/nonexistent/dir/x.npz"], ["--output", "/nonexistent/dir", "does not exist"]),
+    (["--output", "/tmp"], ["--output", "folder"]),
+    (["--checkpoint", "/nonexistent/c.npz", "--checkpoint-every", "1"], ["--checkpoint", "does not exist"]),
+    (["--resume", "ck.npz", "--height", "1.5"], ["--height", "--resume"]),
+])
+def test_every_bad_option_is_one_line_naming_it_with_status_2(args, names):
+    out = taifric("simulate", "--t-end", "10", *args, check=False)
+    assert out.returncode == 2, out.stderr
+    line = one_line(out)
+    for name in names:
+        assert name in line, line
+
+
+def test_a_guard_stop_exits_3_with_the_json_naming_the_replica():
+    out = taifric("simulate", "--velocity", "0.02,1e308", "--t-end", "1", "--json", check=False)
+    assert out.returncode == 3
+    d = json.loads(out.stdout)
+    assert [s["replica"] for s in d["stopped"]] == [1] and "non-finite" in d["stopped"][0]["cause"]
+    assert d["replicas"][0]["status"] == "ok" and d["replicas"][1]["status"] != "ok"
+    assert "replica 1 stopped" in out.stderr and "Traceback" not in out.stderr
+
+
+def test_a_failed_final_write_saves_the_result_elsewhere_and_exits_4(tmp_path, monkeypatch, capsys):
+    """The output folder vanishes during the run: the result lands in the working folder."""
+    import taifric as tf
+    from taifric import cli
+    from taifric.results import Result
+
+    target = tmp_path / "gone" / "r.npz"
+    target.parent.mkdir()
+    monkeypatch.chdir(tmp_path)
+    real_save = Result.save
+
+    def save(self, path):
+        if os.path.abspath(path) == str(target):
+            raise OSError(28, "No space left on device")
+        return real_save(self, path)
+
+    monkeypatch.setattr(Result, "save", save)
+    status = cli.main(["simulate", "--t-end", "5", "--output", str(target), "--json"])
+    err = capsys.readouterr().err
+    assert status == cli.EXIT_OUTPUT_MOVED
+    saved = [f for f in os.listdir(tmp_path) if f.startswith("taifric-result-")]
+    assert len(saved) == 1 and saved[0] in err and "No space left" in err
+    assert tf.load(str(tmp_path / saved[0])).F_mean.shape == (1,)
