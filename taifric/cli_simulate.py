@@ -17,6 +17,7 @@ import numpy as np
 
 from .cli import EXIT_OK, EXIT_OUTPUT_MOVED, EXIT_REPLICA_STOPPED
 from .errors import ParameterError
+from .layout import RECORDABLE
 
 SWEEPABLE = ("height", "velocity", "force", "wall_mass", "spring", "kt", "eta_t")
 
@@ -39,6 +40,15 @@ def _number(text):
         return float(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected a number, got {text!r}")
+
+
+def _names(text):
+    names = tuple(v.strip() for v in text.split(",") if v.strip())
+    bad = [v for v in names if v not in RECORDABLE]
+    if bad or not names:
+        raise argparse.ArgumentTypeError(f"unknown quantity {', '.join(bad) or text!r}; "
+                                         f"expected names from {', '.join(RECORDABLE)}")
+    return names
 
 
 def _integer(text):
@@ -89,6 +99,12 @@ def add_parser(sub):
     n.add_argument("--json", action="store_true", help="print one JSON object")
     n.add_argument("--output", default=None, help="write the result to FILE.npz")
     n.add_argument("--progress", action="store_true", help="show a progress bar")
+    n.add_argument("--record", type=_names, default=(),
+                   help="time series to record into --output, comma-separated: " + ", ".join(RECORDABLE))
+    n.add_argument("--record-every", type=_number, default=None,
+                   help="simulation time between records (default: 2000 records over the run)")
+    n.add_argument("--collisions", action="store_true",
+                   help="log particle-pair contact events (begin/end) into --output")
     c = p.add_argument_group("checkpoints")
     c.add_argument("--checkpoint", default=None, help="write a checkpoint FILE.npz during the run")
     c.add_argument("--checkpoint-every", type=_number, default=None, help="simulation time between checkpoints")
@@ -152,7 +168,8 @@ def _check_memory(points, args, protocol):
 #: options that describe a new run; with --resume the checkpoint holds them
 _NEW_RUN_ONLY = ("particles", "height", "velocity", "box_length", "kt", "eta_t", "rotation", "clamp",
                  "lever", "drive", "force", "wall_mass", "spring", "sweep", "replicas", "perturb", "seed",
-                 "stage_duration", "stage_discard", "dt", "integrator")
+                 "stage_duration", "stage_discard", "dt", "integrator", "record", "record_every",
+                 "collisions")
 
 
 def _check_options(args, parser_defaults):
@@ -192,7 +209,8 @@ def run_command(args) -> int:
         protocol = Protocol(t_end=args.t_end, stage_duration=args.stage_duration,
                             stage_discard=args.stage_discard, average_from=args.average_from)
         scenes = scenes_from_args(args, protocol)
-        sim = Simulation(scenes, protocol, dt=args.dt, integrator=args.integrator)
+        sim = Simulation(scenes, protocol, dt=args.dt, integrator=args.integrator, record=args.record,
+                         record_every=args.record_every, collisions=args.collisions)
         path, every = args.checkpoint, args.checkpoint_every
     writer = checkpoint.Checkpointer(sim, path, every, argv=sys.argv[1:]) if path and every else None
     with checkpoint.graceful_stop(sim, path):

@@ -158,3 +158,49 @@ def test_a_failed_final_write_saves_the_result_elsewhere_and_exits_4(tmp_path, m
     saved = [f for f in os.listdir(tmp_path) if f.startswith("taifric-result-")]
     assert len(saved) == 1 and saved[0] in err and "No space left" in err
     assert tf.load(str(tmp_path / saved[0])).F_mean.shape == (1,)
+
+
+def test_json_and_npz_give_every_observable_of_every_stage_as_the_api_does(tmp_path):
+    """A three-stage ramp with records and collisions: the JSON, the .npz and an API run agree
+    field by field and stage by stage, and V and F agree with the recorded series."""
+    import numpy as np
+    import taifric as tf
+
+    path = tmp_path / "ramp.npz"
+    out = taifric("simulate", "--particles", "2", "--height", "1.46", "--velocity", "0.01,0.02,0.04",
+                  "--stage-duration", "40", "--perturb", "0.05", "--replicas", "2", "--record", "F,position",
+                  "--record-every", "0.25", "--collisions", "--json", "--output", str(path))
+    d = json.loads(out.stdout)
+    scenes = tf.replicate(tf.Scene(particles=2, height=1.46, velocity=(0.01, 0.02, 0.04), perturb=0.05), 2)
+    api = tf.Simulation(scenes, tf.Protocol(stage_duration=40.0), record=("F", "position"), record_every=0.25,
+                        collisions=True).run()
+    npz = tf.load(str(path))
+    fields = {"F_mean": "stage_F_mean", "N_mean": "stage_N_mean", "mu": "stage_mu", "F_max": "stage_F_max",
+              "F_min": "stage_F_min", "v": "stage_velocity"}
+    assert len(d["replicas"]) == 2
+    for r, rep in enumerate(d["replicas"]):
+        assert len(rep["stages"]) == 3
+        for k, stage in enumerate(rep["stages"]):
+            for key, name in fields.items():
+                assert stage[key] == getattr(api, name)[r, k] == getattr(npz, name)[r, k], (r, k, key)
+            assert stage["V"] == api.stage_V[r, k].tolist() == npz.stage_V[r, k].tolist()
+            assert [stage["t_start"], stage["t_average_from"], stage["t_end"]] == api.stage_times[k].tolist()
+            # independent: V from the recorded x̃, ⟨F⟩ from the recorded F (trapezoid), F_max >= the records
+            t0, tw, t1 = api.stage_times[k]
+            iw, ie = np.searchsorted(api.times, [tw, t1 - 1e-9])
+            x = api.series["position"][r, :, 0::2]
+            if ie + 1 < len(api.times) and api.times[ie] < t1:
+                ie += 1
+            if api.times[min(ie, len(api.times) - 1)] == t1:
+                assert np.allclose(stage["V"], (x[ie] - x[iw]) / (t1 - tw), rtol=0, atol=1e-12)
+            F = api.series["F"][r, iw:ie, 0]
+            assert stage["F_max"] >= F.max() - 1e-9 and stage["F_min"] <= F.min() + 1e-9
+        assert rep["F_mean"] == rep["stages"][-1]["F_mean"] and rep["V"] == rep["stages"][-1]["V"]
+        assert rep["collision_events"] == len(api.events[r]) == len(npz.events[r])
+        assert np.array_equal(npz.events[r], api.events[r])
+    for q in ("F", "position"):
+        assert np.array_equal(npz.series[q], api.series[q])
+    assert np.array_equal(npz.times, api.times)
+    assert sum(len(e) for e in api.events) > 0
+    # the three stages differ, so a field taken from the wrong stage cannot pass
+    assert len({s["F_mean"] for s in d["replicas"][0]["stages"]}) == 3

@@ -6,6 +6,8 @@ import numpy as np
 import pytest
 import taichi as ti
 
+import taifric as tf
+
 from conftest import free_scene, run
 from taifric.contact import (NORMAL_DAMPING, NORMAL_STIFFNESS, lever_arm, normal_force,
                              slip_velocity, spring_energy, tangential_force)
@@ -81,3 +83,31 @@ def test_clamp_changes_only_the_separation_phase():
     e_clamped = run(base.replace(clamp=True), 0.2).final_state[0, 3]
     # a clamped dashpot never pulls: the particle leaves earlier and faster
     assert e_clamped > e_free
+
+
+def _angular_momentum(res, scene, k):
+    """Σ m (x v_y − y v_x) + I ω with I = m r1²/2 (MODEL.md), from recorded row k."""
+    p = res.series["position"][0, k].reshape(-1, 2)
+    v = res.series["velocity"][0, k].reshape(-1, 2)
+    inertia = 0.5 * 4.0 * scene.particle_radius ** 2 * scene.particle_radius ** 2
+    return np.sum(scene.mass * (p[:, 0] * v[:, 1] - p[:, 1] * v[:, 0])) + inertia * np.sum(res.series["spin"][0, k])
+
+
+@pytest.mark.parametrize("lever", ["contact", "radius"])
+def test_angular_momentum_of_an_oblique_spinning_pair_collision(lever):
+    """Torques r_i f_t and r_j f_t: with the contact-point lever r − δ/2 the arms add up to the
+    distance of the centres, so total angular momentum is conserved exactly (to the
+    integrator's error, 4th order); with the paper's lever r it changes by ∫ δ f_t dt ≠ 0.
+    Independent of the engine's own inertia: a wrong I (m r1² instead of m r1²/2) breaks it by 2e-2."""
+    scene = free_scene([(1.3, 1.35), (2.5, 1.65)], [(1.0, 0.0), (-1.0, 0.0)], spins=[2.0, -1.0],
+                       box_length=4.0, kt=42.0, eta_t=8.39, rotation=True, lever=lever)
+    res = tf.Simulation(scene, tf.Protocol(t_end=1.0), dt=1.25e-3, record=("position", "velocity", "spin"),
+                        record_every=0.05).run()
+    L = np.array([_angular_momentum(res, scene, k) for k in range(res.times.size)])
+    change = np.max(np.abs(L - L[0]))
+    spin_change = np.abs(res.series["spin"][0, -1] - res.series["spin"][0, 0])
+    assert np.all(spin_change > 0.1)          # the collision did exchange angular momentum
+    if lever == "contact":
+        assert change < 1e-6                   # measured 6.5e-9 (1.2e-7 at dt = 2.5e-3)
+    else:
+        assert 5e-5 < change < 1e-3            # measured 1.43e-4, the same at dt = 2.5e-3
