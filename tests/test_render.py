@@ -141,3 +141,48 @@ def test_demo_runs_at_smoke_size(tmp_path, demo):
     assert p.returncode == 0, p.stderr[-2000:]
     made = os.listdir(tmp_path)
     assert made and all(os.path.getsize(tmp_path / f) > 1000 for f in made)
+
+
+def _pixel_column(renderer, desc, x):
+    """Column of data x from the axis limits alone (the box panel spans desc.view in x)."""
+    c0, _, c1, _ = renderer.box_pixels()
+    return c0 + (x - desc.view[0]) / (desc.view[1] - desc.view[0]) * (c1 - c0)
+
+
+def test_a_disc_far_past_the_box_edge_is_drawn_at_its_wrapped_place():
+    """x̃ = 11.4 in a box [1, 4): the disc shows at 1 + (11.4 − 1) mod 3 = 2.4, computed here
+    from the scene's numbers, and nothing is drawn where x̃ itself would be."""
+    scene = tf.Scene(particles=1, height=1.64, velocity=0.0, box_length=3.0,
+                     initial=tf.InitialState.make([[11.4, 0.82]], [[0.0, 0.0]]))
+    rec = render.record(scene, 1.0, 0.5)
+    source = render.FrameSource(rec)
+    desc = source.describe(0)
+    main = [d for d in desc.discs if d.image == 0]
+    assert len(main) == 1 and main[0].x == pytest.approx(1.0 + (rec.positions[0, 0, 0] - 1.0) % 3.0)
+    assert all(desc.view[0] - 1 < d.x < desc.view[1] + 1 for d in desc.discs)
+    renderer = render.FrameRenderer(source, size=(320, 200))
+    img = renderer.render(desc).astype(int)
+    colour = np.array(renderer.colour_of(main[0].value))
+    c0, r0, c1, r1 = (int(round(v)) for v in renderer.box_pixels())
+    cols = np.nonzero(np.all(np.abs(img[r0:r1, c0:c1] - colour) <= 3, axis=2))[1] + c0
+    assert cols.size > 100
+    assert abs(cols.mean() + 0.5 - _pixel_column(renderer, desc, 2.4)) < 2.0
+
+
+@pytest.mark.parametrize("t_frame", [0.0, 3.0, 6.0])
+def test_the_upper_wall_is_drawn_at_its_offset_plus_the_wall_displacement(t_frame):
+    """Velocity drive: X(t) = v t exactly, so the upper semicircles' centres, at height h, sit at
+    x = 1 + s + v t + j and the outline meets y = h at those centres ± r2 (scene numbers, not the
+    recording)."""
+    v = 0.1
+    scene = tf.Scene(particles=1, height=1.64, velocity=v, box_length=3.0)
+    rec = render.record(scene, 6.5, 0.5)
+    source = render.FrameSource(rec)
+    k = int(np.argmin(np.abs(rec.times[source.rows] - t_frame)))
+    t = rec.times[source.rows[k]]
+    assert t == pytest.approx(t_frame)
+    outline = source.describe(k).upper_outline
+    at_centre_height = outline[np.abs(outline[:, 1] - scene.height) < 1e-9, 0]
+    assert len(at_centre_height) >= 6
+    phase = (at_centre_height - (1.0 + scene.upper_offset + v * t + scene.wall_radius)) % 1.0
+    assert np.all(np.minimum(phase, 1.0 - phase) < 1e-9)
