@@ -93,3 +93,35 @@ def test_irregular_walls_are_detected():
     rough = Wall(centres=(0.0, 0.4, 1.3), heights=(0.0, 0.1, -0.05), radii=(0.5, 0.3, 0.45))
     assert not build_wall_tables(rough, Wall.regular(2.0), 2.0, reach=0.475)["regular"]
     assert build_wall_tables(Wall.regular(2.0), Wall.regular(2.0, 0.5), 2.0, reach=0.475)["regular"]
+
+
+@pytest.mark.parametrize("regular", [True, False])
+def test_shifting_each_particle_by_its_own_whole_number_of_boxes_changes_nothing(regular):
+    """x̃_1 + 3L and x̃_2 − 2L are the same physical state: the walls see the wrapped x (box wrap,
+    both lookups) and the pair its minimum image. The trajectories agree to round-off, up to the
+    shifts, through wall contacts, pair collisions and a rotating tangential contact."""
+    import dataclasses
+
+    from taifric.kernels import build
+
+    L = 2.0
+    start = np.array([[1.05, 0.73], [2.102, 0.73]])
+    shifts = np.array([3 * L, -2 * L])
+    results = []
+    for offset in (np.zeros(2), shifts):
+        pos = start + np.stack([offset, np.zeros(2)], axis=1)
+        scene = tf.Scene(particles=2, height=1.46, velocity=0.03, kt=42.0, eta_t=8.39, rotation=True,
+                         initial=tf.InitialState.make(pos, [[-0.05, -0.05]] * 2))
+        sim = tf.Simulation(scene, tf.Protocol(t_end=30.0, average_from=5.0), record=("position", "gap"),
+                            record_every=0.5, collisions=True)
+        if not regular:
+            sim.features = dataclasses.replace(sim.features, regular_walls=False)
+            sim._advance = build(sim.features)["advance"]
+        results.append(sim.run())
+    a, b = results
+    xa, xb = a.series["position"][0], b.series["position"][0]
+    assert np.allclose(xb[:, 0::2] - shifts, xa[:, 0::2], rtol=0, atol=1e-8)
+    assert np.allclose(xb[:, 1::2], xa[:, 1::2], rtol=0, atol=1e-8)
+    assert np.allclose(a.series["gap"], b.series["gap"], rtol=0, atol=1e-8)
+    assert a.F_mean[0] == pytest.approx(b.F_mean[0], rel=1e-8) and abs(a.F_mean[0]) > 0.1
+    assert len(a.events[0]) == len(b.events[0]) > 0   # the pair did collide
