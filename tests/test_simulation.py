@@ -44,26 +44,34 @@ def test_replicas_are_bitwise_the_same_on_one_and_two_threads(tmp_path):
 
 
 _CORES_SCRIPT = textwrap.dedent("""
-    import os, time, taifric as tf
-    tf.init()
+    import os, taifric as tf
+    tf.init(threads=2)
+    def ticks():
+        out = {}
+        for tid in os.listdir("/proc/self/task"):
+            with open(f"/proc/self/task/{tid}/stat") as f:
+                fields = f.read().rsplit(")", 1)[1].split()
+            out[tid] = int(fields[11]) + int(fields[12])
+        return out
     scenes = tf.replicate(tf.Scene(particles=1, height=1.64, velocity=0.02), 16, perturb=0.05)
-    sim = tf.Simulation(scenes, tf.Protocol(t_end=200.0))
+    sim = tf.Simulation(scenes, tf.Protocol(t_end=400.0))
     sim.advance(100)  # compile outside the measurement
-    t0, c0 = time.perf_counter(), os.times()
+    before = ticks()
     sim.run()
-    t1, c1 = time.perf_counter(), os.times()
-    print((c1.user - c0.user) / (t1 - t0))
+    after = ticks()
+    d = [after[k] - before.get(k, 0) for k in after]
+    print(sum(d) / max(d))
 """)
 
 
-@pytest.mark.skipif((os.cpu_count() or 1) < 2, reason="needs two cores")
-def test_sixteen_replicas_keep_every_core_busy():
-    """user time / real time of a 16-replica run (measured 1.95 on 2 idle cores)."""
+@pytest.mark.skipif((os.cpu_count() or 1) < 2 or not os.path.isdir("/proc/self/task"),
+                    reason="needs two cores and Linux /proc")
+def test_sixteen_replicas_are_shared_evenly_between_two_threads():
+    """Work split = total CPU time of the process over its busiest thread's (from /proc/self/task):
+    2.0 when two threads share the replicas evenly, 1.0 when one does all. Unlike user/real
+    time it does not depend on what else the machine runs (measured 1.99 on a busy machine)."""
     out = subprocess.run([sys.executable, "-c", _CORES_SCRIPT], check=True, capture_output=True, text=True)
-    ratio = float(out.stdout.strip().splitlines()[-1])
-    if ratio < 1.4 and os.getloadavg()[0] > 1.5:
-        pytest.skip(f"machine busy (load {os.getloadavg()[0]:.1f}): user/real {ratio:.2f} says nothing")
-    assert ratio > 1.4
+    assert float(out.stdout.strip().splitlines()[-1]) > 1.6
 
 
 def test_stepped_ramp_carries_the_state_over_and_averages_each_stage():

@@ -86,11 +86,16 @@ def test_refuses_dt_above_the_stability_limit_and_warns_above_the_default():
         tf.Simulation(scene, tf.Protocol(t_end=1.0), dt=0.004)
 
 
-@pytest.mark.validate
-def test_long_ten_particle_run_stays_bounded():
-    """1e7 steps, N = 10, h = 1.3 (Fig 8's scene): about 10 minutes on one core."""
+@pytest.mark.parametrize("t_end", [2500.0, pytest.param(2e4, marks=pytest.mark.validate)])
+def test_long_ten_particle_run_stays_bounded(t_end):
+    """N = 10, h = 1.3 (Fig 8's scene): 1e6 steps in CI, 8e6 behind -m validate (52 s).
+    Bounded: no guard stop, the deepest overlap under the limit, the energy finite and below
+    the start's (the start overlaps the walls), and every particle's mean velocity between the
+    walls' (0 <= V <= v: trapped discs cannot outrun the wall over a long window)."""
     scene = tf.Scene(particles=10, height=1.3, velocity=0.03)
-    res = tf.Simulation(scene, tf.Protocol(t_end=2e4), record=("energy",), record_every=10.0).run()
+    res = tf.Simulation(scene, tf.Protocol(t_end=t_end), record=("energy",), record_every=10.0).run()
     assert res.status == ["ok"]
     assert res.max_overlap[0] < DEFAULT_OVERLAP_LIMIT * scene.particle_radius
-    assert np.all(np.isfinite(res.series["energy"]))
+    energy = res.series["energy"][0, :, 0]
+    assert np.all(np.isfinite(energy)) and energy[1:].max() < energy[0]
+    assert np.all(res.V[0] > -1e-3) and np.all(res.V[0] < 0.03 + 1e-3)
