@@ -1,6 +1,6 @@
 """Contact laws: normal spring-dashpot (paper eq. 1) and tangential spring-dashpot (eqs. 2-4).
 
-Conventions (MODEL.md): for bodies i and j in contact, ``normal`` is the unit vector
+Conventions (docs/MODEL.md): for bodies i and j in contact, ``normal`` is the unit vector
 from j to i, ``overlap`` δ = r_i + r_j - |x_i - x_j| > 0, ``tangent`` t = (n_y, -n_x),
 ω counter-clockwise positive. Every function returns the force on body i; body j gets
 the opposite. Units: lengths in wall radii·2 (the semicircle period is 1), time in the

@@ -1,4 +1,4 @@
-"""How the upper wall is driven (MODEL.md, "How the upper wall is driven").
+"""How the upper wall is driven (docs/MODEL.md, "How the upper wall is driven").
 
 | drive      | equation                          | paper        |
 | velocity   | X' = v(t)  (piecewise constant)    | Figs 1, 2, 5-11 |

@@ -1,4 +1,4 @@
-"""Geometry: the periodic box and the two rough walls (MODEL.md, "Geometry").
+"""Geometry: the periodic box and the two rough walls (docs/MODEL.md, "Geometry").
 
 A wall is a list of semicircles over one box length L (centre x in box coordinates
 [0, L), centre y offset, radius). The lower wall's semicircles sit at y = offset, the
@@ -25,7 +25,7 @@ import taichi as ti
 
 from .errors import ParameterError, check_positive
 
-#: Paper values (MODEL.md).
+#: Paper values (docs/MODEL.md).
 WALL_RADIUS = 0.5
 PARTICLE_RADIUS = 0.425
 UPPER_WALL_OFFSET = 0.2505

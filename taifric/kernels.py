@@ -149,7 +149,7 @@ def build(features: Features):
     @ti.func
     def contact_force(normal, overlap, relative_velocity, radius_i, spin_i, radius_j, spin_j,
                       displacement, stiffness, damping, stiffness_t, damping_t):
-        """Force on i from a contact with j (paper eqs. 1 and 3, MODEL.md signs).
+        """Force on i from a contact with j (paper eqs. 1 and 3, docs/MODEL.md signs).
 
         normal: unit vector from j to i; relative_velocity: v_j - v_i; displacement: ξ.
         Returns (force on i, slip rate u_t = dξ/dt, f_t, elastic energy of the contact).
@@ -175,7 +175,7 @@ def build(features: Features):
         """Right-hand side: y[dst] = dy/dt at y[src]; xi[dst] = dξ/dt.
 
         Returns (F, N, deepest overlap, elastic energy). F, N: resistance and normal
-        force on the upper wall (MODEL.md, Observables).
+        force on the upper wall (docs/MODEL.md, Observables).
         """
         n_semi = tab_wall.shape[1]
         n_cells = tab_count.shape[1]

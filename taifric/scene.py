@@ -1,7 +1,7 @@
-"""Scenes: one replica's physics (MODEL.md), validated when made.
+"""Scenes: one replica's physics (docs/MODEL.md), validated when made.
 
 A :class:`Scene` holds every number of one replica: walls, particles, contact law,
-drive, per-stage schedules of v and η_t, and the initial condition (the MODEL.md
+drive, per-stage schedules of v and η_t, and the initial condition (the docs/MODEL.md
 default, or explicit, plus a seeded perturbation). An ensemble is a list of scenes;
 :func:`sweep` and :func:`replicate` build the usual ones.
 """
@@ -58,7 +58,7 @@ class InitialState:
 @dataclasses.dataclass(frozen=True)
 class Scene:
     """One replica. Lengths in units of the wall period (semicircle diameter 1), time in
-    the paper's units; defaults are the paper's (MODEL.md).
+    the paper's units; defaults are the paper's (docs/MODEL.md).
 
     velocity and eta_t are a number or one value per schedule stage (the paper's ramp:
     ``velocity=(0.01, 0.02, ...)``). drive: "velocity" (X' = v), "force"
@@ -141,7 +141,7 @@ class Scene:
     # ---------------------------------------------------------------- derived
     @property
     def length(self) -> float:
-        """Box length L (default: one wall period per particle, L = N as in MODEL.md)."""
+        """Box length L (default: one wall period per particle, L = N as in docs/MODEL.md)."""
         return float(self.particles) * self.wall_period if self.box_length is None else float(self.box_length)
 
     @property
@@ -169,7 +169,7 @@ class Scene:
     def initial_state(self):
         """(positions [N,2], velocities [N,2], angles [N], spins [N], X0, V0) as arrays.
 
-        Default (MODEL.md): x_i = 1.05 + i L/N (N = 2: the paper's 1.05, 2.102),
+        Default (docs/MODEL.md): x_i = 1.05 + i L/N (N = 2: the paper's 1.05, 2.102),
         y = h/2, v = (-0.05, -0.05); then the seeded uniform perturbation of amplitude
         ``perturb`` on every coordinate and velocity component (stream ``stream`` of
         seed ``seed``: the same whatever else is in the ensemble or how many threads run).

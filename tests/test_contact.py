@@ -1,4 +1,4 @@
-"""Contact laws, one small test each (paper eqs. 1-4 as fixed in MODEL.md), and the
+"""Contact laws, one small test each (paper eqs. 1-4 as fixed in docs/MODEL.md), and the
 analytic restitution of the linear spring-dashpot."""
 import math
 
@@ -86,7 +86,7 @@ def test_clamp_changes_only_the_separation_phase():
 
 
 def _angular_momentum(res, scene, k):
-    """Σ m (x v_y − y v_x) + I ω with I = m r1²/2 (MODEL.md), from recorded row k."""
+    """Σ m (x v_y − y v_x) + I ω with I = m r1²/2 (docs/MODEL.md), from recorded row k."""
     p = res.series["position"][0, k].reshape(-1, 2)
     v = res.series["velocity"][0, k].reshape(-1, 2)
     inertia = 0.5 * 4.0 * scene.particle_radius ** 2 * scene.particle_radius ** 2

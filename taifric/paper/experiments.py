@@ -1,4 +1,4 @@
-"""Every experiment of the paper (MODEL.md table), one function per figure.
+"""Every experiment of the paper (docs/MODEL.md table), one function per figure.
 
 Each ``figN(run, cfg, context)`` builds its ensemble (every parameter point a replica of
 one :class:`taifric.Simulation`; a figure whose panels need another compiled model, e.g.
@@ -199,7 +199,7 @@ def nonzero_verdict(F0, err, scale):
     return "reproduces" if F0 - 3 * e > 0.1 * abs(scale) else "does not"
 
 
-#: The model is symmetric under a half-turn plus a Galilean boost (MODEL.md: swaps the walls), which maps a
+#: The model is symmetric under a half-turn plus a Galilean boost (docs/MODEL.md: swaps the walls), which maps a
 #: locking state V/v = r to 1 − r with the same ⟨F⟩ and ⟨N⟩. So the paper's 2/3 state and our 1/3 state are
 #: the same state seen from the other wall (as V = 0 and V = v are for one particle); claims count both.
 LOCK23 = ("2/3", "1/3")
@@ -387,7 +387,7 @@ def fig1(run, c, context):
                         "" if ok else "asymmetry not as described",
                         "midpoint of the x range over one period: |shift| < 0.005 at small v, > 0.005 + 3|small-v shift| at large v (lower-wall frame)"))
     params = dict(particles=1, t_end=c.t_end, average_from=c.avg_from, dt=res.run["dt"],
-                  integrator=res.run["integrator"], initial="MODEL.md default (x=1.05, y=h/2, v=(-0.05,-0.05))")
+                  integrator=res.run["integrator"], initial="docs/MODEL.md default (x=1.05, y=h/2, v=(-0.05,-0.05))")
     context["fig1"] = dict(F=F, H=H, v=Vw, role=role)
     return FigureData("fig1", data, params, claims)
 
@@ -454,7 +454,7 @@ def fig2(run, c, context):
                         "|b − 2| <= 2σ with σ <= 0.25 (σ > 0.25: at best partly; |b − 2| <= 0.5: partly); "
                         "weighted log-log fit of the mean over starts"))
     params = dict(h=c.h, t_end=c.t_end, average_from=c.avg_from, replicas=c.replicas,
-                  initial="replica 0: MODEL.md default; others broad random (wall phase, position, velocity ±0.2)")
+                  initial="replica 0: docs/MODEL.md default; others broad random (wall phase, position, velocity ±0.2)")
     return FigureData("fig2", data, params, claims)
 
 
@@ -855,7 +855,7 @@ def fig6(run, c, context):
                             "no run of the ensemble ended in 2/3, so none could seed the test; a start kicked "
                             f"to v_x = 2v/3 (replica 1) ended in {final[1]}", 0.0, np.nan, "does not",
                             "the 2/3 state was not found", "needs a run in the 2/3 state"))
-    # mirror symmetry (half-turn + Galilean boost, MODEL.md): how close each run comes to a
+    # mirror symmetry (half-turn + Galilean boost, docs/MODEL.md): how close each run comes to a
     # self-mirror-symmetric state, and whether the paper start and its mirror image end in mirrored states
     pos = res.series["position"]
     offs = np.array([sc_.upper_offset for sc_ in scenes])[:, None]
@@ -1202,7 +1202,7 @@ def fig8(run, c, context):
                         "" if any(x in LOCK37 for x in al) else "no run at 3/7 (or its mirror 4/7) either",
                         "any run at 3/7 (within 0.02) over the last 7/v of the v=0.03 stage"))
     params = dict(h=c.h, v=c.v, L=10, t_end=c.t_end, window=W, replicas=len(scenes), ramp_stage=c.ramp_stage,
-                  initial="0: MODEL.md default x_i=1.05+i, y=h/2, v=(-0.05,-0.05) (our choice, paper silent); "
+                  initial="0: docs/MODEL.md default x_i=1.05+i, y=h/2, v=(-0.05,-0.05) (our choice, paper silent); "
                           "others broad random")
     return FigureData("fig8", data, params, claims)
 

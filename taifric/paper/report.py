@@ -37,7 +37,7 @@ def write(results, path, mode, wall, times=None, ensembles=None, wall_label="wal
         "# taifric paper: reproduction report",
         "",
         f"Paper: H. Sakaguchi, *Kinetic friction by a small number of intervening inelastic particles "
-        f"between rough surfaces* (model and experiment table: `MODEL.md`).",
+        f"between rough surfaces* (model and experiment table: `docs/MODEL.md`).",
         "",
         f"- mode: **{mode}**" + (" (short runs: fewer points, replicas and shorter stages than the paper; "
                                  "numbers are indicative)" if mode == "quick" else " (the paper's lengths)"),

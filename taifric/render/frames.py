@@ -146,7 +146,7 @@ def contact_loads(scene, positions, velocities, X, wall_velocity):
     """Contacts and normal-force load of every particle at one instant.
 
     Returns (count [N] int, load [N]): count of touching bodies (wall semicircles and
-    particles, δ > 0) and Σ |K δ + η (v_j − v_i)·n| over them (MODEL.md eq. 1).
+    particles, δ > 0) and Σ |K δ + η (v_j − v_i)·n| over them (docs/MODEL.md eq. 1).
     """
     n = positions.shape[0]
     L = scene.length
