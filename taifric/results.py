@@ -62,7 +62,7 @@ class Result:
         series = {}
         times = np.zeros(0)
         if sim._records:
-            rec = np.concatenate(sim._records, axis=1).astype(np.float64)
+            rec = np.concatenate(sim._records, axis=1).astype(np.float64, copy=False)
             times = np.concatenate(sim._record_steps) * sim.dt
             for q, (c, k) in sim.rec_layout.items():
                 series[q] = rec[:, :, c:c + k]

@@ -113,7 +113,8 @@ PYTHON_BYTES_PER_REPLICA = 4096
 def memory_estimate(scene: Scene, replicas: int, n_steps: int, n_stages: int, record_columns: int = 0,
                     record_every_steps: int = 0, max_events: int = 0) -> int:
     """Bytes a run of ``replicas`` copies of ``scene`` needs: state slots, contact history,
-    accumulators, records (kept per chunk, then joined in the Result: twice) and the event
+    accumulators, records (a chunk's buffer and its copy, then joined in the Result: three
+    times at the peak) and the event
     buffer, plus the Python objects of every replica. Checked before anything is allocated."""
     n = scene.particles
     semicircles = int(math.ceil(scene.length / min(scene.wall_period, scene.upper_wall_period
@@ -123,7 +124,7 @@ def memory_estimate(scene: Scene, replicas: int, n_steps: int, n_stages: int, re
                    + n_stages * (Lo.acc_size(n) * 8 + 2 * 8) + (Lo.NPARAM + Lo.NFST) * 8 + Lo.NIST * 4
                    + 2 * Lo.state_size(n) * 8 + max_events * 3 * 8 + PYTHON_BYTES_PER_REPLICA)
     if record_every_steps > 0 and record_columns > 0:
-        per_replica += 2 * (n_steps // record_every_steps + 1) * record_columns * 8
+        per_replica += 3 * (n_steps // record_every_steps + 1) * record_columns * 8
     return int(replicas) * int(per_replica)
 
 

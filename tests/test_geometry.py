@@ -63,9 +63,12 @@ def test_pair_touching_across_the_periodic_boundary_collides_by_minimum_image():
 
 def test_unequal_wall_periods_are_only_another_table():
     scene = tf.Scene(particles=2, height=1.6, box_length=2.0, upper_wall_period=0.5, velocity=0.05)
-    res = run(scene, 20.0)
-    assert res.status == ["ok"]
-    assert np.isfinite(res.F_mean[0])
+    a = run(scene, 20.0)
+    fine = tf.Simulation(scene, tf.Protocol(t_end=20.0), dt=a.run["dt"] / 2).run()
+    assert a.status == fine.status == ["ok"]
+    # converged in dt, and the upper wall of period 0.5 (twice the semicircles) carries load
+    assert a.F_mean[0] == pytest.approx(fine.F_mean[0], rel=1e-4, abs=1e-6)
+    assert a.N_mean[0] == pytest.approx(fine.N_mean[0], rel=1e-4) and a.N_mean[0] > 0
 
 
 def test_cell_table_lookup_agrees_with_the_regular_wall_lookup():

@@ -91,7 +91,10 @@ def test_chain_collisions_panel_and_plots(tmp_path):
     assert renderer.render(source.describe(len(source) - 1)).shape == (270, 480, 3)
     render.collision_plot(rec, str(tmp_path / "c.png"))
     render.trajectory_plot(rec, str(tmp_path / "x.png"))
-    assert (tmp_path / "c.png").stat().st_size > 1000 and (tmp_path / "x.png").stat().st_size > 1000
+    for name in ("c.png", "x.png"):   # real pictures: they decode, with lines drawn on a light canvas
+        img = np.asarray(__import__("imageio").v3.imread(tmp_path / name))
+        assert img.ndim == 3 and img.shape[0] > 100 and img.shape[1] > 100
+        assert img[..., :3].min() < 100 and np.median(img[..., :3]) > 200
 
 
 def test_contact_intervals_from_events():

@@ -165,3 +165,26 @@ def test_guard_stops_only_the_bad_replica():
     assert res.status[1].startswith("overlap")
     assert 0 < res.stop_time[1] < 0.05
     assert np.isnan(res.F_mean[1]) and np.isfinite(res.F_mean[0])
+
+
+def test_the_memory_estimate_covers_what_a_run_allocates():
+    """tracemalloc (which sees NumPy's buffers) over building, running and collecting a run with
+    records: the estimate checked before allocation is at least what was used, and not wildly more."""
+    import tracemalloc
+
+    from taifric.simulation import memory_estimate
+
+    scene = tf.Scene(particles=2, height=1.46)
+    R, record_every = 400, 0.05
+    tracemalloc.start()
+    try:
+        scenes = tf.replicate(scene, R, perturb=0.01)
+        sim = tf.Simulation(scenes, tf.Protocol(t_end=20.0), record=("F", "position"), record_every=record_every,
+                            collisions=True)
+        res = sim.run()
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    need = memory_estimate(scene, R, sim.n_steps, 1, 5, sim.rec_every, sim.max_events)
+    assert res.series["position"].shape == (R, sim.n_steps // sim.rec_every, 4)
+    assert peak <= need <= 6 * peak, (peak, need)

@@ -66,16 +66,28 @@ def test_momentum_is_conserved_when_only_pair_forces_act(n, tang, seed):
     assert np.allclose(p1, p0, atol=1e-12)
 
 
-def test_large_velocity_slip_of_fig_1f_is_stable():
-    res = tf.Simulation(tf.Scene(particles=1, height=1.56, velocity=4.0), tf.Protocol(t_end=50.0)).run()
-    assert res.status == ["ok"] and np.isfinite(res.F_mean[0])
+def _converged(scene, t_end, rel):
+    """Run at the default dt and at half of it: both finish, and ⟨F⟩, ⟨N⟩ agree to ``rel``."""
+    coarse = tf.Simulation(scene, tf.Protocol(t_end=t_end))
+    fine = tf.Simulation(scene, tf.Protocol(t_end=t_end), dt=coarse.dt / 2)
+    a, b = coarse.run(), fine.run()
+    assert a.status == b.status == ["ok"]
+    assert a.F_mean[0] == pytest.approx(b.F_mean[0], rel=rel)
+    assert a.N_mean[0] == pytest.approx(b.N_mean[0], rel=rel)
+    return a
 
 
-def test_stiff_tangential_case_of_fig_11_is_stable():
-    for rotation in (False, True):
-        scene = tf.Scene(particles=1, height=1.64, velocity=0.05, kt=0.01 * 4200, eta_t=83.9, rotation=rotation)
-        res = tf.Simulation(scene, tf.Protocol(t_end=100.0)).run()
-        assert res.status == ["ok"] and np.isfinite(res.F_mean[0])
+def test_large_velocity_slip_of_fig_1f_is_stable_and_converged():
+    res = _converged(tf.Scene(particles=1, height=1.56, velocity=4.0), 50.0, 1e-4)
+    V = res.V[0, 0]
+    assert res.F_mean[0] > 1.0 and min(abs(V), abs(V - 4.0)) < 0.05 * 4.0   # dragged hard, trapped in a wall
+
+
+@pytest.mark.parametrize("rotation", [False, True])
+def test_stiff_tangential_case_of_fig_11_is_stable_and_converged(rotation):
+    scene = tf.Scene(particles=1, height=1.64, velocity=0.05, kt=0.01 * 4200, eta_t=83.9, rotation=rotation)
+    res = _converged(scene, 100.0, 1e-4)
+    assert res.F_mean[0] > 0
 
 
 def test_refuses_dt_above_the_stability_limit_and_warns_above_the_default():
