@@ -56,20 +56,22 @@ class Protocol:
         """[(t_start, t_window, t_end)] for every stage."""
         if self.stage_duration is None:
             if n_schedule > 1:
-                raise ParameterError("stage_duration", f"required with a schedule of {n_schedule} values",
+                raise ParameterError("stage_duration", f"unset, but required with a schedule of {n_schedule} values",
                                      "> 0")
             if self.t_end is None:
-                raise ParameterError("t_end", "required for a single-stage run", "> 0")
+                raise ParameterError("t_end", "unset, but required for a single-stage run", "> 0")
             check_positive("t_end", self.t_end)
             if self.stage_discard is not None:
-                raise ParameterError("stage_discard", "needs stage_duration (use average_from)", "")
+                raise ParameterError("stage_discard", f"got {self.stage_discard}, but it needs stage_duration",
+                                     "unset for a one-stage run (use average_from)")
             a = 0.5 * self.t_end if self.average_from is None else float(self.average_from)
             if not 0 <= a < self.t_end:
                 raise ParameterError("average_from", f"{a} not inside the run", f"[0, {self.t_end})")
             return [(0.0, a, float(self.t_end))]
         check_positive("stage_duration", self.stage_duration)
         if self.average_from is not None:
-            raise ParameterError("average_from", "not used with stages (use stage_discard)", "")
+            raise ParameterError("average_from", f"got {self.average_from}, not used with stages",
+                                 "unset with stage_duration (use stage_discard)")
         n = n_schedule
         if self.t_end is not None:
             check_positive("t_end", self.t_end)
@@ -85,7 +87,7 @@ class Protocol:
         d = float(self.stage_duration)
         disc = 0.5 * d if self.stage_discard is None else float(self.stage_discard)
         if not 0 <= disc < d:
-            raise ParameterError("stage_discard", f"{disc}", f"[0, {d})")
+            raise ParameterError("stage_discard", f"got {disc}", f"[0, {d})")
         return [(k * d, k * d + disc, (k + 1) * d) for k in range(n)]
 
 
@@ -204,7 +206,7 @@ class Simulation:
             event_tolerance = 1e-12 if runtime.precision() == "f64" else 1e-6
         check_positive("event_tolerance", event_tolerance)
         if int(chunk_steps) != chunk_steps or chunk_steps < 1:
-            raise ParameterError("chunk_steps", f"{chunk_steps}", "integers >= 1")
+            raise ParameterError("chunk_steps", f"got {chunk_steps!r}", "integers >= 1")
         self.protocol = protocol
         self.settings = dict(dt=self.dt, integrator=integrator, record=list(record),
                              record_every=record_every, collisions=bool(collisions),
@@ -255,7 +257,8 @@ class Simulation:
         steps = np.rint(np.array(stages) / self.dt).astype(np.int64)
         self.stage_times = steps * self.dt
         if np.any(steps[:, 2] <= steps[:, 1]):
-            raise ParameterError("dt", f"{self.dt} leaves an empty averaging window", "smaller")
+            raise ParameterError("dt", f"{self.dt} leaves an empty averaging window",
+                                 f"below the shortest window, {float(np.min(np.diff(np.array(stages)[:, 1:], axis=1))):g}")
         self.stage_steps = steps.astype(np.int64)
         self.n_steps = int(steps[-1, 2])
 
