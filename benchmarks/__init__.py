@@ -1,1 +1,4 @@
-"""taifric benchmark suite (issue 5): python -m benchmarks [--quick] [--out renders/bench]."""
+"""Compatibility shim: the benchmark suite moved into the package, ``taifric.bench``.
+
+``python -m benchmarks`` (from a checkout) still runs it; prefer ``taifric bench``.
+"""

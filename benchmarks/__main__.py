@@ -1,4 +1,4 @@
-"""python -m benchmarks [--quick] [--out renders/bench] [--only SECTION ...]"""
+"""python -m benchmarks: the same as ``taifric bench`` (the suite lives in taifric.bench)."""
 import sys
 
 from taifric.bench_cli import main

@@ -1,15 +1,14 @@
-"""``taifric bench``: the benchmark suite (issue 5); the same as ``python -m benchmarks``.
+"""``taifric bench``: the benchmark suite (issues 5, 9), in ``taifric.bench``.
 
-The suite lives in the ``benchmarks`` package at the repository root (not installed with
-taifric): run it from a checkout.
+Shipped with the package, so it runs from a wheel install too; the peers that need a C
+compiler, Numba, NVIDIA Warp or JAX are skipped with a one-line note when it is missing.
 """
 from __future__ import annotations
 
 import argparse
-import os
-import sys
 
-SECTIONS = ("workprecision", "throughput", "scaling", "compile", "peers", "simd", "lanes", "special", "anatomy")
+SECTIONS = ("workprecision", "throughput", "scaling", "compile", "peers", "simd", "lanes", "special",
+            "anatomy")
 
 
 def _configure(p: argparse.ArgumentParser):
@@ -20,32 +19,20 @@ def _configure(p: argparse.ArgumentParser):
 
 
 def add_parser(subparsers):
-    p = subparsers.add_parser("bench", help="benchmarks: work-precision, throughput, peers (NumPy, Numba, C)",
-                              description=__doc__.splitlines()[0])
+    p = subparsers.add_parser("bench", help="benchmarks: work-precision, throughput, peers (C, Numba, Warp, JAX, "
+                              "NumPy), start-up", description=__doc__.splitlines()[0])
     _configure(p)
     return p
 
 
-def _import_suite():
-    try:
-        from benchmarks import suite
-    except ModuleNotFoundError:
-        root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-        if not os.path.isdir(os.path.join(root, "benchmarks")):
-            raise SystemExit("taifric bench: the benchmarks package is not here (run from a taifric checkout)")
-        sys.path.insert(0, root)
-        from benchmarks import suite
-    return suite
-
-
 def run(args) -> int:
-    suite = _import_suite()
+    from taifric.bench import suite
     suite.run_all(out=args.out, quick=args.quick, only=args.only)
     return 0
 
 
 def main(argv=None) -> int:
-    p = argparse.ArgumentParser(prog="python -m benchmarks", description=__doc__.splitlines()[0])
+    p = argparse.ArgumentParser(prog="taifric bench", description=__doc__.splitlines()[0])
     _configure(p)
     args = p.parse_args(argv)
     return int(args.func(args) or 0)

@@ -7,19 +7,16 @@ round-off; the peers follow the engine's operation order).
 """
 import argparse
 import os
+import subprocess
 import sys
+from importlib import resources
 
 import numpy as np
 import pytest
 
 import taifric as tf
-
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-if ROOT not in sys.path:
-    sys.path.insert(0, ROOT)
-
-from benchmarks import common  # noqa: E402
-from benchmarks.peers import c_ref, numba_ref, numpy_ref, problem_from_simulation  # noqa: E402
+from taifric.bench import common
+from taifric.bench.peers import c_ref, numba_ref, numpy_ref, problem_from_simulation
 
 TOL = 1e-12
 
@@ -64,13 +61,13 @@ def test_c_peer_matches_taifric(integrator, variant, simd):
 @pytest.mark.parametrize("integrator", ["rk4", "verlet"])
 @pytest.mark.parametrize("variant", ["registers", "flags", "table"])
 def test_taichi_prototype_matches_taifric(integrator, variant):
-    from benchmarks import proto_kernel
+    from taifric.bench import proto_kernel
     prob, F = _problem(integrator)
     _check(prob, F, proto_kernel.run(prob, sync=variant == "flags", table=variant == "table"))
 
 
 def test_taichi_prototype_slots_matches_taifric():
-    from benchmarks import proto_kernel
+    from taifric.bench import proto_kernel
     prob, F = _problem("rk4")
     _check(prob, F, proto_kernel.run_slots(prob))
 
@@ -113,7 +110,7 @@ def test_bench_subcommand_registers():
 @pytest.mark.parametrize("integrator", ["rk4", "verlet"])
 def test_taichi_lanes_match_taifric(integrator):
     """Replicas in vector lanes (5 replicas: the last lane group is padded)."""
-    from benchmarks import proto_kernel
+    from taifric.bench import proto_kernel
     prob, F = _problem(integrator, replicas=5)
     _check(prob, F, proto_kernel.run_lanes(prob, width=4))
 
@@ -125,3 +122,18 @@ def test_lanes_job_runs_unscalarized():
     rows = {r["case"]: r for r in res["rows"]}
     assert "error" not in rows["Taichi lanes 4"], rows["Taichi lanes 4"]
     assert rows["Taichi lanes 4"]["dF"] <= TOL
+
+
+def test_the_c_sources_ship_as_package_data():
+    """taifric bench works from a wheel: the C peer's source resolves inside the package."""
+    ref = resources.files("taifric.bench.peers") / "ref.c"
+    assert ref.is_file() and "run_scalar" in ref.read_text()
+    assert os.path.samefile(c_ref.source(), str(ref))
+
+
+def test_benchmarks_shim_runs_the_packaged_suite():
+    """`python -m benchmarks` (a checkout) is a shim for `python -m taifric.bench`: same parser."""
+    for module in ("benchmarks", "taifric.bench"):
+        out = subprocess.run([sys.executable, "-m", module, "--help"], capture_output=True, text=True, timeout=60)
+        assert out.returncode == 0 and "--only" in out.stdout and "workprecision" in out.stdout, out.stderr
+

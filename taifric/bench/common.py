@@ -12,7 +12,9 @@ import time
 SCENES = {1: dict(particles=1, height=1.64, velocity=0.02),
           2: dict(particles=2, height=1.46, velocity=0.02),
           10: dict(particles=10, height=1.3, velocity=0.03)}
-REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+#: the folder that holds the imported ``taifric`` package (a checkout or site-packages):
+#: worker processes put it first on sys.path, so they measure the same taifric as the parent
+PACKAGE_ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 
 def scenes(n: int, replicas: int, perturb: float = 1e-3):
@@ -71,9 +73,9 @@ def best_of(fn, repeat: int, cpu_out: list | None = None):
 
 
 def run_job(name: str, params: dict, env: dict | None = None, timeout: float = 900) -> dict:
-    """Run ``benchmarks.worker name params`` in a fresh process (one ti.init each); its JSON result."""
+    """Run ``taifric.bench.worker name params`` in a fresh process (one ti.init each); its JSON result."""
     full_env = dict(os.environ)
-    full_env["PYTHONPATH"] = REPO + os.pathsep + full_env.get("PYTHONPATH", "")
+    full_env["PYTHONPATH"] = PACKAGE_ROOT + os.pathsep + full_env.get("PYTHONPATH", "")
     full_env.setdefault("MPLBACKEND", "Agg")
     # OpenMP (the C peer) and Numba's pool must not spin between their parallel regions:
     # on 2 cores a spinning idle pool halves everybody else (measured: 6x slower C runs)
@@ -81,8 +83,8 @@ def run_job(name: str, params: dict, env: dict | None = None, timeout: float = 9
     full_env.setdefault("KMP_BLOCKTIME", "0")
     if env:
         full_env.update(env)
-    proc = subprocess.run([sys.executable, "-m", "benchmarks.worker", name, json.dumps(params)],
-                          capture_output=True, text=True, env=full_env, cwd=REPO, timeout=timeout)
+    proc = subprocess.run([sys.executable, "-m", "taifric.bench.worker", name, json.dumps(params)],
+                          capture_output=True, text=True, env=full_env, cwd=PACKAGE_ROOT, timeout=timeout)
     for line in reversed(proc.stdout.splitlines()):
         if line.startswith("{"):
             return json.loads(line)
@@ -126,18 +128,22 @@ def machine() -> dict:
 
 
 def engine_revision() -> str:
-    """The commit of the engine measured (TAIFRIC_ENGINE_REV, else git; '+dirty' with local edits)."""
+    """The engine measured: TAIFRIC_ENGINE_REV, else the git commit of a checkout ('+dirty' with
+    local edits), else the installed version (a wheel install has no git)."""
     rev = os.environ.get("TAIFRIC_ENGINE_REV")
     if rev:
         return rev
-    try:
-        rev = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=REPO, capture_output=True,
-                             text=True, check=True).stdout.strip()
-        dirty = subprocess.run(["git", "status", "--porcelain", "--", "taifric"], cwd=REPO,
-                               capture_output=True, text=True).stdout.strip()
-        return rev + ("+dirty (uncommitted engine edits)" if dirty else "")
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
+    import taifric
+    if os.path.isdir(os.path.join(PACKAGE_ROOT, ".git")) or os.path.isfile(os.path.join(PACKAGE_ROOT, ".git")):
+        try:
+            rev = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=PACKAGE_ROOT, capture_output=True,
+                                 text=True, check=True).stdout.strip()
+            dirty = subprocess.run(["git", "status", "--porcelain", "--", "taifric"], cwd=PACKAGE_ROOT,
+                                   capture_output=True, text=True).stdout.strip()
+            return rev + ("+dirty (uncommitted engine edits)" if dirty else "")
+        except (OSError, subprocess.CalledProcessError):
+            pass
+    return f"taifric {taifric.__version__} (installed, no git)"
 
 
 def table(headers, rows, floatfmt="{:.3g}") -> str:

@@ -12,6 +12,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from .scene import PeerProblem, problem_from_simulation  # noqa: F401
+from .scene import ModelProblem, PeerProblem, model_problem_from_simulation, problem_from_simulation  # noqa: F401
 
 INTEGRATOR_CODES = {"rk4": 0, "verlet": 1}

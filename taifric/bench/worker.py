@@ -1,6 +1,6 @@
 """One benchmark job in a fresh process (Taichi is initialised once per process).
 
-    python -m benchmarks.worker NAME 'JSON params'   ->  last stdout line: JSON result
+    python -m taifric.bench.worker NAME 'JSON params'   ->  last stdout line: JSON result
 
 Jobs: peers, throughput, compile, workprecision, special, simd.
 """
@@ -307,7 +307,7 @@ def job_simd(p):
 
 # ---------------------------------------------------------------------------- Taichi lanes
 def job_lanes(p):
-    """Replicas in lanes in Taichi (benchmarks/proto_kernel.build_lanes) against C and the engine.
+    """Replicas in lanes in Taichi (taifric/bench/proto_kernel.build_lanes) against C and the engine.
 
     Taichi is initialised here directly, so that ``real_matrix_scalarize`` can be chosen
     (taifric.init does not expose it); taifric's runtime is told it is initialised.
