@@ -1,4 +1,6 @@
-"""The benchmark suite runs, and its peers solve the same problem as taifric.
+"""The benchmark suite runs, its peers solve the same problem as taifric, and an
+independent C model (taifric/bench/peers/ref_model.c, written from MODEL.md) agrees with
+the engine for pairs, tangential forces with rotation and rk4-event over whole wall periods.
 
 No wall-clock assertions: only that the benchmark code runs at tiny sizes and that
 every peer (NumPy, Numba, C, the Taichi prototype) reproduces taifric's <F> for the
@@ -137,3 +139,96 @@ def test_benchmarks_shim_runs_the_packaged_suite():
         out = subprocess.run([sys.executable, "-m", module, "--help"], capture_output=True, text=True, timeout=60)
         assert out.returncode == 0 and "--only" in out.stdout and "workprecision" in out.stdout, out.stderr
 
+
+# ---------------------------------------------------------------------------- the whole model against C
+# An independent basis (issue 12): taifric/bench/peers/ref_model.c is written from MODEL.md, and the
+# start, the window and every number below come from MODEL.md, not from the engine. Runs over three
+# whole wall periods (v = 0.1: period 10; window t = 20-50). Tolerances: the operations match but not
+# their order and contraction (Taichi's fast math), so the two differ by float64 round-off: measured
+# <F> 8e-15 .. 1.2e-13 relative, <N> <= 8e-16, final states within 3.2e-14. We allow 1e-10 and 1e-9. The wrong moment of inertia (m r1^2) moves <F> by 2e-3 .. 8e-3 and the other lever by 8e-4.
+# The scenes are non-chaotic: at h = 1.46 and 1.51 two discs amplify round-off to O(1) within 50 t.u.
+# (measured), at h = 1.56 and 1.62 they do not; at 1.62 they collide across the box edge.
+MODEL_TOL_F = 1e-10
+MODEL_TOL_STATE = 1e-9
+MODEL_V, MODEL_T0, MODEL_T1 = 0.1, 20.0, 50.0
+KT, ETA_T = 0.01 * 0.42e4, 0.1 * 83.9       # Fig 11's K_t = 0.01 K; Fig 9's eta_t = 0.1 eta
+
+
+def _model_start(n, h):
+    """MODEL.md's starts: x1 = 1.05 (x2 = 2.102 for two discs, L = 2), y = h/2, v = (-0.05, -0.05)."""
+    xs = [1.05, 2.102][:n]
+    return np.array([[[x, h / 2] for x in xs]]), np.array([[[-0.05, -0.05]] * n])
+
+
+MODEL_CASES = {
+    # name: (N, h, integrator, dt, Scene extras)
+    "pairs-event": (2, 1.62, "rk4-event", 2.5e-3, {}),
+    "pairs-rk4": (2, 1.62, "rk4", 5e-4, {}),
+    "tangential-rotation-event": (1, 1.64, "rk4-event", 2.5e-3, dict(kt=KT, eta_t=ETA_T, rotation=True)),
+    "tangential-rotation-contact-lever": (1, 1.64, "rk4-event", 2.5e-3,
+                                          dict(kt=KT, eta_t=ETA_T, rotation=True, lever="contact")),
+    "pairs-tangential-rotation-event": (2, 1.62, "rk4-event", 2.5e-3, dict(kt=KT, eta_t=ETA_T, rotation=True)),
+}
+_model_runs = {}
+
+
+def _model_run(name):
+    """(engine Result, the ModelProblem, C final state) of a MODEL_CASES entry (cached per session)."""
+    if name not in _model_runs:
+        from taifric.bench.peers import ModelProblem
+        n, h, integ, dt, extra = MODEL_CASES[name]
+        pos, vel = _model_start(n, h)
+        scene = tf.Scene(particles=n, height=h, velocity=MODEL_V, initial=tf.InitialState.make(pos[0], vel[0]),
+                         **extra)
+        res = tf.Simulation(scene, tf.Protocol(t_end=MODEL_T1, average_from=MODEL_T0), dt=dt, integrator=integ,
+                            record=("position", "gap") if n > 1 else (), record_every=0.01 if n > 1 else None).run()
+        prob = ModelProblem(integ, pos, vel, dt, int(round(MODEL_T1 / dt)), int(round(MODEL_T0 / dt)), h, MODEL_V,
+                            float(n), **extra)
+        _model_runs[name] = (res, prob, c_ref.run_model(prob) if c_ref.load_model() else None)
+    return _model_runs[name]
+
+
+@pytest.mark.parametrize("name", list(MODEL_CASES))
+def test_engine_matches_the_independent_c_model_over_whole_wall_periods(name):
+    if c_ref.load_model() is None:
+        pytest.skip(f"C reference unavailable: {c_ref.last_error}")
+    res, prob, st = _model_run(name)
+    n = prob.particles
+    assert res.status[0] == "ok"
+    np.testing.assert_allclose(res.F_mean[0], prob.F_mean(st)[0], rtol=MODEL_TOL_F, atol=0)
+    np.testing.assert_allclose(res.N_mean[0], prob.N_mean(st)[0], rtol=MODEL_TOL_F, atol=0)
+    engine_final = np.asarray(res.final_state[0][:6 * n], float).reshape(n, 6)  # layout: (x̃, y, vx, vy, θ, ω)
+    np.testing.assert_allclose(engine_final, prob.particle_states(st)[0], rtol=0, atol=MODEL_TOL_STATE)
+    if prob.integrator == "rk4-event":
+        assert prob.substeps > prob.n_steps  # contact events were located (steps were split)
+    if prob.rotation:
+        assert np.max(np.abs(engine_final[:, 5])) > 1e-3  # the discs spin: the torques acted
+
+
+def test_the_pair_scene_collides_across_the_box_edge():
+    """The N = 2 cases test pair forces and the minimum image: the discs touch (d < 0), and
+    they do so at least once while |x1 - x2| (wrapped into the box) exceeds L/2."""
+    res, prob, _ = _model_run("pairs-event")
+    gap = np.asarray(res.series["gap"][0], float)[:, 0]
+    pos = np.asarray(res.series["position"][0], float)
+    dx = np.mod(pos[:, 0] - 1.0, 2.0) - np.mod(pos[:, 2] - 1.0, 2.0)
+    assert np.any(gap < 0)
+    assert np.any((gap < 0) & (np.abs(dx) > 1.0))
+
+
+def test_the_model_reference_tells_wrong_physics_apart():
+    """The tolerance above is far below what a wrong engine would give: the C model with the
+    moment of inertia m r1^2 (instead of m r1^2 / 2) or the other lever differs from the
+    engine by more than 1e5 times MODEL_TOL_F."""
+    import dataclasses
+    if c_ref.load_model() is None:
+        pytest.skip(f"C reference unavailable: {c_ref.last_error}")
+    for name in ("tangential-rotation-event", "pairs-tangential-rotation-event"):
+        res, prob, _ = _model_run(name)
+        wrong = dataclasses.replace(prob, inertia=2 * prob.inertia)
+        F_wrong = wrong.F_mean(c_ref.run_model(wrong))[0]
+        assert abs(F_wrong - res.F_mean[0]) > 1e5 * MODEL_TOL_F * abs(res.F_mean[0]), name
+    res, prob, _ = _model_run("tangential-rotation-event")
+    other = dataclasses.replace(prob, lever="contact")
+    F_other = other.F_mean(c_ref.run_model(other))[0]
+    assert abs(F_other - res.F_mean[0]) > 1e5 * MODEL_TOL_F * abs(res.F_mean[0])
