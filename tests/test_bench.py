@@ -18,7 +18,7 @@ import pytest
 
 import taifric as tf
 from taifric.bench import common
-from taifric.bench.peers import c_ref, numba_ref, numpy_ref, problem_from_simulation
+from taifric.bench.peers import c_ref, jax_ref, numba_ref, numpy_ref, problem_from_simulation, warp_ref
 
 TOL = 1e-12
 
@@ -52,6 +52,16 @@ def test_numba_peer_matches_taifric(integrator):
 
 
 @pytest.mark.parametrize("integrator", ["rk4", "verlet"])
+@pytest.mark.parametrize("peer", ["warp", "jax"])
+def test_warp_and_jax_peers_match_taifric(integrator, peer):
+    module = {"warp": warp_ref, "jax": jax_ref}[peer]
+    if not module.available():
+        pytest.skip(f"{peer} not installed (pip install taifric[bench])")
+    prob, F = _problem(integrator, replicas=3, n_steps=600)
+    _check(prob, F, module.run(prob, threads=1))
+
+
+@pytest.mark.parametrize("integrator", ["rk4", "verlet"])
 @pytest.mark.parametrize("variant,simd", [("c", False), ("c-native", False), ("c-native", True)])
 def test_c_peer_matches_taifric(integrator, variant, simd):
     if c_ref.load(variant) is None:
@@ -80,15 +90,21 @@ def test_peer_problem_refuses_other_scenes():
         problem_from_simulation(sim)
 
 
-def test_peers_job_runs_in_a_worker():
-    """The worker path of the suite (fresh process, 1 thread) at a tiny size."""
-    res = common.run_job("peers", dict(threads=1, integrator="verlet", dt=5e-4, replicas=[2], budget=200,
-                                       min_steps=100, numpy_max_R=2, numpy_budget=100, repeat=1))
+@pytest.mark.parametrize("integrator,n,dt", [("verlet", 1, 5e-4), ("rk4-event", 2, 2.5e-3)])
+def test_peers_job_runs_in_a_worker(integrator, n, dt):
+    """The worker path of the suite (fresh process, 1 thread) at a tiny size; every peer present
+    (rk4-event, N = 2: the C model with the perturbed starts of the ensemble) gives taifric's <F>."""
+    res = common.run_job("peers", dict(threads=1, integrator=integrator, dt=dt, particles=n, replicas=[2], budget=200,
+                                       min_steps=100, numpy_max_R=2, numpy_budget=100, repeat=1,
+                                       peers=["C -O3", "NumPy", "C model (ref_model.c)"]))  # no JIT compiles
     row = res["rows"][0]
     assert row["taifric"]["ns"] > 0
+    if integrator == "rk4-event" and c_ref.load_model() is not None:
+        assert "dF" in row["C model (ref_model.c)"]
     for name, d in row.items():
         if isinstance(d, dict) and "dF" in d:
-            assert d["dF"] <= TOL, (name, d)
+            # the C model's events are located to |δ| < 1e-12 on either side of 0 (measured up to 7e-12)
+            assert d["dF"] <= (MODEL_TOL_F if name.startswith("C model") else TOL), (name, d)
 
 
 def test_workprecision_job_runs():

@@ -106,10 +106,84 @@ def work_precision(quick=False):
                     pt["F"] = lg["F"]
                     pt["V"] = lg["V"]
                 series.append(pt)
+    # the C peers at fixed steps: plain verlet and rk4 (ref.c) down to the dt where they converge,
+    # rk4-event (ref_model.c) on the engine's grid; <F> only (CPU time of the long run)
+    deep = {"verlet": 12 if quick else 15, "rk4": 11 if quick else 13}
+    c_runs = [(i, dt) for i in ("verlet", "rk4") for dt in sorted(set(dts[i] + [GRID_TOP / 2 ** k for k in
+                                                                               range(1, deep[i] + 1)]), reverse=True)]
+    c_runs += [("rk4-event", dt) for dt in dts["rk4-event"]]
+    log(f"work-precision C peers: {len(c_runs)} runs")
+    c_series = []
+    for r in common.run_job("refcheck", dict(threads=1, t_long=t_long, avg_from=avg_from, runs=c_runs))["rows"]:
+        pt = dict(method=f"C {r['integrator']}", dt=r["dt"], status=r["status"], cpu=r["cpu"])
+        if r["status"] == "ok":
+            pt["err_F"] = abs(r["F"] - F_ref) / abs(F_ref)
+        c_series.append(pt)
     rec = recommend(series)
-    md = wp_markdown(series, ref_check, rec, t_traj, t_long, avg_from)
-    return md, dict(points=series, reference=ref_check, recommendation=rec,
+    cost = cost_to_accuracy(series, c_series, t_long)
+    md = wp_markdown(series, ref_check, rec, t_traj, t_long, avg_from) + cost_markdown(cost, t_long, avg_from, deep)
+    return md, dict(points=series, c_points=c_series, cost=cost, reference=ref_check, recommendation=rec,
                     horizon=dict(t_traj=t_traj, t_long=t_long, avg_from=avg_from))
+
+
+#: the accuracy levels of the cost table (relative <F> error)
+COST_LEVELS = (1e-3, 1e-4, 1e-5, 1e-6)
+
+
+def cost_to_accuracy(series, c_series, t_long):
+    """Per method and level: the CPU time per simulated t.u. of the largest dt whose <F> error is
+    <= level there and at every smaller dt of the sweep (a safe region, not a lucky point)."""
+    methods = {}
+    for p in series:
+        if p["precision"] == "f64":
+            methods.setdefault(f"taifric {p['integrator']}", []).append(
+                dict(dt=p["dt"], ok=p.get("status") == "ok", err=p.get("err_F"), cpu=p.get("wall_long")))
+    for p in c_series:
+        methods.setdefault(p["method"], []).append(dict(dt=p["dt"], ok=p["status"] == "ok", err=p.get("err_F"),
+                                                        cpu=p["cpu"]))
+    out = {}
+    for name, pts in methods.items():
+        pts = sorted(pts, key=lambda q: q["dt"])
+        row = {}
+        for level in COST_LEVELS:
+            safe = None
+            for q in pts:
+                if q["ok"] and q["err"] <= level:
+                    safe = q
+                else:
+                    break
+            row[str(level)] = None if safe is None else dict(dt=safe["dt"], cpu_per_tu=safe["cpu"] / t_long,
+                                                             err=safe["err"])
+        ok = [q for q in pts if q["ok"]]
+        row["best"] = min(ok, key=lambda q: q["err"]) if ok else None
+        row["finest"] = pts[0]["dt"] if pts else None
+        out[name] = row
+    return out
+
+
+def cost_markdown(cost, t_long, avg_from, deep):
+    rows = []
+    for name, row in cost.items():
+        cells = [name]
+        for level in COST_LEVELS:
+            d = row[str(level)]
+            if d is None:
+                b = row["best"]
+                cells.append(f"not reached (best {b['err']:.0e} at dt {b['dt']:.3g})" if b else "not reached")
+            else:
+                cells.append(f"{d['cpu_per_tu'] * 1e3:.3g} ms (dt {d['dt']:.3g})")
+        rows.append(cells)
+    return "\n".join(["### What accuracy costs, per method", "",
+                       "CPU time per simulated time unit (one replica, N = 1, one thread, kernels compiled) to reach "
+                       f"a relative <F> error <= 1e-3 ... 1e-6 over [{avg_from:g}, {t_long:g}] against the reference "
+                       "above, at the largest dt of the sweep that meets the level and at which every smaller dt "
+                       "meets it too. taifric: the engine's integrators (the rows of the table above); C: the peers "
+                       f"at fixed steps, plain verlet and rk4 (ref.c) down to dt = 0.04/2^{deep['verlet']} and "
+                       f"0.04/2^{deep['rk4']}, and the "
+                       "event-located rk4 (ref_model.c) on the engine's grid. 'not reached': no safe dt in the "
+                       "sweep (the best error seen and its dt in brackets). The C plain schemes at tiny dt are "
+                       "also the independent check of the reference.", "",
+                       common.table(["method"] + [f"<F> error <= {lv:g}" for lv in COST_LEVELS], rows), ""])
 
 
 MARGIN = 4.0  # the recommended dt meets the targets with this factor to spare
@@ -211,6 +285,13 @@ def plot_work_precision(data, out):
                     for x, y, d in zip(wall, e, dt):
                         axes[row, 0].annotate(f"{d:.2g}", (x, y), fontsize=6, xytext=(2, 2),
                                               textcoords="offset points")
+    c_colors = {"C verlet": "tab:blue", "C rk4": "tab:orange", "C rk4-event": "tab:green"}
+    for method, color in c_colors.items():
+        pts = [p for p in data.get("c_points", []) if p["method"] == method and p["status"] == "ok"]
+        if pts:
+            e = np.maximum([p["err_F"] for p in pts], 1e-17)
+            axes[1, 0].loglog([p["cpu"] for p in pts], e, ":^", color=color, label=method, ms=4, alpha=0.7)
+            axes[1, 1].loglog([p["dt"] for p in pts], e, ":^", color=color, label=method, ms=4, alpha=0.7)
     h = data["horizon"]
     axes[0, 0].set_ylabel(f"trajectory error, t <= {h['t_traj']:g}")
     axes[1, 0].set_ylabel(f"<F> relative error, [{h['avg_from']:g}, {h['t_long']:g}]")
@@ -225,6 +306,7 @@ def plot_work_precision(data, out):
     for ax in axes.flat:
         ax.grid(True, which="both", alpha=0.3)
     axes[0, 1].legend(fontsize=7)
+    axes[1, 1].legend(fontsize=7)
     fig.suptitle("taifric work-precision: N = 1, h = 1.64, v = 0.02 (reference: rk4-event f64, small dt)")
     fig.tight_layout()
     fig.savefig(os.path.join(out, "work_precision.png"), dpi=110)
@@ -350,8 +432,10 @@ def compile_time(quick=False):
 
 
 # ============================================================================ peers
-PEER_NAMES = ["C -O3", "C -O3 -march=native", "C SIMD lanes (native)", "Numba",
-              "taichi register-local prototype", "NumPy"]
+PEER_NAMES = ["C -O3", "C model (ref_model.c)", "C -O3 -march=native", "C SIMD lanes (native)", "Numba",
+              "Warp (CPU)", "JAX (jit + vmap)", "taichi register-local prototype", "NumPy"]
+#: the engine's default dt with pair contacts (taifric.integrators.DEFAULT_DT_WITH_PAIRS)
+ENGINE_DT_PAIRS = {"rk4-event": 2.5e-3, "rk4": 5e-4, "verlet": 2.5e-4}
 
 
 def _metric(d, threads):
@@ -359,48 +443,61 @@ def _metric(d, threads):
     return d["cpu_ns"] if threads == 1 else d["ns"]
 
 
-def peers(quick=False, integrators=("rk4", "verlet"), dts=None):
-    dts = dts or ENGINE_DT
-    p = dict(replicas=[1, 8] if quick else [1, 8, 64, 512, 4096],
+def peers(quick=False, integrators=("rk4", "verlet", "rk4-event"), dts=None):
+    """taifric against every peer: N = 1 with all of them; N = 2 and 10 (rk4, rk4-event) against
+    the C model, the only peer that implements pairs and the event-located RK4."""
+    p = dict(replicas=[1, 8] if quick else [1, 8, 64, 512],
              budget=2e4 if quick else 1e6, min_steps=100 if quick else 400,
              numpy_max_R=64 if quick else 512, numpy_budget=2e3 if quick else 1e4, repeat=1 if quick else 3)
+    jobs = [(integ, 1) for integ in integrators]
+    if not quick:
+        jobs += [(integ, n) for n in (2, 10) for integ in ("rk4", "rk4-event")]
     res = []
-    for integ in integrators:
+    for integ, n in jobs:
+        dt = (dts or (ENGINE_DT if n == 1 else ENGINE_DT_PAIRS))[integ]
         for th in ([1] if quick else _threads_list(quick)):
-            log(f"peers {integ} dt={dts[integ]}, {th} thread(s)")
-            res.append(common.run_job("peers", dict(p, integrator=integ, dt=dts[integ], threads=th)))
-    rows, worst = [], 0.0
+            pn = dict(p, replicas=p["replicas"] if n == 1 else [8, 64])
+            log(f"peers {integ} N={n} dt={dt}, {th} thread(s)")
+            res.append(common.run_job("peers", dict(pn, integrator=integ, dt=dt, threads=th, particles=n)))
+    rows, worst, skipped = [], 0.0, {}
     for r in res:
         th = r["threads"]
         for row in r["rows"]:
             t = row["taifric"]
-            cells = [r["integrator"], th, row["R"], f"{_metric(t, th):.1f}", f"{t['cpu']:.2f}"]
+            cells = [r["integrator"], r.get("particles", 1), th, row["R"], f"{_metric(t, th):.1f}", f"{t['cpu']:.2f}"]
             for name in PEER_NAMES:
                 d = row.get(name)
                 if d is None:
                     cells.append("–")
                 elif "skipped" in d:
                     cells.append("skipped")
+                    skipped[name] = d["skipped"]
                 else:
                     cells.append(f"{_metric(d, th):.1f} ({_metric(t, th) / _metric(d, th):.2f}×)")
                     worst = max(worst, d["dF"])
             rows.append(cells)
-    head = ["integrator", "threads", "replicas", "taifric ns/particle-step", "taifric cpu/wall"] + \
+    head = ["integrator", "N", "threads", "replicas", "taifric ns/particle-step", "taifric cpu/wall"] + \
            [f"{n}: ns (taifric/peer)" for n in PEER_NAMES]
+    notes = [f"- {name} skipped: {why}." for name, why in skipped.items()]
     md = "\n".join(["## Peers, side by side", "",
-                    "N = 1, h = 1.64, v = 0.02, same start (taifric's packed states, perturbed by 1e-3 per replica), "
-                    "same integrator and dt, in one process, interleaved (taifric, C, ..., taifric, C, ...) and "
-                    "best of the repeats. Entries: ns per particle-step and taifric's time over the peer's "
-                    "(> 1: taifric is slower). taifric is timed as its kernel work (`Simulation.advance` to the end); "
-                    "building the Result afterwards (Python, ~23 µs per replica) is not counted. One thread: CPU time (per core; a shared machine deschedules "
-                    "processes, CPU time does not count that); two threads: wall clock. "
-                    "'C SIMD lanes' pads R up to a multiple of 8 lanes (R = 1 does 8 replicas' work). "
-                    "'taichi register-local prototype' is taifric/bench/proto_kernel.py (not the engine). "
-                    "NumPy runs fewer steps (its own problem, checked against taifric on that problem).", "",
+                    "Scenes: N = 1, h = 1.64, v = 0.02; N = 2, h = 1.46, v = 0.02, L = 2; N = 10, h = 1.3, v = 0.03, "
+                    "L = 10. Same start (taifric's packed states, perturbed by 1e-3 per replica), "
+                    "same integrator and dt (the engine's defaults), in one process, interleaved (taifric, C, ..., "
+                    "taifric, C, ...) and best of the repeats. Entries: ns per particle-step and taifric's time over "
+                    "the peer's (> 1: taifric is slower). taifric is timed as its kernel work (`Simulation.advance` "
+                    "to the end); building the Result afterwards (Python, ~23 µs per replica) is not counted. One "
+                    "thread: CPU time (per core; a shared machine deschedules processes, CPU time does not count "
+                    "that); two threads: wall clock. 'C model' is ref_model.c: the whole model (pairs, tangential, "
+                    "the event-located RK4 with the engine's event rule), written from MODEL.md, scalar, OpenMP over "
+                    "replicas. 'C SIMD lanes' pads R up to a multiple of 8 lanes (R = 1 does 8 replicas' work). "
+                    "Warp runs on its CPU device (one thread per replica; Warp's CPU launches use one core), JAX "
+                    "as jit(vmap(fori_loop)) over replicas. 'taichi register-local prototype' is "
+                    "taifric/bench/proto_kernel.py (not the engine). NumPy runs fewer steps (its own problem, "
+                    "checked against taifric on that problem).", "",
                     f"Agreement: every peer's <F> equals taifric's to a relative {worst:.1e} (worst row; "
-                    "float64 round-off).", "",
-                    common.table(head, rows), ""])
-    return md, dict(runs=res, worst_dF=worst)
+                    "float64 round-off).", ""] + notes + (["" ] if notes else []) +
+                   [common.table(head, rows), ""])
+    return md, dict(runs=res, worst_dF=worst, skipped=skipped)
 
 
 # ============================================================================ SIMD

@@ -49,48 +49,67 @@ class _Kernel:
 
 
 # ---------------------------------------------------------------------------- peers
+def _peer_list(p, integ, n):
+    """(name, C variant needed or None, availability check, problem kind, fn(problem)) for the
+    peers that implement (integrator, N). Problem kinds: "n1" (PeerProblem), "model" (ModelProblem)."""
+    from .peers import c_ref, jax_ref, numba_ref, numpy_ref, warp_ref
+    from . import proto_kernel
+    th = p["threads"]
+    peers = []
+    if n == 1 and integ in ("rk4", "verlet"):
+        peers += [("C -O3", "c", None, "n1", lambda q: c_ref.run(q, th, "c")),
+                  ("C -O3 -march=native", "c-native", None, "n1", lambda q: c_ref.run(q, th, "c-native")),
+                  ("C SIMD lanes (native)", "c-native", None, "n1",
+                   lambda q: c_ref.run(q, th, "c-native", simd=True, simd_width=p.get("simd_width", 8))),
+                  ("Numba", None, (numba_ref.available, "numba not installed"), "n1", lambda q: numba_ref.run(q, th)),
+                  ("Warp (CPU)", None, (warp_ref.available, "warp-lang not installed"), "n1",
+                   lambda q: warp_ref.run(q, th)),
+                  ("JAX (jit + vmap)", None, (jax_ref.available, "jax not installed"), "n1",
+                   lambda q: jax_ref.run(q, th)),
+                  ("taichi register-local prototype", None, None, "n1", lambda q: proto_kernel.run(q)),
+                  ("NumPy", None, None, "n1", lambda q: numpy_ref.run(q, th))]
+    if integ in c_ref.MODEL_CODES:
+        peers.append(("C model (ref_model.c)", "model", None, "model", lambda q: c_ref.run_model(q, th)))
+    if p.get("peers"):  # a subset by name (tests)
+        peers = [peer for peer in peers if peer[0] in p["peers"]]
+    return peers
+
+
 def job_peers(p):
-    """taifric and every peer on the N = 1 scene, same problem, side by side.
+    """taifric and every peer on one scene (N = 1, 2 or 10), same problem, side by side.
 
     The competitors are interleaved (A B C .. A B C ..) ``repeat`` times and each keeps
     its best wall time and its best CPU time: on a shared machine a process can be
     descheduled for part of a run, and interleaving spreads that over all of them.
+    A peer whose compiler or package is missing is reported as skipped, with the reason.
     """
     tf = _init(p)
-    from .peers import c_ref, numba_ref, numpy_ref, problem_from_simulation
-    from . import proto_kernel
+    from .peers import c_ref, model_problem_from_simulation, problem_from_simulation
     integ, dt, threads = p["integrator"], p["dt"], p["threads"]
+    n = p.get("particles", 1)
     repeat = p.get("repeat", 2)
-    _sim(tf, 1, 1, integ, dt, 4).run()  # compile
-    if numba_ref.available():
-        numba_ref.compile_now()
-    peers = [("C -O3", "c", lambda q: c_ref.run(q, threads, "c")),
-             ("C -O3 -march=native", "c-native", lambda q: c_ref.run(q, threads, "c-native")),
-             ("C SIMD lanes (native)", "c-native", lambda q: c_ref.run(q, threads, "c-native", simd=True,
-                                                                      simd_width=p.get("simd_width", 8))),
-             ("Numba", None, lambda q: numba_ref.run(q, threads)),
-             ("taichi register-local prototype", None, lambda q: proto_kernel.run(q)),
-             ("NumPy", None, lambda q: numpy_ref.run(q, threads))]
+    _sim(tf, n, 1, integ, dt, 4).run()  # compile
+    peers = _peer_list(p, integ, n)
+    make = {"n1": problem_from_simulation, "model": model_problem_from_simulation}
     rows = []
     for R in p["replicas"]:
-        n_steps = common.steps_for(p["budget"], R, 1, p["min_steps"])
-        sim_factory = lambda ns=n_steps: _sim(tf, 1, R, integ, dt, ns)
-        prob = problem_from_simulation(sim_factory())
-        row = dict(R=R, n_steps=prob.n_steps)
+        n_steps = common.steps_for(p["budget"], R, n, p["min_steps"])
+        sim_factory = lambda ns=n_steps: _sim(tf, n, R, integ, dt, ns)
+        base = sim_factory()
+        row = dict(R=R, N=n, n_steps=base.n_steps)
         tasks = {}
-        for name, cvariant, fn in peers:
-            if name == "Numba" and not numba_ref.available():
-                row[name] = dict(skipped="numba not installed")
+        for name, cvariant, check, kind, fn in peers:
+            if check is not None and not check[0]():
+                row[name] = dict(skipped=check[1])
                 continue
-            if cvariant and c_ref.load(cvariant) is None:
+            if cvariant and (c_ref.load_model() if cvariant == "model" else c_ref.load(cvariant)) is None:
                 row[name] = dict(skipped=f"no C compiler: {c_ref.last_error}")
                 continue
-            q = prob
+            q = make[kind](base)
             if name == "NumPy":
                 if R > p["numpy_max_R"]:
                     continue
-                q = problem_from_simulation(_sim(tf, 1, R, integ, dt,
-                                                 common.steps_for(p["numpy_budget"], R, 1, 200)))
+                q = make[kind](_sim(tf, n, R, integ, dt, common.steps_for(p["numpy_budget"], R, n, 200)))
             tasks[name] = (q, fn)
         best = {name: [math.inf, math.inf, None] for name in ["taifric"] + list(tasks)}
         for k in range(repeat):
@@ -102,7 +121,7 @@ def job_peers(p):
             b[0], b[1], b[2] = min(b[0], t.wall), min(b[1], t.cpu), np.asarray(res.F_mean, float)
             for name, (q, fn) in tasks.items():
                 if k == 0:
-                    fn(q)  # warm: numba/taichi compile, page-in
+                    fn(q)  # warm: JIT compiles (Numba, Warp, JAX, Taichi), page-in
                 if name == "NumPy" and k > 0:
                     continue
                 with common.Timer() as t:
@@ -111,18 +130,19 @@ def job_peers(p):
                 b[0], b[1], b[2] = min(b[0], t.wall), min(b[1], t.cpu), q.F_mean(st)
         F_tf = best["taifric"][2]
         for name, (w, c, F) in best.items():
-            q = tasks[name][0] if name in tasks else prob
-            d = dict(ns=w / (R * q.n_steps) * 1e9, cpu_ns=c / (R * q.n_steps) * 1e9, cpu=c / w)
+            q = tasks[name][0] if name in tasks else base
+            steps = q.n_steps
+            d = dict(ns=w / (R * n * steps) * 1e9, cpu_ns=c / (R * n * steps) * 1e9, cpu=c / w)
             if name == "taifric":
                 d["F"] = float(F[0])
             else:
                 F_ref = F_tf
-                if q is not prob:  # NumPy: its own (shorter) problem
-                    F_ref = np.asarray(_sim(tf, 1, R, integ, dt, q.n_steps).run().F_mean, float)
+                if steps != base.n_steps:  # NumPy: its own (shorter) problem
+                    F_ref = np.asarray(_sim(tf, n, R, integ, dt, steps).run().F_mean, float)
                 d["dF"] = float(np.max(np.abs(F - F_ref) / np.maximum(np.abs(F_ref), 1e-300)))
             row[name] = d
         rows.append(row)
-    return dict(integrator=integ, dt=dt, threads=threads, rows=rows)
+    return dict(integrator=integ, dt=dt, threads=threads, particles=n, rows=rows)
 
 
 # ---------------------------------------------------------------------------- throughput
@@ -405,25 +425,32 @@ def job_anatomy(p):
 
 # ---------------------------------------------------------------------------- reference check
 def job_refcheck(p):
-    """<F> of plain verlet / rk4 at very small dt, in C (fast): an independent check of the
-    rk4-event reference (same scene, protocol and start)."""
-    tf = _init(p)
-    import taifric.simulation as S
-    from .peers import c_ref, problem_from_simulation
-    if c_ref.load("c") is None:
+    """<F> of the N = 1 scene (h = 1.64, v = 0.02, MODEL.md's start) over [avg_from, t_long] in C
+    at each (integrator, dt) of ``runs``: plain verlet / rk4 (ref.c) and rk4-event (ref_model.c),
+    with the CPU time of each run. An independent check of the rk4-event reference at tiny dt,
+    and the C series of the work-precision diagram. Needs no taifric Simulation."""
+    from .peers import c_ref
+    from .peers.scene import ModelProblem, PeerProblem, MODEL_ETA, MODEL_K, MODEL_MASS, MODEL_R1, MODEL_R2, MODEL_S
+    if c_ref.load("c") is None or c_ref.load_model("c") is None:
         return dict(skipped=c_ref.last_error, rows=[])
-    S.stability_limit = lambda scene, integrator: math.inf
-    sc = tf.Scene(**common.SCENES[1])
+    sc = common.SCENES[1]
+    h, v = sc["height"], sc["velocity"]
     rows = []
     for integ, dt in p["runs"]:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            sim = tf.Simulation(sc, tf.Protocol(t_end=p["t_long"], average_from=p["avg_from"]), dt=dt,
-                                integrator=integ)
-        prob = problem_from_simulation(sim)
-        t0 = time.perf_counter()
-        st = c_ref.run(prob, 1, "c")
-        rows.append(dict(integrator=integ, dt=dt, F=float(prob.F_mean(st)[0]), wall=time.perf_counter() - t0))
+        n_steps, n_window = int(round(p["t_long"] / dt)), int(round(p["avg_from"] / dt))
+        if integ == "rk4-event":
+            prob = ModelProblem("rk4-event", np.array([[[1.05, h / 2]]]), np.array([[[-0.05, -0.05]]]), dt,
+                                n_steps, n_window, h, v, 1.0)
+            run = lambda: c_ref.run_model(prob, 1, "c")
+        else:
+            par = np.array([MODEL_K, MODEL_ETA, MODEL_R1, MODEL_R2, MODEL_MASS, h, MODEL_S, v])
+            prob = PeerProblem(integ, np.array([[1.05, h / 2, -0.05, -0.05, 0.0, 0.0]]), par, dt, n_steps, n_window)
+            run = lambda: c_ref.run(prob, 1, "c")
+        with common.Timer() as t:
+            st = run()
+        F = float(prob.F_mean(st)[0])
+        rows.append(dict(integrator=integ, dt=dt, F=F, wall=t.wall, cpu=t.cpu,
+                         status="ok" if math.isfinite(F) and abs(F) < 1e12 else "unstable"))
     return dict(rows=rows)
 
 
