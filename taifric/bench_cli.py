@@ -8,7 +8,7 @@ from __future__ import annotations
 import argparse
 
 SECTIONS = ("workprecision", "throughput", "scaling", "compile", "peers", "simd", "lanes", "special",
-            "anatomy")
+            "anatomy", "startup")
 
 
 def _configure(p: argparse.ArgumentParser):

@@ -248,3 +248,18 @@ def test_the_model_reference_tells_wrong_physics_apart():
     other = dataclasses.replace(prob, lever="contact")
     F_other = other.F_mean(c_ref.run_model(other))[0]
     assert abs(F_other - res.F_mean[0]) > 1e5 * MODEL_TOL_F * abs(res.F_mean[0])
+
+
+def test_startup_parts_cover_the_command_and_importtime_parses():
+    """The start-up section walks every part of the command (one fresh process) and reads
+    ``python -X importtime`` two levels deep."""
+    from taifric.bench import startup
+    parts = startup.run_parts()
+    assert set(startup.PARTS) - {"python start"} <= set(parts)
+    assert parts["ti.init"] > 0 and parts["import taichi"] > 0
+    sample = ("import time: self [us] | cumulative | imported package\n"
+              "import time:       100 |        100 |   numpy.core\n"
+              "import time:       200 |        900 |   taichi\n"
+              "import time:        50 |       1500 | taifric\n"
+              "import time:        10 |         10 |     taichi.deep\n")
+    assert startup.parse_importtime(sample) == [("taifric", 1.5e-3), ("↳ taichi", 9e-4), ("↳ numpy.core", 1e-4)]

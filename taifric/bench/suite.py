@@ -15,7 +15,7 @@ import time
 import numpy as np
 
 from ..bench_cli import SECTIONS  # one list of sections for the CLI and the suite
-from . import common
+from . import common, startup
 
 INTEGRATORS = ("verlet", "rk4", "rk4-event")
 #: the engine's defaults for N = 1 (taifric.integrators.DEFAULT_DT)
@@ -640,7 +640,7 @@ def run_all(out="renders/bench", quick=False, only=None):
             continue
         fn = {"workprecision": work_precision, "throughput": throughput, "compile": compile_time,
               "peers": peers, "simd": simd, "special": specialisation, "anatomy": anatomy,
-              "scaling": scaling, "lanes": lanes}[name]
+              "scaling": scaling, "lanes": lanes, "startup": startup.section}[name]
         md, d = fn(quick=quick)
         parts[name], data[name] = md, d
         data["md"][name] = md
