@@ -9,7 +9,8 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 @pytest.fixture(scope="session", autouse=True)
 def taichi_session():
     import taifric
-    taifric.init(arch="cpu", precision="f64")
+    # TAIFRIC_TEST_ARCH=cuda: the backend-dependent tests on a GPU (python -m taifric.bench.cuda)
+    taifric.init(arch=os.environ.get("TAIFRIC_TEST_ARCH", "cpu"), precision="f64")
     yield
 
 

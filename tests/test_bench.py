@@ -263,3 +263,33 @@ def test_startup_parts_cover_the_command_and_importtime_parses():
               "import time:        50 |       1500 | taifric\n"
               "import time:        10 |         10 |     taichi.deep\n")
     assert startup.parse_importtime(sample) == [("taifric", 1.5e-3), ("↳ taichi", 9e-4), ("↳ numpy.core", 1e-4)]
+
+
+def test_cuda_check_refuses_in_one_line_without_cuda(tmp_path):
+    """python -m taifric.bench.cuda where no GPU is: one line, exit status 2, nothing written."""
+    from taifric.bench import cuda
+    if cuda.cuda_devices()[0] > 0:
+        pytest.skip("a CUDA device is present")
+    out = subprocess.run([sys.executable, "-m", "taifric.bench.cuda", "--out", str(tmp_path)], capture_output=True,
+                         text=True, timeout=60)
+    assert out.returncode == 2
+    assert len(out.stderr.strip().splitlines()) == 1 and "CUDA is not available" in out.stderr
+    assert out.stdout == "" and not os.listdir(tmp_path)
+
+
+def test_cuda_throughput_job_and_report_run_on_the_cpu():
+    """The GPU script's job and report, exercised on the CPU at a tiny size: the first replicas'
+    <F> of a larger ensemble equal those of a run of those replicas alone (bitwise)."""
+    from taifric.bench import cuda
+    p = dict(integrator="rk4-event", particles=[1, 2], replicas=[3, 10], dt=cuda.DT, steps={"1": 40, "2": 40},
+             check=cuda.CHECK, repeat=1, arch="cpu", threads=1)
+    big = common.run_job("cuda_throughput", p)
+    alone = common.run_job("cuda_throughput", dict(p, replicas=[cuda.CHECK]))
+    F_alone = {r["N"]: r["F"] for r in alone["rows"]}
+    for r in big["rows"]:
+        assert r["ok"] == r["R"] and r["rate"] > 0
+        assert r["F"] == F_alone[r["N"]][:len(r["F"])]
+        r["dF"] = 0.0
+    text = cuda.markdown(dict(skipped="test"), dict(gpu=big, cpu=alone, steps=p["steps"]),
+                         dict(gpu="none", cpu="cpu", engine="test", wall=0.0), quick=True)
+    assert text.count("\n| 1 |") == 2 and text.count("\n| 2 |") == 2

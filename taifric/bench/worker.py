@@ -21,7 +21,8 @@ from . import common
 
 def _init(p):
     import taifric as tf
-    tf.init(threads=p.get("threads"), precision=p.get("precision", "f64"))
+    arch = p.get("arch", "cpu")
+    tf.init(arch=arch, threads=p.get("threads") if arch == "cpu" else None, precision=p.get("precision", "f64"))
     return tf
 
 
@@ -452,6 +453,53 @@ def job_refcheck(p):
         rows.append(dict(integrator=integ, dt=dt, F=F, wall=t.wall, cpu=t.cpu,
                          status="ok" if math.isfinite(F) and abs(F) < 1e12 else "unstable"))
     return dict(rows=rows)
+
+
+# ---------------------------------------------------------------------------- CUDA throughput
+def job_cuda_throughput(p):
+    """Throughput on ``arch`` (cuda or cpu) for each N and R, and <F> of the first ``check``
+    replicas (their starts are those of ``tf.replicate``; the rest of the ensemble repeats the
+    unperturbed scene, so building a 1e6-replica ensemble costs one Scene, not 1e6).
+    R is skipped when building its Simulation would take longer than ``max_setup`` seconds
+    (projected from the previous R: packing is Python work per replica)."""
+    tf = _init(p)
+    integ, check = p["integrator"], p["check"]
+    out = []
+    for n in p["particles"]:
+        base = tf.Scene(**common.SCENES[n])
+        head = tf.replicate(base.replace(perturb=1e-3, seed=5), check)
+        dt = p["dt"][str(n)]
+        n_steps = p["steps"][str(n)]
+        setup_per_replica = 0.0
+        for R in p["replicas"]:
+            R = int(R)
+            if setup_per_replica * R > p.get("max_setup", math.inf):
+                out.append(dict(N=n, R=R, skipped=f"building the ensemble would take ~{setup_per_replica * R:.0f} s "
+                                                  f"(Simulation packing, {setup_per_replica * 1e3:.2f} ms per replica)"))
+                continue
+            scenes = head + [base] * max(0, R - check) if R >= check else head[:R]
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                t0 = time.perf_counter()
+                make = lambda: tf.Simulation(scenes, common.protocol_for(n_steps, dt), dt=dt, integrator=integ,
+                                             chunk_steps=10 ** 9)
+                sim = make()
+                setup = time.perf_counter() - t0
+            setup_per_replica = setup / R
+            if not out or out[-1].get("N") != n:
+                tf.Simulation(scenes[:1], common.protocol_for(4, dt), dt=dt, integrator=integ).run()  # compile
+            best = math.inf
+            res = None
+            for k in range(p.get("repeat", 1) if R <= 1000 else 1):  # a new ensemble each repeat: setup
+                run = _Kernel(sim if k == 0 else make())
+                with common.Timer() as t:
+                    run()
+                best = min(best, t.wall)
+                res = run.result()
+            out.append(dict(N=n, R=R, n_steps=sim.n_steps, dt=dt, wall=best, setup=setup,
+                            rate=n * R * sim.n_steps / best, F=[float(f) for f in res.F_mean[:check]],
+                            ok=int(sum(s == "ok" for s in res.status))))
+    return dict(arch=p.get("arch", "cpu"), integrator=integ, rows=out)
 
 
 def main(argv=None):
