@@ -293,3 +293,15 @@ def test_cuda_throughput_job_and_report_run_on_the_cpu():
     text = cuda.markdown(dict(skipped="test"), dict(gpu=big, cpu=alone, steps=p["steps"]),
                          dict(gpu="none", cpu="cpu", engine="test", wall=0.0), quick=True)
     assert text.count("\n| 1 |") == 2 and text.count("\n| 2 |") == 2
+
+
+def test_c_peers_are_skipped_with_a_one_line_note_without_a_compiler(tmp_path):
+    """No cc, gcc or clang on PATH: the C rows say 'skipped' with the reason, the others still run."""
+    res = common.run_job("peers", dict(threads=1, integrator="rk4", dt=5e-4, replicas=[2], budget=200, min_steps=100,
+                                       numpy_max_R=2, numpy_budget=100, repeat=1,
+                                       peers=["C -O3", "C model (ref_model.c)", "NumPy"]),
+                         env={"PATH": str(tmp_path), "CC": ""})
+    row = res["rows"][0]
+    for name in ("C -O3", "C model (ref_model.c)"):
+        assert row[name] == {"skipped": "no C compiler (cc, gcc, clang) on PATH"}
+    assert row["NumPy"]["dF"] <= TOL

@@ -138,8 +138,9 @@ def engine_revision() -> str:
         try:
             rev = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=PACKAGE_ROOT, capture_output=True,
                                  text=True, check=True).stdout.strip()
-            dirty = subprocess.run(["git", "status", "--porcelain", "--", "taifric"], cwd=PACKAGE_ROOT,
-                                   capture_output=True, text=True).stdout.strip()
+            # edits of the benchmark suite itself do not change the engine measured
+            dirty = subprocess.run(["git", "status", "--porcelain", "--", "taifric", ":!taifric/bench"],
+                                   cwd=PACKAGE_ROOT, capture_output=True, text=True).stdout.strip()
             return rev + ("+dirty (uncommitted engine edits)" if dirty else "")
         except (OSError, subprocess.CalledProcessError):
             pass

@@ -144,7 +144,8 @@ def markdown(d: dict) -> str:
         f"`python -m taifric.cli simulate --t-end 10` (one replica, rk4-event, dt = 5e-3, 2000 steps), the offline "
         f"cache warm; wall times in ms, each the best of {d['repeat']} fresh processes (the parts: one process "
         "walks the command's path through the public API; the compile is the first run minus a second identical "
-        "run). The sum of the best parts is a lower bound of the command's time.", "",
+        "run). The parts come from other processes than the command's, so their sum differs from its time by the "
+        "machine's noise.", "",
         common.table(["part", "ms", "share"], rows), "",
         "Largest imports of the command (`python -X importtime`, cumulative ms, one run; ↳: imported from a "
         "top-level import, not necessarily the row above):", "",

@@ -459,7 +459,13 @@ def peers(quick=False, integrators=("rk4", "verlet", "rk4-event"), dts=None):
             pn = dict(p, replicas=p["replicas"] if n == 1 else [8, 64])
             log(f"peers {integ} N={n} dt={dt}, {th} thread(s)")
             res.append(common.run_job("peers", dict(pn, integrator=integ, dt=dt, threads=th, particles=n)))
-    rows, worst, skipped = [], 0.0, {}
+    md, worst, skipped = peers_markdown(res)
+    return md, dict(runs=res, worst_dF=worst, skipped=skipped)
+
+
+def peers_markdown(res):
+    """The peers table from the jobs' results: (markdown, worst <F> difference, skipped peers)."""
+    rows, worst, skipped, agree = [], 0.0, {}, {}
     for r in res:
         th = r["threads"]
         for row in r["rows"]:
@@ -475,6 +481,8 @@ def peers(quick=False, integrators=("rk4", "verlet", "rk4-event"), dts=None):
                 else:
                     cells.append(f"{_metric(d, th):.1f} ({_metric(t, th) / _metric(d, th):.2f}×)")
                     worst = max(worst, d["dF"])
+                    key = (r["integrator"], r.get("particles", 1))
+                    agree[key] = max(agree.get(key, 0.0), d["dF"])
             rows.append(cells)
     head = ["integrator", "N", "threads", "replicas", "taifric ns/particle-step", "taifric cpu/wall"] + \
            [f"{n}: ns (taifric/peer)" for n in PEER_NAMES]
@@ -490,14 +498,18 @@ def peers(quick=False, integrators=("rk4", "verlet", "rk4-event"), dts=None):
                     "that); two threads: wall clock. 'C model' is ref_model.c: the whole model (pairs, tangential, "
                     "the event-located RK4 with the engine's event rule), written from MODEL.md, scalar, OpenMP over "
                     "replicas. 'C SIMD lanes' pads R up to a multiple of 8 lanes (R = 1 does 8 replicas' work). "
-                    "Warp runs on its CPU device (one thread per replica; Warp's CPU launches use one core), JAX "
-                    "as jit(vmap(fori_loop)) over replicas. 'taichi register-local prototype' is "
+                    "Warp runs on its CPU device (a launch of one Warp thread per replica; Warp has no setting for "
+                    "the number of CPU threads), JAX as jit(vmap(fori_loop)) over replicas (XLA's CPU client; one "
+                    "intra-op thread on the one-thread rows). 'taichi register-local prototype' is "
                     "taifric/bench/proto_kernel.py (not the engine). NumPy runs fewer steps (its own problem, "
                     "checked against taifric on that problem).", "",
-                    f"Agreement: every peer's <F> equals taifric's to a relative {worst:.1e} (worst row; "
-                    "float64 round-off).", ""] + notes + (["" ] if notes else []) +
+                    "Agreement, worst relative <F> difference of any peer from taifric: " +
+                    "; ".join(f"{i} N = {n}: {v:.1e}" for (i, n), v in agree.items()) + ". N = 1: float64 "
+                    "round-off. The N = 2 (h = 1.46) and N = 10 (h = 1.3) scenes are chaotic: over these runs "
+                    "(up to 150 t.u.) round-off differences grow to 1e-4 with rk4-event; in non-chaotic scenes "
+                    "the C model agrees to 1e-13 (tests/test_bench.py, over three wall periods).", ""] + notes + (["" ] if notes else []) +
                    [common.table(head, rows), ""])
-    return md, dict(runs=res, worst_dF=worst, skipped=skipped)
+    return md, worst, skipped
 
 
 # ============================================================================ SIMD
@@ -633,8 +645,13 @@ def run_all(out="renders/bench", quick=False, only=None):
             if old.get("quick") == quick and "md" in old:
                 data.update({k: v for k, v in old.items() if k not in ("machine", "quick")})
                 parts.update(old["md"])
+                earlier = old.get("machine", {})
+                for k in old["md"]:  # sections kept from that run say which run made them
+                    data.setdefault("provenance", {}).setdefault(k, dict(
+                        engine=earlier.get("taifric engine", "?"), load=earlier.get("load", "?"), when="earlier run"))
         except (OSError, ValueError):
             pass
+    provenance = data.setdefault("provenance", {})
     for name in SECTIONS:
         if only and name not in only:
             continue
@@ -644,6 +661,8 @@ def run_all(out="renders/bench", quick=False, only=None):
         md, d = fn(quick=quick)
         parts[name], data[name] = md, d
         data["md"][name] = md
+        provenance[name] = dict(engine=info.get("taifric engine", "?"), load=info.get("load", "?"),
+                                when=time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()))
         print(md, flush=True)
         if name == "workprecision":
             plot_work_precision(d, out)
@@ -652,7 +671,10 @@ def run_all(out="renders/bench", quick=False, only=None):
     head = ["# taifric benchmarks" + (" (--quick: sizes for CI, not for reading)" if quick else ""), "",
             "Machine: " + ", ".join(f"{k} {v}" for k, v in info.items()), "",
             f"Generated by `taifric bench{' --quick' if quick else ''}` in {time.time() - t0:.0f} s. "
-            "The machine is shared: timings are noisy, compare within a table (same run).", ""]
+            "The machine is shared: timings are noisy, compare within a table (same run).", "",
+            "Sections and the run that made each (engine, load average): " +
+            "; ".join(f"{k}: {provenance[k]['engine']}, load {provenance[k]['load']}, {provenance[k]['when']}"
+                      for k in SECTIONS if k in parts and k in provenance) + ".", ""]
     text = "\n".join(head + [parts[k] for k in SECTIONS if k in parts])
     with open(os.path.join(out, "RESULTS.md"), "w") as f:
         f.write(text)

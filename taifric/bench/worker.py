@@ -104,7 +104,7 @@ def job_peers(p):
                 row[name] = dict(skipped=check[1])
                 continue
             if cvariant and (c_ref.load_model() if cvariant == "model" else c_ref.load(cvariant)) is None:
-                row[name] = dict(skipped=f"no C compiler: {c_ref.last_error}")
+                row[name] = dict(skipped=c_ref.last_error)
                 continue
             q = make[kind](base)
             if name == "NumPy":

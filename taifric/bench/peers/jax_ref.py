@@ -3,8 +3,8 @@ replicas, the time loop a ``lax.fori_loop``, all under ``jax.jit`` (float64).
 
 Same scene, schemes ("rk4", "verlet") and operation order as the C and Numba peers.
 Optional (``pip install taifric[bench]``); ``available()`` says whether jax imports.
-Threads: XLA's CPU thread pool is set from the first ``run`` (``--xla_force_host_platform``
-is not needed); one thread sets ``intra_op_parallelism_threads=1`` before jax is imported.
+Threads: decided at the first ``run`` of a process (jax is imported then); one thread sets
+``--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1`` in XLA_FLAGS first.
 """
 from __future__ import annotations
 

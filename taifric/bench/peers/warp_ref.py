@@ -2,8 +2,8 @@
 on Warp's CPU device (float64), the scheme written out as in the C and Numba peers.
 
 Optional (``pip install taifric[bench]``); ``available()`` says whether warp imports.
-Warp's CPU device runs a launch's threads one after another (one core), so ``threads``
-is ignored: compare it on the one-thread rows.
+Warp has no setting for the number of CPU threads of a launch, so ``threads`` is ignored:
+compare it on the one-thread rows.
 """
 from __future__ import annotations
 
