@@ -505,9 +505,10 @@ def peers_markdown(res):
                     "checked against taifric on that problem).", "",
                     "Agreement, worst relative <F> difference of any peer from taifric: " +
                     "; ".join(f"{i} N = {n}: {v:.1e}" for (i, n), v in agree.items()) + ". N = 1: float64 "
-                    "round-off. The N = 2 (h = 1.46) and N = 10 (h = 1.3) scenes are chaotic: over these runs "
-                    "(up to 150 t.u.) round-off differences grow to 1e-4 with rk4-event; in non-chaotic scenes "
-                    "the C model agrees to 1e-13 (tests/test_bench.py, over three wall periods).", ""] + notes + (["" ] if notes else []) +
+                    "round-off." + (" The N = 2 (h = 1.46) and N = 10 (h = 1.3) scenes are chaotic: over these runs "
+                                   "(up to 150 t.u.) round-off differences grow (to 1e-4 with rk4-event, measured); "
+                                   "in non-chaotic scenes the C model agrees to 1e-13 (tests/test_bench.py, over "
+                                   "three wall periods)." if any(n > 1 for _, n in agree) else ""), ""] + notes + (["" ] if notes else []) +
                    [common.table(head, rows), ""])
     return md, worst, skipped
 
