@@ -1,4 +1,6 @@
-"""The benchmark suite runs, and its peers solve the same problem as taifric.
+"""The benchmark suite runs, its peers solve the same problem as taifric, and an
+independent C model (taifric/bench/peers/ref_model.c, written from MODEL.md) agrees with
+the engine for pairs, tangential forces with rotation and rk4-event over whole wall periods.
 
 No wall-clock assertions: only that the benchmark code runs at tiny sizes and that
 every peer (NumPy, Numba, C, the Taichi prototype) reproduces taifric's <F> for the
@@ -7,19 +9,16 @@ round-off; the peers follow the engine's operation order).
 """
 import argparse
 import os
+import subprocess
 import sys
+from importlib import resources
 
 import numpy as np
 import pytest
 
 import taifric as tf
-
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-if ROOT not in sys.path:
-    sys.path.insert(0, ROOT)
-
-from benchmarks import common  # noqa: E402
-from benchmarks.peers import c_ref, numba_ref, numpy_ref, problem_from_simulation  # noqa: E402
+from taifric.bench import common
+from taifric.bench.peers import c_ref, jax_ref, numba_ref, numpy_ref, problem_from_simulation, warp_ref
 
 TOL = 1e-12
 
@@ -53,6 +52,16 @@ def test_numba_peer_matches_taifric(integrator):
 
 
 @pytest.mark.parametrize("integrator", ["rk4", "verlet"])
+@pytest.mark.parametrize("peer", ["warp", "jax"])
+def test_warp_and_jax_peers_match_taifric(integrator, peer):
+    module = {"warp": warp_ref, "jax": jax_ref}[peer]
+    if not module.available():
+        pytest.skip(f"{peer} not installed (pip install taifric[bench])")
+    prob, F = _problem(integrator, replicas=3, n_steps=600)
+    _check(prob, F, module.run(prob, threads=1))
+
+
+@pytest.mark.parametrize("integrator", ["rk4", "verlet"])
 @pytest.mark.parametrize("variant,simd", [("c", False), ("c-native", False), ("c-native", True)])
 def test_c_peer_matches_taifric(integrator, variant, simd):
     if c_ref.load(variant) is None:
@@ -64,13 +73,13 @@ def test_c_peer_matches_taifric(integrator, variant, simd):
 @pytest.mark.parametrize("integrator", ["rk4", "verlet"])
 @pytest.mark.parametrize("variant", ["registers", "flags", "table"])
 def test_taichi_prototype_matches_taifric(integrator, variant):
-    from benchmarks import proto_kernel
+    from taifric.bench import proto_kernel
     prob, F = _problem(integrator)
     _check(prob, F, proto_kernel.run(prob, sync=variant == "flags", table=variant == "table"))
 
 
 def test_taichi_prototype_slots_matches_taifric():
-    from benchmarks import proto_kernel
+    from taifric.bench import proto_kernel
     prob, F = _problem("rk4")
     _check(prob, F, proto_kernel.run_slots(prob))
 
@@ -81,15 +90,21 @@ def test_peer_problem_refuses_other_scenes():
         problem_from_simulation(sim)
 
 
-def test_peers_job_runs_in_a_worker():
-    """The worker path of the suite (fresh process, 1 thread) at a tiny size."""
-    res = common.run_job("peers", dict(threads=1, integrator="verlet", dt=5e-4, replicas=[2], budget=200,
-                                       min_steps=100, numpy_max_R=2, numpy_budget=100, repeat=1))
+@pytest.mark.parametrize("integrator,n,dt", [("verlet", 1, 5e-4), ("rk4-event", 2, 2.5e-3)])
+def test_peers_job_runs_in_a_worker(integrator, n, dt):
+    """The worker path of the suite (fresh process, 1 thread) at a tiny size; every peer present
+    (rk4-event, N = 2: the C model with the perturbed starts of the ensemble) gives taifric's <F>."""
+    res = common.run_job("peers", dict(threads=1, integrator=integrator, dt=dt, particles=n, replicas=[2], budget=200,
+                                       min_steps=100, numpy_max_R=2, numpy_budget=100, repeat=1,
+                                       peers=["C -O3", "NumPy", "C model (ref_model.c)"]))  # no JIT compiles
     row = res["rows"][0]
     assert row["taifric"]["ns"] > 0
+    if integrator == "rk4-event" and c_ref.load_model() is not None:
+        assert "dF" in row["C model (ref_model.c)"]
     for name, d in row.items():
         if isinstance(d, dict) and "dF" in d:
-            assert d["dF"] <= TOL, (name, d)
+            # the C model's events are located to |δ| < 1e-12 on either side of 0 (measured up to 7e-12)
+            assert d["dF"] <= (MODEL_TOL_F if name.startswith("C model") else TOL), (name, d)
 
 
 def test_workprecision_job_runs():
@@ -113,7 +128,7 @@ def test_bench_subcommand_registers():
 @pytest.mark.parametrize("integrator", ["rk4", "verlet"])
 def test_taichi_lanes_match_taifric(integrator):
     """Replicas in vector lanes (5 replicas: the last lane group is padded)."""
-    from benchmarks import proto_kernel
+    from taifric.bench import proto_kernel
     prob, F = _problem(integrator, replicas=5)
     _check(prob, F, proto_kernel.run_lanes(prob, width=4))
 
@@ -125,3 +140,168 @@ def test_lanes_job_runs_unscalarized():
     rows = {r["case"]: r for r in res["rows"]}
     assert "error" not in rows["Taichi lanes 4"], rows["Taichi lanes 4"]
     assert rows["Taichi lanes 4"]["dF"] <= TOL
+
+
+def test_the_c_sources_ship_as_package_data():
+    """taifric bench works from a wheel: the C peer's source resolves inside the package."""
+    ref = resources.files("taifric.bench.peers") / "ref.c"
+    assert ref.is_file() and "run_scalar" in ref.read_text()
+    assert os.path.samefile(c_ref.source(), str(ref))
+
+
+def test_benchmarks_shim_runs_the_packaged_suite():
+    """`python -m benchmarks` (a checkout) is a shim for `python -m taifric.bench`: same parser."""
+    for module in ("benchmarks", "taifric.bench"):
+        out = subprocess.run([sys.executable, "-m", module, "--help"], capture_output=True, text=True, timeout=60)
+        assert out.returncode == 0 and "--only" in out.stdout and "workprecision" in out.stdout, out.stderr
+
+
+# ---------------------------------------------------------------------------- the whole model against C
+# An independent basis (issue 12): taifric/bench/peers/ref_model.c is written from MODEL.md, and the
+# start, the window and every number below come from MODEL.md, not from the engine. Runs over three
+# whole wall periods (v = 0.1: period 10; window t = 20-50). Tolerances: the operations match but not
+# their order and contraction (Taichi's fast math), so the two differ by float64 round-off: measured
+# <F> 8e-15 .. 1.2e-13 relative, <N> <= 8e-16, final states within 3.2e-14. We allow 1e-10 and 1e-9. The wrong moment of inertia (m r1^2) moves <F> by 2e-3 .. 8e-3 and the other lever by 8e-4.
+# The scenes are non-chaotic: at h = 1.46 and 1.51 two discs amplify round-off to O(1) within 50 t.u.
+# (measured), at h = 1.56 and 1.62 they do not; at 1.62 they collide across the box edge.
+MODEL_TOL_F = 1e-10
+MODEL_TOL_STATE = 1e-9
+MODEL_V, MODEL_T0, MODEL_T1 = 0.1, 20.0, 50.0
+KT, ETA_T = 0.01 * 0.42e4, 0.1 * 83.9       # Fig 11's K_t = 0.01 K; Fig 9's eta_t = 0.1 eta
+
+
+def _model_start(n, h):
+    """MODEL.md's starts: x1 = 1.05 (x2 = 2.102 for two discs, L = 2), y = h/2, v = (-0.05, -0.05)."""
+    xs = [1.05, 2.102][:n]
+    return np.array([[[x, h / 2] for x in xs]]), np.array([[[-0.05, -0.05]] * n])
+
+
+MODEL_CASES = {
+    # name: (N, h, integrator, dt, Scene extras)
+    "pairs-event": (2, 1.62, "rk4-event", 2.5e-3, {}),
+    "pairs-rk4": (2, 1.62, "rk4", 5e-4, {}),
+    "tangential-rotation-event": (1, 1.64, "rk4-event", 2.5e-3, dict(kt=KT, eta_t=ETA_T, rotation=True)),
+    "tangential-rotation-contact-lever": (1, 1.64, "rk4-event", 2.5e-3,
+                                          dict(kt=KT, eta_t=ETA_T, rotation=True, lever="contact")),
+    "pairs-tangential-rotation-event": (2, 1.62, "rk4-event", 2.5e-3, dict(kt=KT, eta_t=ETA_T, rotation=True)),
+}
+_model_runs = {}
+
+
+def _model_run(name):
+    """(engine Result, the ModelProblem, C final state) of a MODEL_CASES entry (cached per session)."""
+    if name not in _model_runs:
+        from taifric.bench.peers import ModelProblem
+        n, h, integ, dt, extra = MODEL_CASES[name]
+        pos, vel = _model_start(n, h)
+        scene = tf.Scene(particles=n, height=h, velocity=MODEL_V, initial=tf.InitialState.make(pos[0], vel[0]),
+                         **extra)
+        res = tf.Simulation(scene, tf.Protocol(t_end=MODEL_T1, average_from=MODEL_T0), dt=dt, integrator=integ,
+                            record=("position", "gap") if n > 1 else (), record_every=0.01 if n > 1 else None).run()
+        prob = ModelProblem(integ, pos, vel, dt, int(round(MODEL_T1 / dt)), int(round(MODEL_T0 / dt)), h, MODEL_V,
+                            float(n), **extra)
+        _model_runs[name] = (res, prob, c_ref.run_model(prob) if c_ref.load_model() else None)
+    return _model_runs[name]
+
+
+@pytest.mark.parametrize("name", list(MODEL_CASES))
+def test_engine_matches_the_independent_c_model_over_whole_wall_periods(name):
+    if c_ref.load_model() is None:
+        pytest.skip(f"C reference unavailable: {c_ref.last_error}")
+    res, prob, st = _model_run(name)
+    n = prob.particles
+    assert res.status[0] == "ok"
+    np.testing.assert_allclose(res.F_mean[0], prob.F_mean(st)[0], rtol=MODEL_TOL_F, atol=0)
+    np.testing.assert_allclose(res.N_mean[0], prob.N_mean(st)[0], rtol=MODEL_TOL_F, atol=0)
+    engine_final = np.asarray(res.final_state[0][:6 * n], float).reshape(n, 6)  # layout: (x̃, y, vx, vy, θ, ω)
+    np.testing.assert_allclose(engine_final, prob.particle_states(st)[0], rtol=0, atol=MODEL_TOL_STATE)
+    if prob.integrator == "rk4-event":
+        assert prob.substeps > prob.n_steps  # contact events were located (steps were split)
+    if prob.rotation:
+        assert np.max(np.abs(engine_final[:, 5])) > 1e-3  # the discs spin: the torques acted
+
+
+def test_the_pair_scene_collides_across_the_box_edge():
+    """The N = 2 cases test pair forces and the minimum image: the discs touch (d < 0), and
+    they do so at least once while |x1 - x2| (wrapped into the box) exceeds L/2."""
+    res, prob, _ = _model_run("pairs-event")
+    gap = np.asarray(res.series["gap"][0], float)[:, 0]
+    pos = np.asarray(res.series["position"][0], float)
+    dx = np.mod(pos[:, 0] - 1.0, 2.0) - np.mod(pos[:, 2] - 1.0, 2.0)
+    assert np.any(gap < 0)
+    assert np.any((gap < 0) & (np.abs(dx) > 1.0))
+
+
+def test_the_model_reference_tells_wrong_physics_apart():
+    """The tolerance above is far below what a wrong engine would give: the C model with the
+    moment of inertia m r1^2 (instead of m r1^2 / 2) or the other lever differs from the
+    engine by more than 1e5 times MODEL_TOL_F."""
+    import dataclasses
+    if c_ref.load_model() is None:
+        pytest.skip(f"C reference unavailable: {c_ref.last_error}")
+    for name in ("tangential-rotation-event", "pairs-tangential-rotation-event"):
+        res, prob, _ = _model_run(name)
+        wrong = dataclasses.replace(prob, inertia=2 * prob.inertia)
+        F_wrong = wrong.F_mean(c_ref.run_model(wrong))[0]
+        assert abs(F_wrong - res.F_mean[0]) > 1e5 * MODEL_TOL_F * abs(res.F_mean[0]), name
+    res, prob, _ = _model_run("tangential-rotation-event")
+    other = dataclasses.replace(prob, lever="contact")
+    F_other = other.F_mean(c_ref.run_model(other))[0]
+    assert abs(F_other - res.F_mean[0]) > 1e5 * MODEL_TOL_F * abs(res.F_mean[0])
+
+
+def test_startup_parts_cover_the_command_and_importtime_parses():
+    """The start-up section walks every part of the command (one fresh process) and reads
+    ``python -X importtime`` two levels deep."""
+    from taifric.bench import startup
+    parts = startup.run_parts()
+    assert set(startup.PARTS) - {"python start"} <= set(parts)
+    assert parts["ti.init"] > 0 and parts["import taichi"] > 0
+    sample = ("import time: self [us] | cumulative | imported package\n"
+              "import time:       100 |        100 |   numpy.core\n"
+              "import time:       200 |        900 |   taichi\n"
+              "import time:        50 |       1500 | taifric\n"
+              "import time:        10 |         10 |     taichi.deep\n")
+    assert startup.parse_importtime(sample) == [("taifric", 1.5e-3), ("↳ taichi", 9e-4), ("↳ numpy.core", 1e-4)]
+
+
+def test_cuda_check_refuses_in_one_line_without_cuda(tmp_path):
+    """python -m taifric.bench.cuda where no GPU is: one line, exit status 2, nothing written."""
+    from taifric.bench import cuda
+    if cuda.cuda_devices()[0] > 0:
+        pytest.skip("a CUDA device is present")
+    out = subprocess.run([sys.executable, "-m", "taifric.bench.cuda", "--out", str(tmp_path)], capture_output=True,
+                         text=True, timeout=60)
+    assert out.returncode == 2
+    assert len(out.stderr.strip().splitlines()) == 1 and "CUDA is not available" in out.stderr
+    assert out.stdout == "" and not os.listdir(tmp_path)
+
+
+def test_cuda_throughput_job_and_report_run_on_the_cpu():
+    """The GPU script's job and report, exercised on the CPU at a tiny size: the first replicas'
+    <F> of a larger ensemble equal those of a run of those replicas alone (bitwise)."""
+    from taifric.bench import cuda
+    p = dict(integrator="rk4-event", particles=[1, 2], replicas=[3, 10], dt=cuda.DT, steps={"1": 40, "2": 40},
+             check=cuda.CHECK, repeat=1, arch="cpu", threads=1)
+    big = common.run_job("cuda_throughput", p)
+    alone = common.run_job("cuda_throughput", dict(p, replicas=[cuda.CHECK]))
+    F_alone = {r["N"]: r["F"] for r in alone["rows"]}
+    for r in big["rows"]:
+        assert r["ok"] == r["R"] and r["rate"] > 0
+        assert r["F"] == F_alone[r["N"]][:len(r["F"])]
+        r["dF"] = 0.0
+    text = cuda.markdown(dict(skipped="test"), dict(gpu=big, cpu=alone, steps=p["steps"]),
+                         dict(gpu="none", cpu="cpu", engine="test", wall=0.0), quick=True)
+    assert text.count("\n| 1 |") == 2 and text.count("\n| 2 |") == 2
+
+
+def test_c_peers_are_skipped_with_a_one_line_note_without_a_compiler(tmp_path):
+    """No cc, gcc or clang on PATH: the C rows say 'skipped' with the reason, the others still run."""
+    res = common.run_job("peers", dict(threads=1, integrator="rk4", dt=5e-4, replicas=[2], budget=200, min_steps=100,
+                                       numpy_max_R=2, numpy_budget=100, repeat=1,
+                                       peers=["C -O3", "C model (ref_model.c)", "NumPy"]),
+                         env={"PATH": str(tmp_path), "CC": ""})
+    row = res["rows"][0]
+    for name in ("C -O3", "C model (ref_model.c)"):
+        assert row[name] == {"skipped": "no C compiler (cc, gcc, clang) on PATH"}
+    assert row["NumPy"]["dF"] <= TOL
