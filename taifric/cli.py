@@ -34,6 +34,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    args.argv = list(sys.argv[1:] if argv is None else argv)  # what --resume DIR re-runs
     try:
         return int(args.func(args) or 0)
     except ParameterError as exc:

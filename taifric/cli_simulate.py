@@ -76,7 +76,10 @@ def add_parser(sub):
     c = p.add_argument_group("checkpoints")
     c.add_argument("--checkpoint", default=None, help="write a checkpoint FILE.npz during the run")
     c.add_argument("--checkpoint-every", type=float, default=None, help="simulation time between checkpoints")
-    c.add_argument("--resume", default=None, help="continue from a checkpoint FILE.npz")
+    c.add_argument("--resume", default=None,
+                   help="continue from a checkpoint FILE.npz, or a cluster run's --checkpoint-dir DIR")
+    from .cluster import add_cluster_arguments
+    add_cluster_arguments(p)
     p.set_defaults(func=run_command)
     return p
 
@@ -116,9 +119,10 @@ def scenes_from_args(args):
 
 def run_command(args) -> int:
     from . import runtime
-    from .simulation import Protocol, Simulation
-    from . import checkpoint
+    from . import checkpoint, cluster
 
+    if cluster.wanted(args):  # --workers / --scheduler / --checkpoint-dir / --resume DIR
+        return cluster.simulate_command(args, simulation_from_args, report)
     runtime.init(args.arch, args.precision, args.threads)
     if args.resume:
         sim, meta = checkpoint.load_checkpoint(args.resume, t_end=args.t_end)
@@ -129,10 +133,7 @@ def run_command(args) -> int:
         if args.checkpoint_every:
             every = args.checkpoint_every
     else:
-        scenes = scenes_from_args(args)
-        protocol = Protocol(t_end=args.t_end, stage_duration=args.stage_duration,
-                            stage_discard=args.stage_discard, average_from=args.average_from)
-        sim = Simulation(scenes, protocol, dt=args.dt, integrator=args.integrator)
+        sim = simulation_from_args(args)
         path, every = args.checkpoint, args.checkpoint_every
     if (path is None) != (every is None) and not args.resume:
         raise ParameterError("--checkpoint-every", "needs --checkpoint FILE (and the other way round)", "")
@@ -142,6 +143,19 @@ def run_command(args) -> int:
                          on_chunk=writer.maybe_write if writer else None)
     if writer:
         writer.write()
+    return report(args, result)
+
+
+def simulation_from_args(args):
+    """The Simulation that the options describe (validated)."""
+    from .simulation import Protocol, Simulation
+    protocol = Protocol(t_end=args.t_end, stage_duration=args.stage_duration,
+                        stage_discard=args.stage_discard, average_from=args.average_from)
+    return Simulation(scenes_from_args(args), protocol, dt=args.dt, integrator=args.integrator)
+
+
+def report(args, result) -> int:
+    """Save (--output), print (--json or a table), name the stopped replicas."""
     if args.output:
         result.save(args.output)
     if args.json:

@@ -90,6 +90,30 @@ class Result:
             version=_version(),
         )
 
+    @classmethod
+    def concatenate(cls, results) -> "Result":
+        """One Result of the replicas of ``results`` in order, exactly as one process gives
+        it for the whole ensemble (the cluster's tasks; they must share protocol and settings)."""
+        results = list(results)
+        if not results:
+            raise ParameterError("results", "nothing to concatenate", ">= 1 Result")
+        first = results[0]
+        for r in results[1:]:
+            for name in ("run", "version", "stage_times", "times"):
+                a, b = getattr(first, name), getattr(r, name)
+                same = np.array_equal(a, b) if isinstance(a, np.ndarray) else a == b
+                if not same:
+                    raise ParameterError("results", f"{name} differs between the parts", "parts of one run")
+            if set(r.series) != set(first.series):
+                raise ParameterError("results", "recorded quantities differ between the parts", "parts of one run")
+        cat = lambda name: np.concatenate([getattr(r, name) for r in results], axis=0)
+        fields = {k: cat(k) for k in cls._ARRAYS if k not in ("stage_times", "times")}
+        return cls(parameters=[p for r in results for p in r.parameters], run=dict(first.run),
+                   stage_times=first.stage_times.copy(), times=first.times.copy(),
+                   series={q: np.concatenate([r.series[q] for r in results], axis=0) for q in first.series},
+                   events=[e for r in results for e in r.events],
+                   status=[s for r in results for s in r.status], version=first.version, **fields)
+
     # ------------------------------------------------------------------ views
     @property
     def replicas(self) -> int:

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import sys
 import warnings
 from typing import Optional, Sequence
 
@@ -328,8 +329,34 @@ class Simulation:
                 self.events_lost[r] += k - kept
         self.step = to_step
 
-    def run(self, progress: bool = False, on_chunk=None, every_steps: Optional[int] = None):
+    def use_features(self, features: Features):
+        """Run with the compiled kernel of ``features``: a cluster task (a slice of an
+        ensemble) uses its whole ensemble's, so every replica gives the same bits."""
+        self.features = features
+        kernels = build(features)
+        self._advance, self._probe = kernels["advance"], kernels["probe"]
+
+    def run(self, progress: bool = False, on_chunk=None, every_steps: Optional[int] = None, client=None):
         """Run to the end of the protocol and return the :class:`~taifric.results.Result`.
+
+        client: a ``dask.distributed.Client``: the replicas run as tasks on its workers
+        (``taifric.cluster.run_simulation``; the same Result, bitwise; ``self`` is not
+        advanced; on_chunk then gets a ``ClusterProgress``). Default: the client that
+        ``taifric.cluster.activate`` set (the CLI's ``--workers``/``--scheduler``), else none:
+        this process runs it, as below.
+        """
+        if client is None:
+            cluster = sys.modules.get("taifric.cluster")
+            client = cluster.active_client() if cluster is not None else None
+        if client is not None:
+            from . import cluster
+            if cluster.active_client() is client:
+                return cluster.run_active(self, progress=progress, on_chunk=on_chunk)
+            return cluster.run_simulation(self, client, progress=progress, on_chunk=on_chunk)
+        return self.run_in_process(progress, on_chunk, every_steps)
+
+    def run_in_process(self, progress: bool = False, on_chunk=None, every_steps: Optional[int] = None):
+        """Run here, to the end of the protocol; return the :class:`~taifric.results.Result`.
 
         progress: show a progress bar. on_chunk(sim): called after every chunk.
         every_steps: chunks also end at multiples of this step count (checkpoints).

@@ -177,6 +177,15 @@ def report_only(out, only=None, figures=True):
 
 
 def _main(args) -> int:
+    from .. import cluster
+    if cluster.wanted(args):  # --workers / --scheduler: every ensemble runs on the cluster
+        args = cluster.resolve(args, "paper")
+        with cluster.session(args, "paper"):
+            return _run(args)
+    return _run(args)
+
+
+def _run(args) -> int:
     if args.report_only:
         results = report_only(args.out, args.only, figures=not args.no_figures)
         print(f"taifric paper: REPORT.md rewritten from {len(results)} saved figures in {args.out}")
@@ -203,6 +212,8 @@ def add_parser(subparsers):
     p.add_argument("--no-figures", action="store_true", help="data and report only")
     p.add_argument("--report-only", action="store_true",
                    help="no simulation: rewrite REPORT.md and the PNGs from the saved data/figN.npz")
+    from ..cluster import add_cluster_arguments
+    add_cluster_arguments(p, resume=True, checkpoint_every=True)
     p.set_defaults(func=_main)
     return p
 
