@@ -284,6 +284,10 @@ def run_simulation(sim, client, progress: bool = False, on_chunk=None, checkpoin
         key = task_key(sim, a, b)
         path = os.path.join(checkpoint_dir, f"task-{key}.npz") if checkpoint_dir else None
         tasks.append(Task(i, a, b, key, topic, path, checkpoint_every))
+    if checkpoint_dir:
+        found = sum(os.path.exists(t.checkpoint) for t in tasks)
+        if found:
+            log(f"taifric: {found} of {len(tasks)} tasks resume from their checkpoints in {checkpoint_dir}")
 
     state = dict(steps={}, starts={}, lines=[])
     lock = threading.Lock()
@@ -572,21 +576,28 @@ def _resumed_args(args, command):
     return new
 
 
-@contextlib.contextmanager
-def session(args, command: str):
-    """Connect as the options say, make the client active, and turn Ctrl-C / SIGTERM / a lost
-    scheduler into one line saying how to resume (exit 130 / 143 / 2)."""
+def check_options(args):
+    """The cluster options, checked before anything starts (one line each)."""
     if args.workers is not None and args.scheduler:
         raise ParameterError("--workers", "given with --scheduler", "one of --workers N, --scheduler ADDRESS")
     if args.workers is None and not args.scheduler:
         raise ParameterError("--checkpoint-dir", "needs a cluster", "--workers N or --scheduler ADDRESS")
-    every = getattr(args, "checkpoint_every", None)
-    if every is not None and not args.checkpoint_dir:
+    if args.workers is not None and (int(args.workers) != args.workers or args.workers < 1):
+        raise ParameterError("--workers", f"got {args.workers!r}", "integers >= 1")
+    if args.scheduler:
+        _scheduler_address(args.scheduler)
+    if getattr(args, "checkpoint_every", None) is not None and not args.checkpoint_dir:
         raise ParameterError("--checkpoint-every", "needs --checkpoint-dir DIR with a cluster", "")
-    if args.checkpoint_dir:
-        argv = _argv_of(args, command)
-        _write_command(args.checkpoint_dir, command, argv)
+    if args.task_replicas is not None and args.task_replicas < 1:
+        raise ParameterError("--task-replicas", f"got {args.task_replicas}", "integers >= 1")
 
+
+@contextlib.contextmanager
+def session(args, command: str):
+    """Connect as the options say, make the client active, and turn Ctrl-C / SIGTERM / a lost
+    scheduler into one line saying how to resume (exit 130; a lost scheduler: exit 2)."""
+    check_options(args)
+    every = getattr(args, "checkpoint_every", None)
     def on_term(signum, frame):
         raise KeyboardInterrupt
 
@@ -596,6 +607,8 @@ def session(args, command: str):
     try:
         with connect(args.workers, args.scheduler, getattr(args, "threads", None), args.connect_timeout,
                      args.dask_config) as client:
+            if args.checkpoint_dir:  # what --resume DIR re-runs (written once the cluster is up)
+                _write_command(args.checkpoint_dir, command, _argv_of(args, command))
             activate(client, checkpoint_dir=args.checkpoint_dir, checkpoint_every=every,
                      task_replicas=args.task_replicas)
             try:
@@ -626,6 +639,7 @@ def simulate_command(args, simulation_from_args, report) -> int:
     validates) the ensemble here, ``report(args, result)`` prints and saves it."""
     from . import runtime
     args = resolve(args, "simulate")
+    check_options(args)
     runtime.init(args.arch, args.precision, None)
     sim = simulation_from_args(args)
     with session(args, "simulate"):

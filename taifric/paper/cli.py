@@ -180,6 +180,7 @@ def _main(args) -> int:
     from .. import cluster
     if cluster.wanted(args):  # --workers / --scheduler: every ensemble runs on the cluster
         args = cluster.resolve(args, "paper")
+        select(args.only)  # bad input fails before the cluster starts
         with cluster.session(args, "paper"):
             return _run(args)
     return _run(args)
