@@ -262,7 +262,7 @@ def run_simulation(sim, client, progress: bool = False, on_chunk=None, checkpoin
     ``checkpoint_every`` time units and at its end) and resumes from it. log(line): where
     recomputed tasks are reported (stderr).
     """
-    from distributed import wait
+    from distributed import as_completed
     from .results import Result
 
     if checkpoint_every is not None and not checkpoint_every > 0:
@@ -322,21 +322,20 @@ def run_simulation(sim, client, progress: bool = False, on_chunk=None, checkpoin
             for t in tasks:
                 futures[client.submit(run_task, t, scenes[t.first:t.stop], sim.protocol, settings, features,
                                       key=f"{topic}-{t.index}", pure=False)] = t.index
-        pending = set(futures)
-        while pending:
-            try:
-                done, pending = wait(pending, timeout=0.5, return_when="FIRST_COMPLETED")
-            except TimeoutError:
-                done = set()
-            for f in done:
+        finished = as_completed(list(futures), with_results=True, raise_errors=False)
+        while not finished.is_empty():
+            batch = finished.next_batch(block=False)
+            if not batch:
+                time.sleep(0.05)
+            for f, value in batch:
                 i = futures[f]
                 if f.status == "error":
-                    exc = f.exception()
+                    exc = value[1]
                     if isinstance(exc, ParameterError):
                         raise exc
                     raise ClusterError("cluster", f"task {i} failed on its worker: {type(exc).__name__}: {exc}",
                                        "")
-                results[i] = f.result()
+                results[i] = value
                 f.release()
                 with lock:
                     state["steps"][i] = sim.n_steps
