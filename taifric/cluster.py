@@ -35,7 +35,6 @@ import dataclasses
 import functools
 import hashlib
 import json
-import math
 import os
 import signal
 import sys
@@ -58,7 +57,7 @@ MAX_TASK_SECONDS = 600.0
 STEP_SECONDS = 5e-7
 #: one record row costs about this many time steps (an evaluate and a copy)
 RECORD_STEPS = 2.0
-#: the one-line hint printed when a run with a checkpoint directory stops early
+#: in a checkpoint directory: the command line that ``--resume DIR`` runs again
 COMMAND_FILE = "command.json"
 
 
@@ -155,38 +154,37 @@ def _emit(topic, msg):
 
 
 def run_task(task: Task, scenes, protocol, settings: dict, features):
-    """Worker side: run replicas ``task.first:task.stop`` with the whole ensemble's kernel
-    ``features``; resume from ``task.checkpoint`` when it exists. Returns a Result."""
+    """Worker side, on the worker's one Taichi thread (TaichiWorkerPlugin): run replicas
+    ``task.first:task.stop`` with the whole ensemble's kernel ``features``; resume from
+    ``task.checkpoint`` when it exists. Returns (Result, the worker's process id)."""
     from . import checkpoint, runtime
     from .simulation import Simulation
 
-    if True:  # on the worker's one Taichi thread (TaichiWorkerPlugin)
-        runtime.ensure_init()
-        sim = None
-        if task.checkpoint and os.path.exists(task.checkpoint):
-            sim, meta = checkpoint.load_checkpoint(task.checkpoint)
-            if meta.get("task_key") != task.key:
-                raise ParameterError("--checkpoint-dir", f"{task.checkpoint} belongs to another task",
-                                     "a directory of this run")
-        if sim is None:
-            sim = Simulation(scenes, protocol, **settings)
-        sim.use_features(features)
-        _emit(task.topic, ("start", task.index, sim.step, os.getpid()))
-        extra = dict(task_key=task.key)
-        every_steps = None
-        if task.checkpoint and task.checkpoint_every:
-            every_steps = max(1, int(round(task.checkpoint_every / sim.dt)))
+    runtime.ensure_init()  # normally done: the plugin started Taichi on this thread
+    sim = None
+    if task.checkpoint and os.path.exists(task.checkpoint):
+        sim, meta = checkpoint.load_checkpoint(task.checkpoint)
+        if meta.get("task_key") != task.key:
+            raise ParameterError("--checkpoint-dir", f"{task.checkpoint} belongs to another task",
+                                 "a directory of this run")
+    if sim is None:
+        sim = Simulation(scenes, protocol, **settings)
+    sim.use_features(features)
+    _emit(task.topic, ("start", task.index, sim.step, os.getpid()))
+    extra = dict(task_key=task.key)
+    every_steps = None
+    if task.checkpoint and task.checkpoint_every:
+        every_steps = max(1, int(round(task.checkpoint_every / sim.dt)))
 
-        def on_chunk(s):
-            if every_steps and s.step % every_steps == 0 and s.step < s.n_steps:
-                checkpoint.save_checkpoint(s, task.checkpoint, extra)
-            _emit(task.topic, ("progress", task.index, s.step, os.getpid()))
+    def on_chunk(s):
+        if every_steps and s.step % every_steps == 0 and s.step < s.n_steps:
+            checkpoint.save_checkpoint(s, task.checkpoint, extra)
+        _emit(task.topic, ("progress", task.index, s.step, os.getpid()))
 
-        result = sim.run_in_process(on_chunk=on_chunk, every_steps=every_steps)
-        if task.checkpoint and not sim.stop_requested:
-            checkpoint.save_checkpoint(sim, task.checkpoint, extra)  # finished: never recomputed
-        result.run["worker_pid"] = os.getpid()
-        return result
+    result = sim.run_in_process(on_chunk=on_chunk, every_steps=every_steps)
+    if task.checkpoint and not sim.stop_requested:
+        checkpoint.save_checkpoint(sim, task.checkpoint, extra)  # finished: never recomputed
+    return result, os.getpid()
 
 
 # ---------------------------------------------------------------------- task size
@@ -316,6 +314,7 @@ def run_simulation(sim, client, progress: bool = False, on_chunk=None, checkpoin
         bar = tqdm(total=total, unit="rep-step", unit_scale=True, desc="cluster", leave=False)
     futures = {}
     results = [None] * len(tasks)
+    pids = [None] * len(tasks)
     try:
         import dask
         with dask.annotate(executor=EXECUTOR):
@@ -335,7 +334,7 @@ def run_simulation(sim, client, progress: bool = False, on_chunk=None, checkpoin
                         raise exc
                     raise ClusterError("cluster", f"task {i} failed on its worker: {type(exc).__name__}: {exc}",
                                        "")
-                results[i] = value
+                results[i], pids[i] = value
                 f.release()
                 with lock:
                     state["steps"][i] = sim.n_steps
@@ -349,7 +348,7 @@ def run_simulation(sim, client, progress: bool = False, on_chunk=None, checkpoin
             if on_chunk is not None and done_steps // len(sim.scenes) != report.step:
                 report.step = done_steps // len(sim.scenes)
                 on_chunk(report)
-        _finish_lines(state, lock, tasks, results, log)
+        _finish_lines(state, lock, tasks, pids, log)
     except BaseException:
         with contextlib.suppress(Exception):
             client.cancel(list(futures))
@@ -361,15 +360,14 @@ def run_simulation(sim, client, progress: bool = False, on_chunk=None, checkpoin
     return Result.concatenate(results)
 
 
-def _finish_lines(state, lock, tasks, results, log):
+def _finish_lines(state, lock, tasks, pids, log):
     """A task whose only seen start was on another worker process than the one that
     returned it was recomputed too (its start event was lost with its worker)."""
     with lock:
         lines, state["lines"] = state["lines"], []
-        for i, r in enumerate(results):
+        for i, pid in enumerate(pids):
             starts = state["starts"].get(i, [])
-            pid = r.run.pop("worker_pid", None)
-            if len(starts) == 1 and pid is not None and starts[0][0] != pid:
+            if len(starts) == 1 and starts[0][0] != pid:
                 t = tasks[i]
                 lines.append(f"taifric: task {i} (replicas {t.first}-{t.stop - 1}) recomputed on worker "
                              f"process {pid}: its worker process {starts[0][0]} was lost")
@@ -460,7 +458,6 @@ def connect(workers: int | None = None, scheduler: str | None = None, threads: i
     """A Client on a LocalCluster of ``workers`` processes (127.0.0.1 only, dashboard too) or
     on the running ``scheduler``; workers checked and their Taichi started. Closes on exit."""
     import dask
-    from . import runtime
     if dask_config:
         import yaml
         try:
