@@ -23,6 +23,29 @@ import time
 
 WAVES = 3
 
+_THREADS_SCRIPT = """
+import sys, time, taifric as tf
+tf.init(threads=int(sys.argv[1]))
+scenes = tf.replicate(tf.Scene(particles=1, height=1.64, velocity=0.02), 8, perturb=0.05, seed=3)
+tf.Simulation(scenes, tf.Protocol(t_end=1.0)).run()
+sim = tf.Simulation(scenes, tf.Protocol(t_end=float(sys.argv[2])))
+t0 = time.perf_counter(); sim.run(); print(time.perf_counter() - t0)
+"""
+
+
+def _cpu_seconds():
+    t = os.times()
+    return t.user + t.system
+
+
+def _threads_wall(threads, t_end):
+    """The same ensemble in one process with ``threads`` Taichi threads (no Dask)."""
+    import subprocess
+    import sys
+    out = subprocess.run([sys.executable, "-c", _THREADS_SCRIPT, str(threads), str(t_end)], capture_output=True,
+                         text=True, check=True, cwd=os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    return float(out.stdout.split()[-1])
+
 
 def _machine():
     load = os.getloadavg() if hasattr(os, "getloadavg") else ()
@@ -43,6 +66,7 @@ def scaling(quick: bool):
     proto = tf.Protocol(t_end=t_end)
     rounds = 1 if quick else 2
     times = {1: [], 2: []}
+    cores = {1: [], 2: []}
     estimate = None
     with cluster.connect(workers=1, threads=1, timeout=120) as c1, cluster.connect(workers=2, threads=1,
                                                                                    timeout=120) as c2:
@@ -52,12 +76,17 @@ def scaling(quick: bool):
             for n, c in ((1, c1), (2, c2)):
                 sim = tf.Simulation(scenes, proto)
                 estimate = cluster.replica_seconds(sim) * R
+                cpu0 = sum(c.run(_cpu_seconds).values())
                 t0 = time.perf_counter()
                 cluster.run_simulation(sim, c, task_replicas=1)
                 times[n].append(time.perf_counter() - t0)
+                cores[n].append((sum(c.run(_cpu_seconds).values()) - cpu0) / times[n][-1])
+    threads = {k: _threads_wall(k, t_end) for k in (1, 2)}
     one, two = min(times[1]), min(times[2])
     return dict(replicas=R, t_end=t_end, steps=int(round(t_end / 5e-3)), one_worker_s=one, two_workers_s=two,
-                speedup=one / two, model_s=estimate, rounds=rounds)
+                speedup=one / two, model_s=estimate, rounds=rounds,
+                cores_one=cores[1][times[1].index(one)], cores_two=cores[2][times[2].index(two)],
+                one_thread_s=threads[1], two_threads_s=threads[2], thread_speedup=threads[1] / threads[2])
 
 
 def overhead(quick: bool):
@@ -89,9 +118,11 @@ def overhead(quick: bool):
 
 
 def many_workers(quick: bool):
-    """Emulated clusters of W one-thread workers (see the module doc): efficiency of tasks
-    of τ seconds, and the scheduler's task rate at saturation."""
+    """Emulated clusters of W one-thread workers (see the module doc): tasks of τ seconds
+    ± 20 % (seeded), efficiency = Σ task seconds / (W × makespan), and the task rate."""
+    import numpy as np
     from distributed import Client, LocalCluster
+    rng = np.random.default_rng(1)
     sizes = (100, 300, 1000)
     taus = (0.1, 1.0) if quick else (0.1, 1.0, 5.0)
     rows = []
@@ -101,11 +132,12 @@ def many_workers(quick: bool):
                           dashboard_address=None, silence_logs=40) as lc, Client(lc) as c:
             c.gather(c.map(time.sleep, [0.0] * 200, pure=False))
             for tau in taus:
+                lengths = (tau * rng.uniform(0.8, 1.2, W * WAVES)).tolist()
                 t0 = time.perf_counter()
-                c.gather(c.map(time.sleep, [tau] * (W * WAVES), pure=False))
+                c.gather(c.map(time.sleep, lengths, pure=False))
                 wall = time.perf_counter() - t0
-                rows.append(dict(workers=W, tau=tau, tasks=W * WAVES, wall=wall, efficiency=WAVES * tau / wall,
-                                 rate=W * WAVES / wall))
+                rows.append(dict(workers=W, tau=tau, tasks=W * WAVES, wall=wall,
+                                 efficiency=sum(lengths) / (W * wall), rate=W * WAVES / wall))
     return rows
 
 
@@ -117,8 +149,13 @@ def write(out, res):
              "## One vs two worker processes", "",
              f"{s['replicas']} replicas, N = 1, rk4-event, {s['steps']} steps each, tasks of one replica, "
              f"LocalCluster of one-thread worker processes (kernels compiled beforehand), best of {s['rounds']}.", "",
-             "| workers | wall (s) | speed-up |", "| --- | --- | --- |",
-             f"| 1 | {s['one_worker_s']:.2f} | 1 |", f"| 2 | {s['two_workers_s']:.2f} | {s['speedup']:.2f} |", "",
+             "| run | wall (s) | speed-up | cores the workers got (CPU s / wall s) |", "| --- | --- | --- | --- |",
+             f"| 1 worker process | {s['one_worker_s']:.2f} | 1 | {s['cores_one']:.2f} |",
+             f"| 2 worker processes | {s['two_workers_s']:.2f} | {s['speedup']:.2f} | {s['cores_two']:.2f} |",
+             f"| one process, 1 Taichi thread (no Dask) | {s['one_thread_s']:.2f} | 1 | |",
+             f"| one process, 2 Taichi threads (no Dask) | {s['two_threads_s']:.2f} | {s['thread_speedup']:.2f} | |", "",
+             "The thread rows are what this machine gave two cores at the same time: the workers' speed-up is "
+             "bounded by it (and by the cores column) on a shared machine.", "",
              f"Cost model (`taifric.cluster.replica_seconds`): {s['model_s']:.2f} s of work for this ensemble.", "",
              "## What a task costs", "",
              f"{o['tasks']} tasks on 2 one-thread workers; worker-milliseconds per task (wall × workers / tasks).", "",
@@ -128,8 +165,9 @@ def write(out, res):
              f"{o['taifric_task_ms']:.1f} |",
              f"| the same taifric work in this process, no Dask | {o['same_work_here_ms']:.1f} |", "",
              "## Many workers (emulated; see benchmarks/cluster.py)", "",
-             f"W one-thread workers emulated by 2 worker processes of W/2 threads; {WAVES} waves of tasks that "
-             "sleep τ. Efficiency = ideal / measured makespan; the rate is tasks per second through the scheduler.",
+             f"W one-thread workers emulated by 2 worker processes of W/2 threads; {WAVES} × W tasks that "
+             "sleep τ ± 20 %. Efficiency = Σ task seconds / (W × makespan), submission included; the rate is "
+             "tasks per second through the scheduler.",
              "", "| workers | τ (s) | tasks | wall (s) | efficiency | tasks/s |", "| --- | --- | --- | --- | --- | --- |"]
     for r in m:
         lines.append(f"| {r['workers']} | {r['tau']:g} | {r['tasks']} | {r['wall']:.2f} | {r['efficiency']:.2f} | "

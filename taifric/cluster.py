@@ -300,7 +300,7 @@ def run_simulation(sim, client, progress: bool = False, on_chunk=None, checkpoin
                 if len(starts) > 1:
                     t = tasks[index]
                     where = f"from its checkpoint at step {step}" if step else "from the start"
-                    state["lines"].append(f"taifric: task {index} (replicas {t.first}-{t.stop - 1}) recomputed "
+                    state["lines"].append(f"taifric: task {index} ({_replicas(t)}) recomputed "
                                           f"on worker process {pid} {where}: its worker process "
                                           f"{starts[-2][0]} was lost")
 
@@ -360,6 +360,10 @@ def run_simulation(sim, client, progress: bool = False, on_chunk=None, checkpoin
     return Result.concatenate(results)
 
 
+def _replicas(task):
+    return f"replica {task.first}" if task.stop == task.first + 1 else f"replicas {task.first}-{task.stop - 1}"
+
+
 def _finish_lines(state, lock, tasks, pids, log):
     """A task whose only seen start was on another worker process than the one that
     returned it was recomputed too (its start event was lost with its worker)."""
@@ -369,7 +373,7 @@ def _finish_lines(state, lock, tasks, pids, log):
             starts = state["starts"].get(i, [])
             if len(starts) == 1 and starts[0][0] != pid:
                 t = tasks[i]
-                lines.append(f"taifric: task {i} (replicas {t.first}-{t.stop - 1}) recomputed on worker "
+                lines.append(f"taifric: task {i} ({_replicas(t)}) recomputed on worker "
                              f"process {pid}: its worker process {starts[0][0]} was lost")
     for line in lines:
         log(line)

@@ -106,7 +106,7 @@ def _executing(dask_worker):
     return len(dask_worker.state.executing)
 
 
-def test_a_worker_killed_mid_run_is_recomputed_elsewhere_with_the_same_bits(client):
+def test_a_worker_killed_mid_run_is_recomputed_from_its_checkpoint_with_the_same_bits(client, tmp_path):
     scenes = tf.replicate(tf.Scene(particles=1, height=1.64, velocity=0.02), 4, perturb=0.05, seed=11)
     proto = tf.Protocol(t_end=6000.0)  # ~1-3 s per replica on this machine
     lines, out, started = [], {}, threading.Event()
@@ -114,8 +114,9 @@ def test_a_worker_killed_mid_run_is_recomputed_elsewhere_with_the_same_bits(clie
 
     def go():
         try:
-            out["result"] = cluster.run_simulation(sim, client, task_replicas=1,
-                                                   on_chunk=lambda p: started.set(), log=lines.append)
+            out["result"] = cluster.run_simulation(sim, client, task_replicas=1, checkpoint_dir=str(tmp_path),
+                                                   checkpoint_every=500.0, on_chunk=lambda p: started.set(),
+                                                   log=lines.append)
         except BaseException as exc:  # pragma: no cover - reported below
             out["error"] = exc
 
@@ -125,9 +126,9 @@ def test_a_worker_killed_mid_run_is_recomputed_elsewhere_with_the_same_bits(clie
         pass
     assert started.is_set(), out
     busy = []
-    for _ in range(200):
+    for _ in range(600):  # both running tasks have written a checkpoint
         busy = [w for w, n in client.run(_executing).items() if n]
-        if busy:
+        if busy and len(list(tmp_path.glob("task-*.npz"))) >= 2:
             break
         time.sleep(0.05)
     assert busy, "no task running"
@@ -135,7 +136,9 @@ def test_a_worker_killed_mid_run_is_recomputed_elsewhere_with_the_same_bits(clie
     os.kill(pid, signal.SIGKILL)  # the worker process dies with its task mid-run
     thread.join(300)
     assert "error" not in out, out.get("error")
-    assert any("recomputed" in line and str(pid) in line for line in lines), lines
+    assert any("recomputed" in line and str(pid) in line and "from its checkpoint at step" in line
+               for line in lines), lines
+    print("\n".join(lines))
     assert_same_bits(tf.Simulation(scenes, proto).run(), out["result"])
 
 
@@ -257,7 +260,7 @@ def test_scheduler_over_tls_with_dask_command_line_workers_gives_the_same_bits(t
 
 
 def test_an_interrupted_cluster_run_resumes_from_its_checkpoint_dir_with_the_same_bits(tmp_path):
-    argv = ["simulate", "--replicas", "4", "--perturb", "0.05", "--seed", "5", "--t-end", "4000"]
+    argv = ["simulate", "--replicas", "4", "--perturb", "0.05", "--seed", "5", "--t-end", "3000"]
     ckpt, out = tmp_path / "ckpt", tmp_path / "out.npz"
     run = subprocess.Popen([sys.executable, "-m", "taifric.cli", *argv, "--workers", "2", "--task-replicas", "1",
                             "--checkpoint-dir", str(ckpt), "--checkpoint-every", "100", "--output", str(out)],
