@@ -66,6 +66,10 @@ class ClusterError(ParameterError):
     taifric): one line naming the problem; the CLI exits with status 2."""
 
 
+class ClusterLost(ClusterError):
+    """The scheduler went away mid-run (the CLI adds how to resume)."""
+
+
 # ---------------------------------------------------------------------- the active client
 _ACTIVE = {"client": None, "options": {}}
 
@@ -328,6 +332,8 @@ def run_simulation(sim, client, progress: bool = False, on_chunk=None, checkpoin
                 time.sleep(0.05)
             for f, value in batch:
                 i = futures[f]
+                if f.status == "cancelled" or isinstance(value, BaseException):
+                    raise ClusterLost("--scheduler", f"lost the cluster: task {i} {f.status}", "")
                 if f.status == "error":
                     exc = value[1]
                     if isinstance(exc, ParameterError):
@@ -425,13 +431,13 @@ def _scheduler_address(text: str) -> str:
 def check_workers(client):
     """Every worker imports this taifric (same version) and initialised Taichi; else one line."""
     from . import __version__
-    probe = "(__import__('taifric.cluster').__version__, __import__('taifric').runtime.settings()['initialised'])"
-    answers = client.run(eval, probe, on_error="return")
+    # eval is a builtin, so the probe reaches a worker that cannot import taifric
+    answers = client.run(eval, "__import__('taifric.cluster').__version__", on_error="return")
     for address, answer in answers.items():
         if isinstance(answer, BaseException):
             raise ClusterError("worker", f"{address} cannot import taifric.cluster "
                                f"({type(answer).__name__}: {answer})", "taifric installed on every worker")
-        version, _ = answer
+        version = answer
         if version != __version__:
             raise ClusterError("worker", f"{address} has taifric {version}, this client {__version__}",
                                "the same taifric on every worker")
@@ -508,7 +514,8 @@ def add_cluster_arguments(parser, resume: bool = False, checkpoint_every: bool =
     ``--resume`` and ``--checkpoint-every``, for commands that do not have them yet)."""
     g = parser.add_argument_group("cluster (Dask; README: On a cluster)")
     g.add_argument("--workers", type=int, default=None,
-                   help="run on a LocalCluster of N worker processes on this machine (127.0.0.1)")
+                   help="run on a LocalCluster of N worker processes on this machine (127.0.0.1 only); "
+                        "--threads is then per worker (default: cores / N)")
     g.add_argument("--scheduler", default=None,
                    help="run on a running cluster: tcp://HOST:PORT, tls://HOST:PORT or a scheduler file")
     g.add_argument("--dask-config", default=None, help="YAML of Dask settings (TLS certificates for tls://)")
@@ -616,6 +623,8 @@ def session(args, command: str):
             except KeyboardInterrupt:
                 _stderr(f"taifric {command}: interrupted; tasks checkpointed so far are kept{hint}")
                 raise SystemExit(130)
+            except ClusterLost as exc:
+                raise ClusterError("--scheduler", f"{str(exc).split(': ', 1)[1]}{hint}", "") from None
             except (OSError, TimeoutError) as exc:  # the scheduler went away mid-run
                 raise ClusterError("--scheduler", f"lost the cluster ({type(exc).__name__}: {exc}){hint}", "") \
                     from None

@@ -71,6 +71,18 @@ def test_a_sixteen_replica_sweep_with_records_and_events_is_bitwise_one_process(
     assert_same_bits(one, tf.Simulation(scenes, proto, **kw).run(client=client))
 
 
+def test_another_integrator_drive_and_tangential_forces_are_bitwise_one_process(client):
+    # the first tasks hold only K_t = 0 replicas: they must run the ensemble's kernel (one
+    # case only: each new model compiles in three processes; the sweep above is rk4-event)
+    integrator, drive = "verlet", "force"
+    base = tf.Scene(particles=2, height=1.46, velocity=0.02, drive=drive, force=0.05)
+    scenes = [base.replace(kt=kt, perturb=0.05, stream=i) for i, kt in enumerate([0.0] * 4 + [5.0] * 2)]
+    kw = dict(integrator=integrator, record=("velocity", "F"), record_every=1.0, collisions=True)
+    proto = tf.Protocol(t_end=15.0)
+    assert_same_bits(tf.Simulation(scenes, proto, **kw).run(),
+                     cluster.run_simulation(tf.Simulation(scenes, proto, **kw), client, task_replicas=2))
+
+
 def test_tasks_are_contiguous_cover_every_replica_and_follow_the_cost_rule():
     scenes = tf.replicate(tf.Scene(particles=1, height=1.64, velocity=0.02), 400, perturb=0.05)
     short = tf.Simulation(scenes, tf.Protocol(t_end=1.0))
