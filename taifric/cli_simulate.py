@@ -18,6 +18,7 @@ import numpy as np
 from .cli import EXIT_OK, EXIT_OUTPUT_MOVED, EXIT_REPLICA_STOPPED
 from .errors import ParameterError
 from .layout import RECORDABLE
+from .results import check_output_path, save_or_fallback
 
 SWEEPABLE = ("height", "velocity", "force", "wall_mass", "spring", "kt", "eta_t")
 
@@ -108,7 +109,10 @@ def add_parser(sub):
     c = p.add_argument_group("checkpoints")
     c.add_argument("--checkpoint", default=None, help="write a checkpoint FILE.npz during the run")
     c.add_argument("--checkpoint-every", type=_number, default=None, help="simulation time between checkpoints")
-    c.add_argument("--resume", default=None, help="continue from a checkpoint FILE.npz")
+    c.add_argument("--resume", default=None,
+                   help="continue from a checkpoint FILE.npz, or a cluster run's --checkpoint-dir DIR")
+    from .cluster import add_cluster_arguments
+    add_cluster_arguments(p)
     p.set_defaults(func=run_command)
     p.set_defaults(parser_defaults={a.dest: a.default for a in p._actions})
     return p
@@ -188,17 +192,12 @@ def _check_options(args, parser_defaults):
 
 
 def run_command(args) -> int:
-    from . import runtime
-    from .simulation import Protocol, Simulation
-    from . import checkpoint
-    from .results import check_output_path, save_or_fallback
+    from . import checkpoint, cluster, runtime
 
+    _check_paths(args)  # every path this run will write is checked before its first step
+    if cluster.wanted(args):  # --workers / --scheduler / --checkpoint-dir / --resume DIR
+        return cluster.simulate_command(args, simulation_from_args, report)
     _check_options(args, args.parser_defaults)
-    # every path this run will write is checked before its first step
-    if args.output:
-        check_output_path(args.output, "--output")
-    if args.checkpoint:
-        check_output_path(args.checkpoint, "--checkpoint")
     runtime.init(args.arch, args.precision, args.threads)
     if args.resume:
         sim, meta = checkpoint.load_checkpoint(args.resume, t_end=args.t_end, average_from=args.average_from)
@@ -206,11 +205,7 @@ def run_command(args) -> int:
         every = args.checkpoint_every or meta.get("checkpoint_every")
         check_output_path(path, "--checkpoint")
     else:
-        protocol = Protocol(t_end=args.t_end, stage_duration=args.stage_duration,
-                            stage_discard=args.stage_discard, average_from=args.average_from)
-        scenes = scenes_from_args(args, protocol)
-        sim = Simulation(scenes, protocol, dt=args.dt, integrator=args.integrator, record=args.record,
-                         record_every=args.record_every, collisions=args.collisions)
+        sim = simulation_from_args(args)
         path, every = args.checkpoint, args.checkpoint_every
     writer = checkpoint.Checkpointer(sim, path, every, argv=sys.argv[1:]) if path and every else None
     with checkpoint.graceful_stop(sim, path):
@@ -218,6 +213,28 @@ def run_command(args) -> int:
                          every_steps=writer.every_steps if writer else None)
     if writer:
         writer.write()
+    return report(args, result)
+
+
+def _check_paths(args):
+    if args.output:
+        check_output_path(args.output, "--output")
+    if args.checkpoint:
+        check_output_path(args.checkpoint, "--checkpoint")
+
+
+def simulation_from_args(args):
+    """The Simulation that the options describe (validated; memory checked before allocating)."""
+    from .simulation import Protocol, Simulation
+    protocol = Protocol(t_end=args.t_end, stage_duration=args.stage_duration,
+                        stage_discard=args.stage_discard, average_from=args.average_from)
+    return Simulation(scenes_from_args(args, protocol), protocol, dt=args.dt, integrator=args.integrator,
+                      record=args.record, record_every=args.record_every, collisions=args.collisions)
+
+
+def report(args, result) -> int:
+    """Save (--output, else a fallback file: exit 4), print (--json or a table), name the
+    stopped replicas (exit 3). Returns the exit status."""
     status = EXIT_OK
     if args.output and not save_or_fallback(result, args.output, "--output"):
         status = EXIT_OUTPUT_MOVED
