@@ -161,7 +161,8 @@ def test_benchmarks_shim_runs_the_packaged_suite():
 # start, the window and every number below come from MODEL.md, not from the engine. Runs over three
 # whole wall periods (v = 0.1: period 10; window t = 20-50). Tolerances: the operations match but not
 # their order and contraction (Taichi's fast math), so the two differ by float64 round-off: measured
-# <F> 8e-15 .. 1.2e-13 relative, <N> <= 8e-16, final states within 3.2e-14. We allow 1e-10 and 1e-9. The wrong moment of inertia (m r1^2) moves <F> by 2e-3 .. 8e-3 and the other lever by 8e-4.
+# <F> 8e-15 .. 1.2e-13 relative, <N> <= 8e-16, final states within 3.2e-14 (verlet with pairs,
+# tangential forces and rotation: 4e-14 and 4.4e-15). We allow 1e-10 and 1e-9. The wrong moment of inertia (m r1^2) moves <F> by 2e-3 .. 8e-3 and the other lever by 8e-4.
 # The scenes are non-chaotic: at h = 1.46 and 1.51 two discs amplify round-off to O(1) within 50 t.u.
 # (measured), at h = 1.56 and 1.62 they do not; at 1.62 they collide across the box edge.
 MODEL_TOL_F = 1e-10
@@ -184,6 +185,7 @@ MODEL_CASES = {
     "tangential-rotation-contact-lever": (1, 1.64, "rk4-event", 2.5e-3,
                                           dict(kt=KT, eta_t=ETA_T, rotation=True, lever="contact")),
     "pairs-tangential-rotation-event": (2, 1.62, "rk4-event", 2.5e-3, dict(kt=KT, eta_t=ETA_T, rotation=True)),
+    "pairs-tangential-rotation-verlet": (2, 1.62, "verlet", 2.5e-4, dict(kt=KT, eta_t=ETA_T, rotation=True)),
 }
 _model_runs = {}
 

@@ -4,8 +4,8 @@
   floor of the peers table). Variants "c" (-O3, portable) and "c-native" (-O3
   -march=native: FMA and AVX-512 allowed), each with ``run_scalar`` and ``run_simd``.
 - ``ref_model.c``: the whole contact model written from MODEL.md (N discs, pairs by the
-  minimum image, tangential force with history, rotation, lever, clamp) with "rk4" and the
-  event-located "rk4-event" (``run_model``, a :class:`~.scene.ModelProblem`).
+  minimum image, tangential force with history, rotation, lever, clamp) with "rk4", "verlet"
+  and the event-located "rk4-event" (``run_model``, a :class:`~.scene.ModelProblem`).
 
 Both sources ship as package data. ``load``/``load_model`` return a ctypes library, or
 None with a one-line reason in ``last_error`` when no compiler is found.
@@ -35,7 +35,7 @@ SOURCE = source()
 MODEL_SOURCE = source("ref_model.c")
 VARIANTS = {"c": ["-O3"], "c-native": ["-O3", "-march=native", "-fno-math-errno"]}
 #: integrator codes of ref_model.c
-MODEL_CODES = {"rk4": 0, "rk4-event": 2}
+MODEL_CODES = {"rk4": 0, "verlet": 1, "rk4-event": 2}
 _cache = {}
 last_error = ""
 

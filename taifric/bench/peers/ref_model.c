@@ -20,6 +20,9 @@
  * Integrators:
  *   0 rk4:        classic RK4, contacts (delta > 0) re-evaluated at every stage; contact
  *                 flags synced after the step (xi = 0 where a contact began or ended).
+ *   1 verlet:     velocity Verlet, forces at the new positions with the predicted velocity
+ *                 v + dt a (theta with omega alike), xi by dt u_t, int F by the trapezoid rule;
+ *                 flags synced after the step.
  *   2 rk4-event:  RK4 with the contact set frozen over a sub-step; when a delta changes
  *                 sign against its flag, the earliest crossing (linear estimate) is
  *                 bracketed and refined by the Illinois method on the RK4 map until
@@ -403,6 +406,42 @@ static int rk4_event(const Model *p, Vec *s, unsigned char *flags, double h, int
     return clean;
 }
 
+/* velocity Verlet over h; ds holds d/dt of s on entry and is updated (contacts: delta > 0).
+ * Positions (x, y, theta, X) advance with the half-step velocities, the forces are taken at
+ * the new positions with the predicted velocity v + h a, xi advances by h u_t, and int F dt,
+ * int N dt by the trapezoid rule. */
+static void verlet(const Model *p, Vec *s, Vec *ds, double h)
+{
+    Vec tmp, half, d2;
+    const int n = p->n, C = nkeys(p);
+    copy_vec(p, &tmp, s);
+    for (int i = 0; i < n; ++i) {
+        static const int pos[3] = {0, 1, 4}, vel[3] = {2, 3, 5};
+        for (int c = 0; c < 3; ++c) {
+            int q = STRIDE * i;
+            double hv = s->y[q + vel[c]] + 0.5 * h * ds->y[q + vel[c]];
+            tmp.y[q + pos[c]] = s->y[q + pos[c]] + h * hv;
+            tmp.y[q + vel[c]] = hv + 0.5 * h * ds->y[q + vel[c]];
+            half.y[q + vel[c]] = hv;
+        }
+    }
+    tmp.y[STRIDE * n] = s->y[STRIDE * n] + h * p->V;
+    if (p->tangential)
+        for (int c = 0; c < C; ++c) tmp.xi[c] = s->xi[c] + h * ds->xi[c];
+    rhs(p, &tmp, NULL, &d2);
+    for (int i = 0; i < n; ++i) {
+        static const int vel[3] = {2, 3, 5};
+        for (int c = 0; c < 3; ++c) {
+            int q = STRIDE * i + vel[c];
+            tmp.y[q] = half.y[q] + 0.5 * h * d2.y[q];
+        }
+    }
+    for (int c = 1; c < 3; ++c)
+        tmp.y[STRIDE * n + c] = s->y[STRIDE * n + c] + 0.5 * h * (ds->y[STRIDE * n + c] + d2.y[STRIDE * n + c]);
+    copy_vec(p, s, &tmp);
+    copy_vec(p, ds, &d2);
+}
+
 static void run_one(const Model *p, int integrator, double *st, double dt, long n_steps, long n_window,
                     long *substeps)
 {
@@ -415,10 +454,14 @@ static void run_one(const Model *p, int integrator, double *st, double dt, long 
     /* contact flags of the start: delta > 0 */
     sync_flags(p, &s, flags, 0.0);
     int synced = 1;
+    if (integrator == 1) rhs(p, &s, NULL, &k[0]);   /* Verlet: d/dt of the start */
     for (long step = 0; step < n_steps; ++step) {
         if (step == n_window) { s.y[STRIDE * n + 1] = 0.0; s.y[STRIDE * n + 2] = 0.0; }
         if (integrator == 2) {
             synced = rk4_event(p, &s, flags, dt, synced, substeps);
+        } else if (integrator == 1) {
+            verlet(p, &s, &k[0], dt);
+            if (p->tangential) sync_flags(p, &s, flags, 0.0);
         } else {
             rk4(p, &s, NULL, dt, &end, k);
             copy_vec(p, &s, &end);

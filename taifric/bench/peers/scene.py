@@ -69,7 +69,7 @@ class ModelProblem:
     steps of ``dt``, ∫F and ∫N reset at step ``n_window``. Lengths in wall periods.
     """
 
-    integrator: str                 # "rk4" or "rk4-event"
+    integrator: str                 # "rk4", "verlet" or "rk4-event"
     positions: np.ndarray
     velocities: np.ndarray
     dt: float
