@@ -281,18 +281,19 @@ def test_cuda_check_refuses_in_one_line_without_cuda(tmp_path):
 
 def test_cuda_throughput_job_and_report_run_on_the_cpu():
     """The GPU script's job and report, exercised on the CPU at a tiny size: the first replicas'
-    <F> of a larger ensemble equal those of a run of those replicas alone (bitwise)."""
+    <F> of the larger ensemble equal those of the smaller one (bitwise: replica independence)."""
     from taifric.bench import cuda
     p = dict(integrator="rk4-event", particles=[1, 2], replicas=[3, 10], dt=cuda.DT, steps={"1": 40, "2": 40},
              check=cuda.CHECK, repeat=1, arch="cpu", threads=1)
-    big = common.run_job("cuda_throughput", p)
-    alone = common.run_job("cuda_throughput", dict(p, replicas=[cuda.CHECK]))
-    F_alone = {r["N"]: r["F"] for r in alone["rows"]}
-    for r in big["rows"]:
-        assert r["ok"] == r["R"] and r["rate"] > 0
-        assert r["F"] == F_alone[r["N"]][:len(r["F"])]
+    res = common.run_job("cuda_throughput", p)
+    rows = {(r["N"], r["R"]): r for r in res["rows"]}
+    for n in (1, 2):
+        small, big = rows[(n, 3)], rows[(n, 10)]
+        assert small["ok"] == 3 and big["ok"] == 10 and big["rate"] > 0
+        assert len(big["F"]) == cuda.CHECK and big["F"][:3] == small["F"]
+    for r in res["rows"]:
         r["dF"] = 0.0
-    text = cuda.markdown(dict(skipped="test"), dict(gpu=big, cpu=alone, steps=p["steps"]),
+    text = cuda.markdown(dict(skipped="test"), dict(gpu=res, cpu=res, steps=p["steps"]),
                          dict(gpu="none", cpu="cpu", engine="test", wall=0.0), quick=True)
     assert text.count("\n| 1 |") == 2 and text.count("\n| 2 |") == 2
 
