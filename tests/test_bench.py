@@ -161,7 +161,8 @@ def test_benchmarks_shim_runs_the_packaged_suite():
 # start, the window and every number below come from MODEL.md, not from the engine. Runs over three
 # whole wall periods (v = 0.1: period 10; window t = 20-50). Tolerances: the operations match but not
 # their order and contraction (Taichi's fast math), so the two differ by float64 round-off: measured
-# <F> 8e-15 .. 1.2e-13 relative, <N> <= 8e-16, final states within 3.2e-14. We allow 1e-10 and 1e-9. The wrong moment of inertia (m r1^2) moves <F> by 2e-3 .. 8e-3 and the other lever by 8e-4.
+# <F> 8e-15 .. 1.2e-13 relative, <N> <= 8e-16, final states within 3.2e-14 (verlet with pairs,
+# tangential forces and rotation: 4e-14 and 4.4e-15). We allow 1e-10 and 1e-9. The wrong moment of inertia (m r1^2) moves <F> by 2e-3 .. 8e-3 and the other lever by 8e-4.
 # The scenes are non-chaotic: at h = 1.46 and 1.51 two discs amplify round-off to O(1) within 50 t.u.
 # (measured), at h = 1.56 and 1.62 they do not; at 1.62 they collide across the box edge.
 MODEL_TOL_F = 1e-10
@@ -184,6 +185,7 @@ MODEL_CASES = {
     "tangential-rotation-contact-lever": (1, 1.64, "rk4-event", 2.5e-3,
                                           dict(kt=KT, eta_t=ETA_T, rotation=True, lever="contact")),
     "pairs-tangential-rotation-event": (2, 1.62, "rk4-event", 2.5e-3, dict(kt=KT, eta_t=ETA_T, rotation=True)),
+    "pairs-tangential-rotation-verlet": (2, 1.62, "verlet", 2.5e-4, dict(kt=KT, eta_t=ETA_T, rotation=True)),
 }
 _model_runs = {}
 
@@ -279,18 +281,19 @@ def test_cuda_check_refuses_in_one_line_without_cuda(tmp_path):
 
 def test_cuda_throughput_job_and_report_run_on_the_cpu():
     """The GPU script's job and report, exercised on the CPU at a tiny size: the first replicas'
-    <F> of a larger ensemble equal those of a run of those replicas alone (bitwise)."""
+    <F> of the larger ensemble equal those of the smaller one (bitwise: replica independence)."""
     from taifric.bench import cuda
     p = dict(integrator="rk4-event", particles=[1, 2], replicas=[3, 10], dt=cuda.DT, steps={"1": 40, "2": 40},
              check=cuda.CHECK, repeat=1, arch="cpu", threads=1)
-    big = common.run_job("cuda_throughput", p)
-    alone = common.run_job("cuda_throughput", dict(p, replicas=[cuda.CHECK]))
-    F_alone = {r["N"]: r["F"] for r in alone["rows"]}
-    for r in big["rows"]:
-        assert r["ok"] == r["R"] and r["rate"] > 0
-        assert r["F"] == F_alone[r["N"]][:len(r["F"])]
+    res = common.run_job("cuda_throughput", p)
+    rows = {(r["N"], r["R"]): r for r in res["rows"]}
+    for n in (1, 2):
+        small, big = rows[(n, 3)], rows[(n, 10)]
+        assert small["ok"] == 3 and big["ok"] == 10 and big["rate"] > 0
+        assert len(big["F"]) == cuda.CHECK and big["F"][:3] == small["F"]
+    for r in res["rows"]:
         r["dF"] = 0.0
-    text = cuda.markdown(dict(skipped="test"), dict(gpu=big, cpu=alone, steps=p["steps"]),
+    text = cuda.markdown(dict(skipped="test"), dict(gpu=res, cpu=res, steps=p["steps"]),
                          dict(gpu="none", cpu="cpu", engine="test", wall=0.0), quick=True)
     assert text.count("\n| 1 |") == 2 and text.count("\n| 2 |") == 2
 
