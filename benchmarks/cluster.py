@@ -117,6 +117,16 @@ def overhead(quick: bool):
     return dict(tasks=n, noop_ms=noop * 1e3, taifric_task_ms=task * 1e3, same_work_here_ms=local * 1e3)
 
 
+def list_schedule(lengths, workers):
+    """Makespan of ``lengths`` given in order to the first free of ``workers`` (no overhead):
+    the best a scheduler can do with these tasks."""
+    import heapq
+    free = [0.0] * workers
+    for t in lengths:
+        heapq.heappush(free, heapq.heappop(free) + t)
+    return max(free)
+
+
 def many_workers(quick: bool):
     """Emulated clusters of W one-thread workers (see the module doc): tasks of τ seconds
     ± 20 % (seeded), efficiency = Σ task seconds / (W × makespan), and the task rate."""
@@ -136,8 +146,10 @@ def many_workers(quick: bool):
                 t0 = time.perf_counter()
                 c.gather(c.map(time.sleep, lengths, pure=False))
                 wall = time.perf_counter() - t0
-                rows.append(dict(workers=W, tau=tau, tasks=W * WAVES, wall=wall,
-                                 efficiency=sum(lengths) / (W * wall), rate=W * WAVES / wall))
+                ideal = list_schedule(lengths, W)
+                rows.append(dict(workers=W, tau=tau, tasks=W * WAVES, wall=wall, ideal=ideal,
+                                 efficiency=sum(lengths) / (W * wall), ideal_efficiency=sum(lengths) / (W * ideal),
+                                 demand=W / tau, rate=W * WAVES / wall))
     return rows
 
 
@@ -155,7 +167,8 @@ def write(out, res):
              f"| one process, 1 Taichi thread (no Dask) | {s['one_thread_s']:.2f} | 1 | |",
              f"| one process, 2 Taichi threads (no Dask) | {s['two_threads_s']:.2f} | {s['thread_speedup']:.2f} | |", "",
              "The thread rows are what this machine gave two cores at the same time: the workers' speed-up is "
-             "bounded by it (and by the cores column) on a shared machine.", "",
+             "bounded by it (and by the cores column) on a shared machine. Speed-up per core the workers got: "
+             f"{s['speedup'] / (s['cores_two'] / s['cores_one']):.2f} (1 = the cluster adds no loss).", "",
              f"Cost model (`taifric.cluster.replica_seconds`): {s['model_s']:.2f} s of work for this ensemble.", "",
              "## What a task costs", "",
              f"{o['tasks']} tasks on 2 one-thread workers; worker-milliseconds per task (wall × workers / tasks).", "",
@@ -168,10 +181,14 @@ def write(out, res):
              f"W one-thread workers emulated by 2 worker processes of W/2 threads; {WAVES} × W tasks that "
              "sleep τ ± 20 %. Efficiency = Σ task seconds / (W × makespan), submission included; the rate is "
              "tasks per second through the scheduler.",
-             "", "| workers | τ (s) | tasks | wall (s) | efficiency | tasks/s |", "| --- | --- | --- | --- | --- | --- |"]
+             "The ideal column is the makespan of the same tasks handed to the first free worker with no "
+             "overhead (a list schedule): the gap between it and the measured wall is the scheduler's and "
+             "the workers' overhead.",
+             "", "| workers W | τ (s) | W / τ asked (tasks/s) | tasks | wall (s) | ideal (s) | efficiency | ideal efficiency "
+             "| tasks/s done |", "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
     for r in m:
-        lines.append(f"| {r['workers']} | {r['tau']:g} | {r['tasks']} | {r['wall']:.2f} | {r['efficiency']:.2f} | "
-                     f"{r['rate']:.0f} |")
+        lines.append(f"| {r['workers']} | {r['tau']:g} | {r['demand']:.0f} | {r['tasks']} | {r['wall']:.2f} | "
+                     f"{r['ideal']:.2f} | {r['efficiency']:.2f} | {r['ideal_efficiency']:.2f} | {r['rate']:.0f} |")
     peak = max(r["rate"] for r in m)
     lines += ["", f"Peak rate here: {peak:.0f} tasks/s, i.e. {1e3 / peak:.2f} ms of scheduler per task at saturation. "
               "W workers running tasks of τ seconds ask for W / τ tasks per second: the scheduler becomes the "

@@ -11,16 +11,18 @@ client concatenates the tasks' Results in replica order (``Result.concatenate``)
         result = tf.Simulation(scenes, protocol).run(client=client)
 
 Workers: a worker plugin calls ``taifric.init(arch, precision, threads=<the worker's
-nthreads>)`` once per worker process, and tasks in one process take turns (one Taichi
-runtime per process; a task's kernel spreads over the worker's threads). Taichi's offline
-cache (~/.cache/taichi) makes every kernel set compile once per machine.
+nthreads>)`` once per worker process, on the one thread of a worker executor named
+"taifric" where every task then runs (Taichi compiles only on the thread of ti.init), so
+tasks in one process take turns and a task's kernel spreads over the worker's threads.
+Processes, not threads, hold Taichi. Taichi's offline cache (~/.cache/taichi) makes every
+kernel set compile once per machine.
 
 Task size (``plan_tasks``): estimated cost of a replica = steps × (per-step cost of N
 particles) + records × (per-record cost); a task aims at
 ``clamp(total / (TASKS_PER_THREAD × threads), min_task_seconds(workers), MAX_TASK_SECONDS)``
 of work, at least as many replicas as a worker has threads. min_task_seconds keeps the
-per-task overhead (benchmarks/cluster.py: tens of ms) and the scheduler's per-task cost
-below a few per cent even on 1000 workers.
+per-task overhead (renders/bench/CLUSTER.md: 10-25 worker-ms) and the scheduler's
+per-task cost (about 1.5 ms at saturation) below a few per cent even on 1000 workers.
 
 Faults: a task lost with its worker is recomputed by Dask elsewhere (same bits: nothing in
 a task depends on where it runs); with a checkpoint directory every task writes
@@ -48,8 +50,8 @@ from .errors import ParameterError
 TASKS_PER_THREAD = 4
 #: a task is at least this much work (s), so the per-task overhead stays below ~2 %
 MIN_TASK_SECONDS = 2.0
-#: scheduler CPU per task (s, measured in benchmarks/cluster.py: ~1-3 ms with its
-#: bookkeeping); min_task_seconds keeps the scheduler below 5 % busy
+#: scheduler time per task (s): 1.4-1.7 ms measured at saturation here (benchmarks/cluster.py),
+#: doubled for the heartbeats of many real workers; min_task_seconds keeps it below 5 % busy
 SCHEDULER_SECONDS_PER_TASK = 3e-3
 #: a task is at most this much work (s): bounds what a lost task without checkpoints costs
 MAX_TASK_SECONDS = 600.0
