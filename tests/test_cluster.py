@@ -83,6 +83,19 @@ def test_another_integrator_drive_and_tangential_forces_are_bitwise_one_process(
                      cluster.run_simulation(tf.Simulation(scenes, proto, **kw), client, task_replicas=2))
 
 
+def test_concatenated_parts_are_the_whole_ensemble_and_mismatched_parts_are_refused():
+    scenes = tf.replicate(tf.Scene(particles=1, height=1.64, velocity=0.02), 5, perturb=0.05, seed=2)
+    proto, kw = tf.Protocol(t_end=5.0), dict(record=("F",), record_every=0.5)
+    whole = tf.Simulation(scenes, proto, **kw).run()
+    parts = [tf.Simulation(scenes[a:b], proto, **kw).run() for a, b in ((0, 2), (2, 3), (3, 5))]
+    assert_same_bits(whole, tf.Result.concatenate(parts))
+    other = tf.Simulation(scenes[:2], tf.Protocol(t_end=6.0), **kw).run()
+    with pytest.raises(tf.ParameterError, match="results"):
+        tf.Result.concatenate([parts[0], other])
+    with pytest.raises(tf.ParameterError, match="results"):
+        tf.Result.concatenate([])
+
+
 def test_tasks_are_contiguous_cover_every_replica_and_follow_the_cost_rule():
     scenes = tf.replicate(tf.Scene(particles=1, height=1.64, velocity=0.02), 400, perturb=0.05)
     short = tf.Simulation(scenes, tf.Protocol(t_end=1.0))
