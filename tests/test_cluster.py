@@ -285,7 +285,7 @@ def test_scheduler_over_tls_with_dask_command_line_workers_gives_the_same_bits(t
 
 
 def test_an_interrupted_cluster_run_resumes_from_its_checkpoint_dir_with_the_same_bits(tmp_path):
-    argv = ["simulate", "--replicas", "4", "--perturb", "0.05", "--seed", "5", "--t-end", "3000"]
+    argv = ["simulate", "--replicas", "4", "--perturb", "0.05", "--seed", "5", "--t-end", "5000"]
     ckpt, out = tmp_path / "ckpt", tmp_path / "out.npz"
     run = subprocess.Popen([sys.executable, "-m", "taifric.cli", *argv, "--workers", "2", "--task-replicas", "1",
                             "--checkpoint-dir", str(ckpt), "--checkpoint-every", "100", "--output", str(out)],
