@@ -50,7 +50,7 @@ from .errors import ParameterError
 TASKS_PER_THREAD = 4
 #: a task is at least this much work (s), so the per-task overhead stays below ~2 %
 MIN_TASK_SECONDS = 2.0
-#: scheduler time per task (s): 1.4-1.7 ms measured at saturation here (benchmarks/cluster.py),
+#: scheduler time per task (s): 1.4-1.7 ms measured at saturation here (taifric/bench/cluster.py),
 #: doubled for the heartbeats of many real workers; min_task_seconds keeps it below 5 % busy
 SCHEDULER_SECONDS_PER_TASK = 3e-3
 #: a task is at most this much work (s): bounds what a lost task without checkpoints costs
