@@ -17,7 +17,7 @@ import numpy as np
 
 from .errors import ParameterError
 
-SWEEPABLE = ("height", "velocity", "force", "wall_mass", "spring", "kt", "eta_t")
+SWEEPABLE = ("height", "velocity", "force", "wall_mass", "spring", "kt", "eta_t", "noise")
 
 
 def _floats(name):
@@ -57,7 +57,9 @@ def add_parser(sub):
     g.add_argument("--replicas", type=int, default=1, help="copies of every parameter point")
     g.add_argument("--perturb", type=float, default=0.0,
                    help="amplitude of the seeded uniform perturbation of positions and velocities")
-    g.add_argument("--seed", type=int, default=0, help="seed of the perturbations")
+    g.add_argument("--seed", type=int, default=0, help="seed of the perturbations and the noise")
+    g.add_argument("--noise", type=_floats("noise"), default=[0.0], metavar="SIGMA",
+                   help="white-noise amplitude σ on the velocities, dv = F/m dt + σ dW (default 0: off)")
     t = p.add_argument_group("protocol")
     t.add_argument("--t-end", type=float, default=None, help="end time (one stage)")
     t.add_argument("--average-from", type=float, default=None, help="start of the average (default t_end/2)")

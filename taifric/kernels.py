@@ -22,6 +22,7 @@ from .contact import (lever_arm, normal_force, slip_velocity, spring_energy,
 from .drives import wall_acceleration
 from .geometry import BOX_ORIGIN, minimum_image, parity, wrap
 from .integrators import MAX_SUBSTEPS
+from .noise import accumulate_kinetic, apply_velocity_kick
 
 #: Iterations of the padded outer loop per replica. Taichi 1.7's CPU backend hands a
 #: range-for to its threads in blocks; with a loop of only R iterations all of them
@@ -47,6 +48,7 @@ class Features:
     contact_lever: bool = False     # lever arm r - δ/2 instead of r
     collisions: bool = False        # log particle-pair contact events
     regular_walls: bool = True      # evenly spaced equal semicircles: lookup by floor()
+    noise: bool = False             # some replica has σ > 0: white-noise kicks (taifric.noise)
     replica_block: int = REPLICA_BLOCK  # 1 on CUDA (a GPU thread per replica)
 
 
@@ -65,6 +67,7 @@ def build(features: Features):
     EVENT = features.integrator == "rk4-event"
     BLOCK = features.replica_block
     REGULAR = features.regular_walls
+    NOISE = features.noise
     # contact flags are needed for rk4-event, tangential history resets and the collision log
     TRACK = EVENT or TANG or features.collisions
     THREAD_BLOCK = BLOCK if BLOCK > 1 else 128  # CUDA: 128 threads (replicas) per block
@@ -712,7 +715,7 @@ def build(features: Features):
                 body: ti.types.ndarray(), tab_wall: ti.types.ndarray(), tab_cells: ti.types.ndarray(),
                 tab_count: ti.types.ndarray(), tab_geom: ti.types.ndarray(), acc: ti.types.ndarray(), ist: ti.types.ndarray(),
                 fst: ti.types.ndarray(), rec: ti.types.ndarray(), rec_cols: ti.types.ndarray(),
-                events: ti.types.ndarray(),
+                events: ti.types.ndarray(), noise_key: ti.types.ndarray(),
                 n: ti.i32, box_length: float, cell_width: float, dt: float,
                 step_begin: ti.i64, step_end: ti.i64, rec_every: ti.i64, rec_first: ti.i64,
                 overlap_limit: float, finite_bound: float, tolerance: float):
@@ -780,9 +783,18 @@ def build(features: Features):
                             if ti.static(TRACK):
                                 sync_contacts(y, xi, active, params, body, tab_wall, tab_cells, tab_count, tab_geom,
                                               events, ist, r, Lo.S_STATE, n, box_length, cell_width, t + dt, 0.0)
+                        if ti.static(NOISE):
+                            # white noise: an impulse after the full step (taifric.noise)
+                            kicked = apply_velocity_kick(y, params, noise_key, r, n, s, dt)
+                            if ti.static(VERLET):  # its stored dy/dt must see the kick
+                                if kicked:
+                                    evaluate(y, xi, active, params, body, tab_wall, tab_cells, tab_count,
+                                             tab_geom, r, Lo.S_STATE, Lo.S_K1, n, box_length, cell_width,
+                                             v_now, eta_t_now)
                         if s >= stage_steps[stage, Lo.ST_WINDOW]:
                             acc[r, stage, Lo.A_FMAX] = ti.max(acc[r, stage, Lo.A_FMAX], F)
                             acc[r, stage, Lo.A_FMIN] = ti.min(acc[r, stage, Lo.A_FMIN], F)
+                            accumulate_kinetic(y, acc, body, r, stage, n, dt)
                         fst[r, Lo.F_DEEPEST] = ti.max(fst[r, Lo.F_DEEPEST], deep)
                         # guard: a replica that blows up stops alone, with time and cause
                         bad = 0

@@ -26,8 +26,9 @@ NSLOT = 8
 G_PERIOD, G_RADIUS, G_COUNT, G_REACH = range(4)
 
 # per-replica parameters params[r, :]
-P_HEIGHT, P_FORCE, P_WALL_MASS, P_SPRING, P_K, P_ETA, P_KT, P_OFFSET = range(8)
-NPARAM = 8
+# P_NOISE, P_NOISE_SPIN: white-noise amplitudes σ, σ_ω (taifric.noise; 0 = no noise)
+P_HEIGHT, P_FORCE, P_WALL_MASS, P_SPRING, P_K, P_ETA, P_KT, P_OFFSET, P_NOISE, P_NOISE_SPIN = range(10)
+NPARAM = 10
 
 # per-stage schedule sched[r, stage, :]
 SCH_V, SCH_ETA_T = range(2)
@@ -45,9 +46,10 @@ STATUS_NAMES = {STATUS_OK: "ok", STATUS_NONFINITE: "non-finite state (NaN or Inf
 F_STOP_TIME, F_STOP_VALUE, F_DEEPEST = range(3)
 NFST = 3
 
-# accumulators acc[r, stage, :], then one V per particle
-A_F, A_N, A_FMAX, A_FMIN = range(4)
-ACC_FIXED = 4
+# accumulators acc[r, stage, :], then one V per particle; A_KX, A_KY: ∫ Σ m v_x² dt, ∫ Σ m v_y² dt
+# over the window (kinetic temperature, taifric.noise.accumulate_kinetic)
+A_F, A_N, A_FMAX, A_FMIN, A_KX, A_KY = range(6)
+ACC_FIXED = 6
 
 # recordable quantities, in the order of the kernel's column-offset array
 RECORDABLE = ("F", "N", "X", "wall_velocity", "pull", "energy",

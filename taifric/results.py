@@ -34,6 +34,9 @@ class Result:
     ``series[name]`` [R, T, k] with ``times`` [T]; ``events[r]`` [E, 3] rows
     (t, pair index, +1 begin / -1 end); ``status[r]`` "ok" or why the replica stopped,
     ``stop_time[r]``; ``max_overlap[r]`` the deepest overlap δ seen (in length units).
+    ``stage_temperature`` [R, S]: kinetic temperature k T of the window, the velocity
+    variance about each particle's drift per translational degree of freedom,
+    (1/2N) Σ_i m (⟨v_x,i²⟩ − V_i² + ⟨v_y,i²⟩) (energy units; taifric.noise).
     """
 
     def __init__(self, **fields):
@@ -59,6 +62,11 @@ class Result:
         N = acc[:, :, Lo.A_N] * nan
         with np.errstate(divide="ignore", invalid="ignore"):
             mu = F / N
+        window = np.array([(end - start) * sim.dt for _, start, end in sim.stage_steps], float)
+        V = acc[:, :, Lo.ACC_FIXED:Lo.ACC_FIXED + n]
+        mass = sim.body[:, 1].astype(np.float64)
+        temperature = ((acc[:, :, Lo.A_KX] + acc[:, :, Lo.A_KY]) / window
+                       - (mass * V ** 2).sum(axis=2)) / (2 * n) * nan
         series = {}
         times = np.zeros(0)
         if sim._records:
@@ -81,7 +89,7 @@ class Result:
             stage_eta_t=sim.sched[:, :, Lo.SCH_ETA_T].astype(np.float64),
             stage_F_mean=F, stage_N_mean=N, stage_mu=mu,
             stage_F_max=acc[:, :, Lo.A_FMAX] * nan, stage_F_min=acc[:, :, Lo.A_FMIN] * nan,
-            stage_V=acc[:, :, Lo.ACC_FIXED:Lo.ACC_FIXED + n] * nan[:, :, None],
+            stage_V=V * nan[:, :, None], stage_temperature=temperature,
             times=times, series=series, events=events,
             events_lost=sim.events_lost.copy(),
             max_overlap=sim.fst[:, Lo.F_DEEPEST].astype(np.float64).copy(),
@@ -125,6 +133,7 @@ class Result:
                                    t_start=float(t0), t_average_from=float(tw), t_end=float(t1),
                                    F_mean=_num(self.stage_F_mean[r, k]), N_mean=_num(self.stage_N_mean[r, k]),
                                    mu=_num(self.stage_mu[r, k]), F_max=_num(self.stage_F_max[r, k]),
+                                   temperature=_num(self.stage_temperature[r, k]),
                                    V=[_num(v) for v in self.stage_V[r, k]]))
             d = dict(self.parameters[r])
             d.update(stages=stages, F_mean=_num(self.F_mean[r]), N_mean=_num(self.N_mean[r]),
@@ -139,7 +148,8 @@ class Result:
     # ------------------------------------------------------------------ files
     _ARRAYS = ("stage_times", "stage_velocity", "stage_eta_t", "stage_F_mean", "stage_N_mean",
                "stage_mu", "stage_F_max", "stage_F_min", "stage_V", "times", "events_lost",
-               "stop_time", "final_state", "max_overlap")
+               "stop_time", "final_state", "max_overlap", "stage_temperature")
+    _OPTIONAL = ("stage_temperature",)  # absent from files written before it existed
 
     def save(self, path: str):
         """Write a ``.npz`` with the data and, beside it, every parameter, the run settings
@@ -163,7 +173,9 @@ class Result:
                 if meta.get("format") != FORMAT:
                     raise ParameterError("result file", f"{path} is not a taifric result "
                                          f"(format {meta.get('format')!r})", FORMAT)
-                fields = {k: z[k] for k in cls._ARRAYS}
+                fields = {k: z[k] for k in cls._ARRAYS if k in z.files or k not in cls._OPTIONAL}
+                for k in cls._OPTIONAL:
+                    fields.setdefault(k, np.full(fields["stage_F_mean"].shape, np.nan))
                 series = {q: z["series_" + q] for q in meta["series"]}
                 events = [z[f"events_{r}"] for r in range(len(meta["parameters"]))]
         except ParameterError:

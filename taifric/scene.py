@@ -63,6 +63,11 @@ class Scene:
     velocity and eta_t are a number or one value per schedule stage (the paper's ramp:
     ``velocity=(0.01, 0.02, ...)``). drive: "velocity" (X' = v), "force"
     (M X'' = F_ex - F), "spring" (M X'' = -F + k (∫v dt - X)).
+
+    noise: white-noise amplitude σ on every velocity component (dv = (F/m) dt + σ dW,
+    velocity per √time; MODEL.md, Noise; taifric.noise); noise_spin: σ_ω on ω with
+    rotation (default σ / r1). Its random numbers are keyed by (seed, stream), like the
+    initial perturbation.
     """
 
     particles: int = 1
@@ -89,6 +94,8 @@ class Scene:
     perturb: float = 0.0
     seed: int = 0
     stream: int = 0
+    noise: float = 0.0
+    noise_spin: Optional[float] = None
 
     def __post_init__(self):
         if isinstance(self.particles, bool) or not isinstance(self.particles, (int, np.integer)) \
@@ -115,6 +122,13 @@ class Scene:
             check_positive("upper_wall_period", self.upper_wall_period)
         check_finite("upper_offset", self.upper_offset)
         check_positive("perturb", self.perturb, allow_zero=True)
+        check_positive("noise", self.noise, allow_zero=True)
+        if self.noise_spin is not None:
+            check_positive("noise_spin", self.noise_spin, allow_zero=True)
+        for name in ("seed", "stream"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 0:
+                raise ParameterError(name, f"got {value!r}", "integers >= 0")
         if self.lever not in LEVERS:
             raise ParameterError("lever", f"unknown lever arm {self.lever!r}", ", ".join(LEVERS))
         for name in ("rotation", "clamp"):
@@ -153,6 +167,14 @@ class Scene:
     def inertia(self) -> float:
         """I = m r1^2 / 2 (paper sec. 4)."""
         return 0.5 * self.mass * self.particle_radius ** 2
+
+    @property
+    def spin_noise(self) -> float:
+        """σ_ω actually applied: noise_spin, default σ / r1 (the same kick at the rim); 0
+        without rotation."""
+        if not self.rotation:
+            return 0.0
+        return self.noise / self.particle_radius if self.noise_spin is None else float(self.noise_spin)
 
     @property
     def critical_height(self) -> float:

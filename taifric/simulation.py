@@ -22,6 +22,7 @@ from typing import Optional, Sequence
 import numpy as np
 
 from . import layout as Lo
+from . import noise
 from . import runtime
 from .errors import ParameterError, check_positive
 from .geometry import build_wall_tables
@@ -102,6 +103,7 @@ def _features(scenes: Sequence[Scene], integrator: str, collisions: bool) -> Fea
                     tangential=tangential, tangential_spring=any(s.kt > 0 for s in scenes),
                     rotation=bool(first.rotation), clamp=bool(first.clamp),
                     contact_lever=first.lever == "contact", collisions=bool(collisions),
+                    noise=any(s.noise > 0 or s.spin_noise > 0 for s in scenes),
                     replica_block=1 if runtime.settings()["arch"] == "cuda" else 1024)
 
 
@@ -234,6 +236,8 @@ class Simulation:
             self.params[r, Lo.P_ETA] = s.damping
             self.params[r, Lo.P_KT] = s.kt
             self.params[r, Lo.P_OFFSET] = s.upper_offset
+            self.params[r, Lo.P_NOISE] = s.noise
+            self.params[r, Lo.P_NOISE_SPIN] = s.spin_noise
             self.sched[r, :, Lo.SCH_V] = np.broadcast_to(s.velocity, (S,))
             self.sched[r, :, Lo.SCH_ETA_T] = np.broadcast_to(s.eta_t, (S,))
             pos, vel, ang, spin, X0, V0 = s.initial_state()
@@ -243,6 +247,7 @@ class Simulation:
             wb = Lo.PARTICLE_STRIDE * n
             self.y[r, 0, wb + Lo.WX] = X0
             self.y[r, 0, wb + Lo.WV] = V0 if first.drive != "velocity" else s.velocity[0]
+        self.noise_key = np.array([noise.stream_key(s.seed, s.stream) for s in scenes], np.int64)
         self.body = np.array([[first.particle_radius, first.mass, first.inertia]] * n, fp)
         self.tab_wall = tables["wall"].astype(fp)
         self.tab_cells = tables["cells"]
@@ -277,7 +282,7 @@ class Simulation:
     def _kernel_args(self, step_begin, step_end, rec, rec_first):
         return (self.y, self.xi, self.active, self.params, self.sched, self.stage_steps, self.body,
                 self.tab_wall, self.tab_cells, self.tab_count, self.tab_geom, self.acc, self.ist, self.fst, rec,
-                self.rec_cols, self.events, self.n_particles, self.box_length,
+                self.rec_cols, self.events, self.noise_key, self.n_particles, self.box_length,
                 self.tables["cell_width"], self.dt, step_begin, step_end, self.rec_every, rec_first,
                 self.overlap_limit * self.scenes[0].particle_radius,
                 1e300 if self.fp is np.float64 else 1e37, self.event_tolerance)
