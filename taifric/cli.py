@@ -12,7 +12,8 @@ import sys
 from .errors import ParameterError
 
 #: modules that register a subcommand (each has add_parser(subparsers))
-SUBCOMMANDS = ("taifric.cli_simulate", "taifric.paper.cli", "taifric.render.cli", "taifric.bench_cli")
+SUBCOMMANDS = ("taifric.cli_simulate", "taifric.paper.cli", "taifric.render.cli", "taifric.bench_cli",
+               "taifric.atlas")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -1,0 +1,364 @@
+"""``taifric atlas``: which locking states live, where, and with what friction (issue 11).
+
+    taifric atlas --quick                      # a few minutes on 2 cores
+    taifric atlas --full                       # the committed renders/atlas (see ATLAS.md for its wall time)
+    taifric atlas --test --out /tmp/atlas      # the CI grid (< 1 min)
+
+Over a grid of heights h, wall velocities v, white-noise levels σ (taifric.noise; σ = 0 and
+decades), model variants (the paper's law; the normal force clamped at 0) and starts (the
+paper's, slightly perturbed; physically settled: random positions relaxed at v = 0, at rest),
+for N = 2 (L = 2) and the ten-disc chain (L = 10 and another length):
+
+- one Simulation per (block, variant, v) holds every (h, σ, start) replica; its protocol is
+  a chain of equal stages, one per window of ``WINDOW_PERIODS`` / v time units, so each
+  window's V_i and ⟨F⟩ are the engine's exact window integrals;
+- each window is classified by taifric.states (a state with its mirror 1 − r); occupation,
+  residence times (Kaplan–Meier) and mean lifetimes with 95 % intervals per class;
+- ⟨F⟩ per class and overall, F_0 = lim_{v→0} ⟨F⟩ from a line through the v points.
+
+The verdict rules (RULES) are fixed here, before any result; ATLAS.md states them with the
+answer in its first lines. Nothing is tuned toward the paper.
+"""
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import os
+import time
+
+import numpy as np
+
+from .errors import ParameterError
+
+#: a window is this many wall periods long (V/v resolution: 1 / (periods × ...) )
+WINDOW_PERIODS = 3.0
+#: verdict thresholds (fixed before the results; see RULES)
+LONG_LIFE = 1.0e4           # t.u.: a state "lives ≫ 10^4" when its 95 % lower bound τ_lo ≥ this
+SMALL_NOISE = 1.0e-4        # "small noise": 0 < σ ≤ this (velocity spread σ/√(2η/m) ≤ 7e-6 ≪ v/6)
+F0_SIGMAS = 3.0             # F_0 > 0 when F_0 − 3 err > 0.1 ⟨F⟩(smallest v) ...
+F0_FRACTION = 0.1
+TRANSIENT_FRACTION = 0.2    # the first 20 % of the windows are left out of ⟨F⟩ and occupations
+PAPER_PERTURB = 1e-3        # the paper's start, each replica perturbed by ±1e-3 (seeded)
+SETTLE_TIME = 20.0          # relaxation of the settled starts at v = 0 (η/m ≈ 116 /t.u.)
+
+RULES = [
+    f"A window of {WINDOW_PERIODS:g}/v t.u. has a locking state r when every disc's V/v is within 0.02 of the "
+    "same simple fraction; r and its mirror 1 − r are one class (\"1/3|2/3\"); \"0|1\" (a disc held by one wall) "
+    "is the trapped class, every other named class a collision-sustained state.",
+    f"A class lives ≫ 10^4 t.u. at a point (variant, h, v, σ) when the 95 % lower bound of its mean lifetime "
+    f"(exponential: exposure / exits, exact Poisson interval, all replicas of the point) is ≥ {LONG_LIFE:g} t.u.; "
+    f"it is short-lived when the upper bound is < {LONG_LIFE:g} t.u.; undecided otherwise.",
+    f"Small noise: 0 < σ ≤ {SMALL_NOISE:g} (the thermal velocity spread σ/√(2η/m) is ≤ 7e-6, far below the "
+    "spacing v/6 of the fractions at the smallest v).",
+    f"F_0 of a class (or of all windows) at (variant, h, σ): intercept of a line through ⟨F⟩ against v "
+    f"(≥ 2 velocities, windows in the class after the first {TRANSIENT_FRACTION:.0%} of each run), with its error "
+    f"(residuals, or the windows' standard errors with two points); F_0 > 0 when F_0 − {F0_SIGMAS:g} err > "
+    f"{F0_FRACTION:g} ⟨F⟩(smallest v).",
+    "The answer is YES when some collision-sustained class lives ≫ 10^4 t.u. at small noise at a point whose "
+    "(variant, h, σ) has F_0 > 0 for that class; NO when every collision class seen at small noise is short-lived "
+    "or has no F_0 > 0; UNDECIDED otherwise (the runs are too short).",
+    "h_c2 (per variant and σ): midpoint between the largest h whose all-window F_0 > 0 and the next h of the grid, "
+    "± half that spacing; n/a when no h has F_0 > 0.",
+]
+
+
+@dataclasses.dataclass(frozen=True)
+class Block:
+    """One family of runs: N discs in a box of length L over a grid of (h, v, σ)."""
+
+    name: str
+    particles: int
+    box_length: float
+    heights: tuple
+    velocities: tuple
+    sigmas: tuple
+    variants: tuple = ("paper", "clamp")
+    starts: tuple = ("paper", "settled")
+    seeds: int = 1                   # replicas per (h, σ, start)
+    t_end: float = 4000.0
+    family: str = ""                 # blocks of one family (same N, L) share their F_0 (default: name)
+
+    def __post_init__(self):
+        if not self.family:
+            object.__setattr__(self, "family", self.name)
+
+    def windows(self, v):
+        w = WINDOW_PERIODS / v
+        return w, max(4, int(round(self.t_end / w)))
+
+
+def grid(mode: str):
+    """The blocks of a mode: "test" (CI), "quick" (minutes), "full" (the committed atlas)."""
+    if mode == "test":
+        return [Block("N2", 2, 2.0, (1.46,), (0.02, 0.04), (0.0, 1e-4), ("paper",), ("paper", "settled"), 1, 450.0),
+                Block("N10-L10", 10, 10.0, (1.30,), (0.03,), (0.0, 1e-4), ("paper",), ("paper",), 1, 100.0)]
+    if mode == "quick":
+        return [Block("N2", 2, 2.0, (1.46, 1.51, 1.56), (0.01, 0.03), (0.0, 1e-6, 1e-3), ("paper", "clamp"),
+                      ("paper", "settled"), 1, 1200.0),
+                Block("N10-L10", 10, 10.0, (1.30,), (0.01, 0.03), (0.0, 1e-4), ("paper",), ("paper",), 1, 400.0)]
+    if mode == "full":
+        # the map (breadth, 2000 t.u.), then long runs where the lifetime question is decided:
+        # small σ, h ≤ 1.51, 4 replicas × 10^4 t.u. per point (a 95 % lower bound up to 1.08e4 t.u.)
+        return [Block("N2", 2, 2.0, (1.40, 1.43, 1.46, 1.49, 1.51, 1.53, 1.56), (0.005, 0.01, 0.03),
+                      (0.0, 1e-7, 1e-5, 1e-2), ("paper", "clamp"), ("paper", "settled"), 1, 2000.0),
+                Block("N2-long", 2, 2.0, (1.46, 1.51), (0.01,), (1e-7, 1e-5), ("paper", "clamp"),
+                      ("paper", "settled"), 2, 10000.0, family="N2"),
+                Block("N10-L10", 10, 10.0, (1.25, 1.30, 1.35), (0.01, 0.03), (0.0, 1e-5), ("paper",),
+                      ("paper", "settled"), 1, 1500.0),
+                Block("N10-L12", 10, 12.0, (1.25, 1.30, 1.35), (0.01, 0.03), (0.0, 1e-5), ("paper",),
+                      ("paper",), 1, 1500.0)]
+    raise ParameterError("mode", f"unknown mode {mode!r}", "test, quick, full")
+
+
+# ---------------------------------------------------------------------- starts
+def settled_starts(block: Block, count: int, seed: int = 0):
+    """Physically settled starts: per h, ``count`` random placements (taifric.paper.analysis.
+    broad_initial: least overlap of 400 candidates, random wall phase) relaxed for
+    SETTLE_TIME at v = 0 with the paper's law, then put at rest. Returns {h: [(InitialState,
+    upper_offset)]}."""
+    import taifric as tf
+    from .paper.analysis import broad_initial
+
+    rng = np.random.default_rng([seed, block.particles, int(block.box_length * 1000)])
+    scenes, keys = [], []
+    for h in block.heights:
+        for k in range(count):
+            p, _, s = broad_initial(block.particles, h, block.box_length, rng, speed=0.0, slack=0.01)
+            ini = tf.InitialState.make(p, np.zeros_like(p))
+            scenes.append(tf.Scene(particles=block.particles, box_length=block.box_length, height=h, velocity=0.0,
+                                   initial=ini, upper_offset=s))
+            keys.append(h)
+    res = tf.Simulation(scenes, tf.Protocol(t_end=SETTLE_TIME)).run()
+    out = {h: [] for h in block.heights}
+    n = block.particles
+    for r, h in enumerate(keys):
+        y = res.final_state[r, :6 * n].reshape(n, 6)
+        if res.status[r] != "ok":
+            raise ParameterError("settled start", f"relaxation at h = {h} stopped: {res.status[r]}", "")
+        out[h].append((tf.InitialState.make(y[:, :2], np.zeros((n, 2))), scenes[r].upper_offset))
+    return out
+
+
+def block_scenes(block: Block, variant: str, v: float, settled):
+    """Scenes of one ensemble (block, variant, v) and their labels (h, σ, start, seed).
+
+    Streams: replica k of the block (the same k at every v and variant) gets stream k, so the
+    noise of a (h, start, seed) is the same sequence at every σ (common random numbers)."""
+    import taifric as tf
+
+    scenes, labels = [], []
+    k = 0
+    for h in block.heights:
+        for start in block.starts:
+            for seed in range(block.seeds):
+                for sigma in block.sigmas:
+                    base = dict(particles=block.particles, box_length=block.box_length, height=h, velocity=v,
+                                clamp=variant == "clamp", noise=sigma, seed=seed, stream=k)
+                    if start == "paper":
+                        scenes.append(tf.Scene(**base, perturb=PAPER_PERTURB))
+                    else:
+                        ini, s = settled[h][seed]
+                        scenes.append(tf.Scene(**base, initial=ini, upper_offset=s))
+                    labels.append(dict(h=h, sigma=sigma, start=start, seed=seed))
+                k += 1
+    return scenes, labels
+
+
+# ---------------------------------------------------------------------- running
+def run_block(block: Block, progress=False):
+    """Every ensemble of a block. Returns a list of runs: dict(variant, v, window, labels, F, T, replicas)."""
+    import taifric as tf
+    from . import states
+
+    settled = settled_starts(block, block.seeds) if "settled" in block.starts else None
+    runs = []
+    for variant in block.variants:
+        for v in block.velocities:
+            w, n_w = block.windows(v)
+            scenes, meta = block_scenes(block, variant, v, settled)
+            sim = tf.Simulation(scenes, tf.Protocol(t_end=n_w * w, stage_duration=w, stage_discard=0.0))
+            t0 = time.perf_counter()
+            res = sim.run(progress=progress)
+            classes = states.window_states(res.stage_V, v)
+            runs.append(dict(block=block.name, family=block.family, variant=variant, v=v, window=w, classes=classes,
+                             F=res.stage_F_mean, T=res.stage_temperature, replicas=meta,
+                             status=list(res.status), seconds=time.perf_counter() - t0,
+                             particle_steps=len(scenes) * sim.n_steps * block.particles))
+    return runs
+
+
+# ---------------------------------------------------------------------- analysis
+def summarise(runs):
+    """Per point (block, variant, h, v, σ): occupations, lifetimes, ⟨F⟩ per class, T_kin."""
+    from . import states
+
+    points = []
+    for run in runs:
+        groups = {}
+        for r, m in enumerate(run["replicas"]):
+            groups.setdefault((m["h"], m["sigma"]), []).append(r)
+        for (h, sigma), rows in sorted(groups.items()):
+            labels = [run["classes"][r] for r in rows]
+            W = len(labels[0])
+            skip = int(math.ceil(TRANSIENT_FRACTION * W))
+            late = [row[skip:] for row in labels]
+            F = run["F"][rows][:, skip:]
+            occ = {}
+            Fcls = {}
+            flat = np.array(late, dtype=object).ravel()
+            Fflat = F.ravel()
+            for cls in sorted(set(flat) - {states.UNKNOWN}, key=states._order):
+                m = flat == cls
+                occ[cls] = float(m.mean())
+                vals = Fflat[m]
+                vals = vals[np.isfinite(vals)]
+                Fcls[cls] = (float(vals.mean()), float(vals.std(ddof=1) / math.sqrt(len(vals))) if len(vals) > 1
+                             else math.nan, int(len(vals)))
+            final = {}
+            for row in labels:
+                final[row[-1]] = final.get(row[-1], 0) + 1 / len(labels)
+            life = states.lifetime_table(labels, run["window"])
+            allF = Fflat[np.isfinite(Fflat)]
+            points.append(dict(
+                block=run["block"], family=run.get("family", run["block"]), variant=run["variant"], h=h, v=run["v"], sigma=sigma, window=run["window"],
+                replicas=len(rows), windows=W, occupation=occ, final=final, F_class=Fcls,
+                F_all=(float(allF.mean()), float(allF.std(ddof=1) / math.sqrt(len(allF))) if len(allF) > 1
+                       else math.nan),
+                temperature=float(np.nanmean(run["T"][rows][:, skip:])),
+                lifetimes=life, labels=labels, stopped=sum(run["status"][r] != "ok" for r in rows)))
+    return points
+
+
+def f0_table(points):
+    """F_0 per (block, variant, h, σ, class) and for all windows ("all")."""
+    from .paper.analysis import extrapolate_zero
+
+    by = {}
+    for p in points:
+        key = (p["block"], p["variant"], p["h"], p["sigma"])
+        for cls, (F, err, n) in p["F_class"].items():
+            if n >= 2:
+                by.setdefault(key + (cls,), []).append((p["v"], F, err))
+        by.setdefault(key + ("all",), []).append((p["v"], p["F_all"][0], p["F_all"][1]))
+    out = {}
+    for key, rows in by.items():
+        rows.sort()
+        if len(rows) < 2:
+            continue
+        v, F, err = (np.array(c, float) for c in zip(*rows))
+        err = np.where(np.isfinite(err), err, np.nanmax(np.append(err[np.isfinite(err)], 0.0)))
+        k = min(3, len(v))
+        F0, e0, _ = extrapolate_zero(v, F, k=k, sigma=err)
+        positive = bool(np.isfinite(F0) and np.isfinite(e0) and F0 - F0_SIGMAS * e0 > F0_FRACTION * abs(F[0]))
+        out[key] = dict(F0=F0, err=e0, positive=positive, v=list(v), F=list(F))
+    return out
+
+
+def verdict(points, f0):
+    """The answer to the locking question under RULES: (answer, [long-lived finds], [undecided])."""
+    from . import states
+
+    long_lived, undecided = [], []
+    families = {}
+    for p in points:
+        families.setdefault(p.get("family", p["block"]), set()).add(p["block"])
+    for p in points:
+        if not 0 < p["sigma"] <= SMALL_NOISE:
+            continue
+        for cls, life in p["lifetimes"].items():
+            if not states.is_collision_state(cls):
+                continue
+            fk = f0.get((p["block"], p["variant"], p["h"], p["sigma"], cls))
+            if fk is None:  # a block without its own v points: F_0 of its family's map
+                fk = next((d for k, d in f0.items() if k[1:] == (p["variant"], p["h"], p["sigma"], cls)
+                           and k[0] in families.get(p.get("family", p["block"]), ())), None)
+            row = dict(block=p["block"], variant=p["variant"], h=p["h"], v=p["v"], sigma=p["sigma"], cls=cls,
+                       tau=life["tau"], lo=life["lo"], hi=life["hi"], exposure=life["exposure"],
+                       F0=fk["F0"] if fk else math.nan, F0_err=fk["err"] if fk else math.nan,
+                       F0_positive=bool(fk and fk["positive"]))
+            if life["lo"] >= LONG_LIFE:
+                long_lived.append(row)
+            elif life["hi"] >= LONG_LIFE:
+                undecided.append(row)
+    if any(r["F0_positive"] for r in long_lived):
+        answer = "YES"
+    elif any(r["F0_positive"] or not math.isfinite(r["F0"]) for r in long_lived + undecided):
+        answer = "UNDECIDED"
+    else:
+        answer = "NO"
+    return answer, long_lived, undecided
+
+
+def h_c2(points, f0):
+    """Per (block, variant, σ): (h_c2, ±err) from the all-window F_0 (RULES)."""
+    out = {}
+    keys = sorted({(p["block"], p["variant"], p["sigma"]) for p in points})
+    for b, var, sig in keys:
+        hs = sorted({p["h"] for p in points if (p["block"], p["variant"], p["sigma"]) == (b, var, sig)})
+        pos = [h for h in hs if f0.get((b, var, h, sig, "all"), {}).get("positive")]
+        if not pos:
+            out[(b, var, sig)] = (math.nan, math.nan, pos)
+            continue
+        top = max(pos)
+        above = [h for h in hs if h > top]
+        if not above:
+            out[(b, var, sig)] = (top, math.inf, pos)  # friction at every h of the grid: h_c2 ≥ top
+        else:
+            out[(b, var, sig)] = (0.5 * (top + above[0]), 0.5 * (above[0] - top), pos)
+    return out
+
+
+# ---------------------------------------------------------------------- command line
+def add_parser(sub):
+    p = sub.add_parser("atlas", help="locking states over (h, v, noise, variant): renders/atlas/ATLAS.md",
+                       description=__doc__.split("\n\n")[0])
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--quick", action="store_const", dest="mode", const="quick", help="a few minutes (default)")
+    g.add_argument("--full", action="store_const", dest="mode", const="full", help="the committed atlas")
+    g.add_argument("--test", action="store_const", dest="mode", const="test", help="the CI grid (< 1 min)")
+    p.add_argument("--out", default="renders/atlas", help="output folder (default renders/atlas)")
+    p.add_argument("--threads", type=int, default=None, help="CPU threads (default: all)")
+    p.add_argument("--progress", action="store_true", help="progress bars")
+    p.add_argument("--replot", action="store_true",
+                   help="rewrite ATLAS.md and the figures from OUT/runs.json (no simulation)")
+    p.set_defaults(func=run_command, mode="quick")
+    return p
+
+
+def run_command(args) -> int:
+    from . import runtime
+    from .atlas_report import write_report
+
+    if args.threads is not None and args.threads < 1:
+        raise ParameterError("--threads", f"got {args.threads}", "integers >= 1")
+    blocks = grid(args.mode)
+    os.makedirs(args.out, exist_ok=True)
+    raw = os.path.join(args.out, "runs.json")
+    if args.replot:
+        if not os.path.exists(raw):
+            raise ParameterError("--replot", f"no {raw}", "an --out folder written by taifric atlas")
+        with open(raw) as fh:
+            saved = json.load(fh)
+        if saved["mode"] != args.mode:
+            raise ParameterError("--replot", f"{raw} holds mode {saved['mode']!r}", f"--{saved['mode']}")
+        runs, wall = saved["runs"], saved["wall"]
+        for run in runs:
+            run["F"], run["T"] = (np.array(run[k], float) for k in ("F", "T"))
+    else:
+        runtime.init("cpu", "f64", args.threads)
+        t0 = time.perf_counter()
+        runs = []
+        for block in blocks:
+            tb = time.perf_counter()
+            runs += run_block(block, progress=args.progress)
+            print(f"taifric atlas: {block.name} done in {time.perf_counter() - tb:.0f} s", flush=True)
+        wall = time.perf_counter() - t0
+        with open(raw, "w") as fh:
+            json.dump(dict(mode=args.mode, wall=wall, runs=[dict(r, F=np.asarray(r["F"]).tolist(),
+                                                                   T=np.asarray(r["T"]).tolist()) for r in runs]),
+                      fh, default=lambda x: None if isinstance(x, float) and not math.isfinite(x) else x)
+    points = summarise(runs)
+    write_report(args.out, args.mode, blocks, runs, points, wall)
+    print(f"taifric atlas: {args.out}/ATLAS.md ({wall:.0f} s)")
+    return 0

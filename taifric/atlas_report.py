@@ -1,0 +1,256 @@
+"""ATLAS.md, atlas.json and the figures of ``taifric atlas`` (from taifric.atlas summaries)."""
+from __future__ import annotations
+
+import json
+import math
+import os
+
+import numpy as np
+
+from . import atlas as A
+from . import states
+
+
+def _g(x, digits=3):
+    if x is None or (isinstance(x, float) and not math.isfinite(x)):
+        return "∞" if x == math.inf else "n/a"
+    return f"{x:.{digits}g}"
+
+
+def _sig(s):
+    return "0" if s == 0 else f"{s:.0e}"
+
+
+def _life(life):
+    return f"{_g(life['tau'])} [{_g(life['lo'])}, {_g(life['hi'])}]"
+
+
+def dominant(p):
+    occ = p["occupation"]
+    if not occ:
+        return "n/a"
+    return max(occ, key=occ.get)
+
+
+def write_report(out, mode, blocks, runs, points, wall):
+    f0 = A.f0_table(points)
+    answer, long_lived, undecided = A.verdict(points, f0)
+    hc2 = A.h_c2(points, f0)
+    figs = figures(out, points, f0)
+    steps = sum(r["particle_steps"] for r in runs)
+    lines = ["# taifric atlas: do collision-sustained locking states live?", ""]
+    q = ("**Question**: is there any (h, v, variant) where a collision-sustained state with F_0 > 0 lives "
+         "≫ 10^4 t.u. at small noise, and which?")
+    lines += [q, ""]
+    if answer == "YES":
+        found = sorted({(r["block"], r["variant"], r["h"], r["v"], r["cls"]) for r in long_lived if r["F0_positive"]})
+        ans = "**Answer: YES** — " + "; ".join(f"{b} {var} h={h} v={v}: {c}" for b, var, h, v, c in found)
+    elif answer == "NO":
+        ans = ("**Answer: NO** — at small noise every collision-sustained class seen is short-lived (95 % upper "
+               f"bound of its mean lifetime < {A.LONG_LIFE:g} t.u.) or has no F_0 > 0.")
+    else:
+        ans = ("**Answer: UNDECIDED at these run lengths** — some collision class at small noise has a lifetime "
+               f"interval that straddles {A.LONG_LIFE:g} t.u. (listed below); longer runs would decide.")
+    lines += [ans, ""]
+    # the longest-lived collision classes at small noise
+    best = []
+    for p in points:
+        if 0 < p["sigma"] <= A.SMALL_NOISE:
+            for cls, life in p["lifetimes"].items():
+                if states.is_collision_state(cls):
+                    best.append((life["lo"], life["tau"], p, cls, life))
+    best.sort(key=lambda b: (-b[0], -b[1] if math.isfinite(b[1]) else -1e300))
+    if best:
+        lo, tau, p, cls, life = best[0]
+        lines += [f"Longest-lived collision class at small noise: {cls} at {p['block']} {p['variant']} h={p['h']} "
+                  f"v={p['v']} σ={_sig(p['sigma'])}: τ = {_life(life)} t.u. (exposure {_g(life['exposure'])} t.u., "
+                  f"{life['exits']} exits, longest residence {_g(life['longest'])} t.u.).", ""]
+    fric = sorted({(k[0], k[1], k[2], k[3]) for k, d in f0.items() if k[4] == "all" and d["positive"]})
+    small = [k for k in fric if 0 < k[3] <= A.SMALL_NOISE]
+    zero = [k for k in fric if k[3] == 0]
+    lines += [f"Friction without a lasting state: the all-window ⟨F⟩ has F_0 > 0 at small noise at "
+              f"{len(small)} of {sum(1 for k, d in f0.items() if k[4] == 'all' and 0 < k[3] <= A.SMALL_NOISE)} "
+              f"(block, variant, h, σ) and noise-free at {len(zero)} of "
+              f"{sum(1 for k, d in f0.items() if k[4] == 'all' and k[3] == 0)}: "
+              + (", ".join(f"{b} {var} h={h} σ={_sig(s)}" for b, var, h, s in small) or "none") + ".", ""]
+    lines += [f"- mode: **{mode}**; wall time **{wall:.0f} s** ({wall / 60:.1f} min) on this machine "
+              f"(2 shared cores); {steps / 1e9:.2f} G particle-steps ({steps / max(wall, 1e-9) / 1e6:.2f} M/s)",
+              f"- noise: σ per velocity component, dv = F/m dt + σ dW (taifric.noise); the same stream at every σ "
+              "of a replica (common random numbers), so σ-to-σ differences are pathwise", ""]
+    lines += ["## Rules (fixed in taifric/atlas.py before the results)", ""] + [f"{i + 1}. {r}" for i, r in
+                                                                                  enumerate(A.RULES)] + [""]
+    lines += ["## h_c2 (end of collision friction, all-window F_0 > 0)", "",
+              "| block | variant | σ | h with F_0 > 0 | h_c2 |", "| --- | --- | --- | --- | --- |"]
+    for (b, var, sig), (h, e, pos) in sorted(hc2.items()):
+        txt = "n/a" if not math.isfinite(h) else (f"≥ {h}" if e == math.inf else f"{h:.3f} ± {e:.3f}")
+        lines.append(f"| {b} | {var} | {_sig(sig)} | {', '.join(map(str, pos)) or '—'} | {txt} |")
+    lines += ["", "(paper: h_c2 ≈ 1.55 for N = 2)", ""]
+    if long_lived or undecided:
+        lines += ["## Collision classes at small noise whose lifetime reaches 10^4 t.u. (long) or might (undecided)",
+                  "", "| block | variant | h | v | σ | class | τ [95 %] (t.u.) | F_0 of the class | kind |",
+                  "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+        for kind, rows in (("long", long_lived), ("undecided", undecided)):
+            for r in rows:
+                lines.append(f"| {r['block']} | {r['variant']} | {r['h']} | {r['v']} | {_sig(r['sigma'])} | {r['cls']} "
+                             f"| {_g(r['tau'])} [{_g(r['lo'])}, {_g(r['hi'])}] | {_g(r['F0'])} ± {_g(r['F0_err'])} "
+                             f"| {kind} |")
+        lines.append("")
+    lines += ["## Figures", ""] + [f"![{os.path.basename(f)}]({os.path.basename(f)})" for f in figs] + [""]
+    lines += ["## Every point", "",
+              "Occupation: fraction of windows (after the first 20 %) per class; ⟨F⟩ over those windows; "
+              "T_kin: the window kinetic temperature (velocity variance about the drift per degree of freedom). "
+              "Lifetimes τ [95 %] of the collision classes and of 0|1.", "",
+              "| block | variant | h | v | σ | reps × windows | occupation | ⟨F⟩ all | ⟨F⟩ per class | T_kin | lifetimes (t.u.) |",
+              "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+    for p in sorted(points, key=lambda p: (p["block"], p["variant"], p["h"], p["v"], p["sigma"])):
+        occ = ", ".join(f"{c} {f:.0%}" for c, f in sorted(p["occupation"].items(), key=lambda kv: -kv[1]))
+        fc = ", ".join(f"{c} {_g(F)}" for c, (F, e, n) in p["F_class"].items() if c != "other")
+        life = ", ".join(f"{c} {_life(l)}" for c, l in p["lifetimes"].items() if c not in ("other",))
+        lines.append(f"| {p['block']} | {p['variant']} | {p['h']} | {p['v']} | {_sig(p['sigma'])} | {p['replicas']} × "
+                     f"{p['windows']} | {occ} | {_g(p['F_all'][0])} ± {_g(p['F_all'][1], 2)} | {fc} | "
+                     f"{_g(p['temperature'], 2)} | {life} |")
+    lines += ["", "## F_0 per (block, variant, h, σ)", "", "| block | variant | h | σ | class | v | ⟨F⟩ | F_0 | F_0 > 0 |",
+              "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+    for k, d in sorted(f0.items(), key=lambda kv: (kv[0][0], kv[0][1], kv[0][2], kv[0][3], kv[0][4] != "all", kv[0][4])):
+        b, var, h, s, cls = k
+        lines.append(f"| {b} | {var} | {h} | {_sig(s)} | {cls} | {', '.join(map(str, d['v']))} | "
+                     f"{', '.join(_g(x) for x in d['F'])} | {_g(d['F0'])} ± {_g(d['err'], 2)} | "
+                     f"{'yes' if d['positive'] else 'no'} |")
+    lines += ["", "## Grid", ""]
+    for b in blocks:
+        lines.append(f"- {b.name}: N = {b.particles}, L = {b.box_length}, h = {list(b.heights)}, v = {list(b.velocities)}, "
+                     f"σ = {list(b.sigmas)}, variants {list(b.variants)}, starts {list(b.starts)} × {b.seeds} seed(s), "
+                     f"{b.t_end:g} t.u. per run (windows of {A.WINDOW_PERIODS:g}/v)")
+    lines += ["", "Starts: *paper* = the paper's positions (MODEL.md default) perturbed by ±1e-3 (seeded); *settled* "
+              "= random placement with the least overlap of 400 candidates, relaxed 20 t.u. at v = 0, at rest.", ""]
+    with open(os.path.join(out, "ATLAS.md"), "w") as fh:
+        fh.write("\n".join(lines))
+    data = dict(mode=mode, wall=wall, answer=answer, rules=A.RULES,
+                points=[{k: v for k, v in p.items() if k != "labels"} for p in points],
+                f0=[dict(zip(("block", "variant", "h", "sigma", "cls"), k), **d) for k, d in f0.items()],
+                long_lived=long_lived, undecided=undecided)
+    with open(os.path.join(out, "atlas.json"), "w") as fh:
+        json.dump(data, fh, indent=1, default=_json)
+    return answer
+
+
+def _json(x):
+    if isinstance(x, (np.floating, np.integer)):
+        return x.item()
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    raise TypeError(type(x))
+
+
+# ---------------------------------------------------------------------- figures
+def figures(out, points, f0):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    made = []
+    blocks = sorted({p["block"] for p in points})
+    for b in blocks:
+        pts = [p for p in points if p["block"] == b]
+        variants = sorted({p["variant"] for p in pts})
+        sigmas = sorted({p["sigma"] for p in pts})
+        hs = sorted({p["h"] for p in pts})
+        vs = sorted({p["v"] for p in pts})
+        classes = sorted({dominant(p) for p in pts}, key=states._order)
+        cmap = plt.get_cmap("tab10")
+        colour = {c: cmap(i % 10) for i, c in enumerate(classes)}
+        # phase map: dominant class per (h, v), ⟨F⟩ written in the cell, one panel per (variant, σ)
+        fig, axes = plt.subplots(len(variants), len(sigmas), figsize=(3.2 * len(sigmas), 2.6 * len(variants)),
+                                 squeeze=False)
+        for i, var in enumerate(variants):
+            for j, s in enumerate(sigmas):
+                ax = axes[i][j]
+                for p in pts:
+                    if p["variant"] != var or p["sigma"] != s:
+                        continue
+                    x, y = hs.index(p["h"]), vs.index(p["v"])
+                    ax.add_patch(plt.Rectangle((x - 0.5, y - 0.5), 1, 1, color=colour[dominant(p)]))
+                    ax.text(x, y, _g(p["F_all"][0], 2), ha="center", va="center", fontsize=7)
+                ax.set_xlim(-0.5, len(hs) - 0.5)
+                ax.set_ylim(-0.5, len(vs) - 0.5)
+                ax.set_xticks(range(len(hs)), [str(h) for h in hs], fontsize=6, rotation=90)
+                ax.set_yticks(range(len(vs)), [str(v) for v in vs], fontsize=7)
+                ax.set_title(f"{var}, σ = {_sig(s)}", fontsize=8)
+        handles = [plt.Rectangle((0, 0), 1, 1, color=colour[c]) for c in classes]
+        fig.legend(handles, classes, loc="lower center", ncol=min(len(classes), 6), fontsize=7)
+        fig.suptitle(f"{b}: dominant locking class (colour) and ⟨F⟩ (numbers); x: h, y: v", fontsize=9)
+        fig.tight_layout(rect=(0, 0.08, 1, 0.95))
+        path = os.path.join(out, f"phase_{b}.png")
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+        made.append(path)
+        # occupation of collision classes and of the trap against σ, per h (smallest v)
+        fig, axes = plt.subplots(1, len(variants), figsize=(4.5 * len(variants), 3.2), squeeze=False)
+        for i, var in enumerate(variants):
+            ax = axes[0][i]
+            for h in hs:
+                ys_c, ys_t = [], []
+                for s in sigmas:
+                    p = [q for q in pts if q["variant"] == var and q["sigma"] == s and q["h"] == h and q["v"] == vs[0]]
+                    occ = p[0]["occupation"] if p else {}
+                    ys_c.append(sum(f for c, f in occ.items() if states.is_collision_state(c)))
+                    ys_t.append(occ.get(states.TRAPPED, 0.0))
+                line, = ax.plot(range(len(sigmas)), ys_c, "o-", label=f"h={h}")
+                ax.plot(range(len(sigmas)), ys_t, "x--", color=line.get_color())
+            ax.set_xticks(range(len(sigmas)), [_sig(s) for s in sigmas])
+            ax.set_xlabel("σ")
+            ax.set_ylabel("fraction of windows")
+            ax.set_title(f"{b} {var}, v = {vs[0]}: collision classes (o), trap 0|1 (x)", fontsize=8)
+            ax.legend(fontsize=6)
+        fig.tight_layout()
+        path = os.path.join(out, f"occupation_{b}.png")
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+        made.append(path)
+        # survival curves of the collision classes (pooled), per σ, per h at the smallest v
+        fig, axes = plt.subplots(1, len(variants), figsize=(4.5 * len(variants), 3.2), squeeze=False)
+        for i, var in enumerate(variants):
+            ax = axes[0][i]
+            for p in pts:
+                if p["variant"] != var or p["v"] != vs[0] or p["sigma"] == 0:
+                    continue
+                res = states.residences(p["labels"], p["window"])
+                d = np.concatenate([res[c][0] for c in res if states.is_collision_state(c)] or [np.zeros(0)])
+                c = np.concatenate([res[c][1] for c in res if states.is_collision_state(c)] or [np.zeros(0, bool)])
+                if d.size == 0:
+                    continue
+                t, S = states.kaplan_meier(d, c)
+                ax.step(t, S, where="post", label=f"h={p['h']} σ={_sig(p['sigma'])}")
+            ax.set_xlabel("residence time (t.u.)")
+            ax.set_ylabel("survival")
+            ax.set_title(f"{b} {var}, v = {vs[0]}: collision classes", fontsize=8)
+            ax.legend(fontsize=5)
+        fig.tight_layout()
+        path = os.path.join(out, f"survival_{b}.png")
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+        made.append(path)
+        # ⟨F⟩(v) of all windows per h, σ = 0 (dashed) against the noisy runs (solid)
+        fig, axes = plt.subplots(1, len(variants), figsize=(4.5 * len(variants), 3.2), squeeze=False)
+        for i, var in enumerate(variants):
+            ax = axes[0][i]
+            for h in hs:
+                col = None
+                for s in sigmas:
+                    d = f0.get((b, var, h, s, "all"))
+                    if not d:
+                        continue
+                    line, = ax.plot(d["v"], d["F"], "--" if s == 0 else "-", marker="o", ms=3, color=col,
+                                    label=f"h={h}" if col is None else None)
+                    col = line.get_color()
+            ax.set_xlabel("v")
+            ax.set_ylabel("⟨F⟩ (all windows)")
+            ax.set_yscale("symlog", linthresh=0.1)
+            ax.set_title(f"{b} {var}: dashed σ = 0, solid σ > 0", fontsize=8)
+            ax.legend(fontsize=6)
+        fig.tight_layout()
+        path = os.path.join(out, f"friction_{b}.png")
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+        made.append(path)
+    return made
