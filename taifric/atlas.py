@@ -99,10 +99,14 @@ def grid(mode: str):
                 Block("N10-L10", 10, 10.0, (1.30,), (0.01, 0.03), (0.0, 1e-4), ("paper",), ("paper",), 1, 400.0)]
     if mode == "full":
         # the map (breadth, 2000 t.u.), then long runs where the lifetime question is decided:
-        # small σ, h ≤ 1.51, 4 replicas × 10^4 t.u. per point (a 95 % lower bound up to 1.08e4 t.u.)
+        # small σ, h ≤ 1.51, 4 replicas × 10^4 t.u. per point (a 95 % lower bound up to 1.08e4 t.u.);
+        # N2-long2 was added after the first full run, where the map's 1/3|2/3 lifetimes were undecided
+        # (the rules unchanged; runs.json records which session ran which block)
         return [Block("N2", 2, 2.0, (1.40, 1.43, 1.46, 1.49, 1.51, 1.53, 1.56), (0.005, 0.01, 0.03),
                       (0.0, 1e-7, 1e-5, 1e-2), ("paper", "clamp"), ("paper", "settled"), 1, 2000.0),
                 Block("N2-long", 2, 2.0, (1.46, 1.51), (0.01,), (1e-7, 1e-5), ("paper", "clamp"),
+                      ("paper", "settled"), 2, 10000.0, family="N2"),
+                Block("N2-long2", 2, 2.0, (1.40, 1.43, 1.49), (0.005, 0.01), (1e-5,), ("paper", "clamp"),
                       ("paper", "settled"), 2, 10000.0, family="N2"),
                 Block("N10-L10", 10, 10.0, (1.25, 1.30, 1.35), (0.01, 0.03), (0.0, 1e-5), ("paper",),
                       ("paper", "settled"), 1, 1500.0),
@@ -275,6 +279,7 @@ def verdict(points, f0):
                            and k[0] in families.get(p.get("family", p["block"]), ())), None)
             row = dict(block=p["block"], variant=p["variant"], h=p["h"], v=p["v"], sigma=p["sigma"], cls=cls,
                        tau=life["tau"], lo=life["lo"], hi=life["hi"], exposure=life["exposure"],
+                       exits=life["exits"], residences=life["residences"],
                        F0=fk["F0"] if fk else math.nan, F0_err=fk["err"] if fk else math.nan,
                        F0_positive=bool(fk and fk["positive"]))
             if life["lo"] >= LONG_LIFE:
@@ -293,7 +298,8 @@ def verdict(points, f0):
 def h_c2(points, f0):
     """Per (block, variant, σ): (h_c2, ±err) from the all-window F_0 (RULES)."""
     out = {}
-    keys = sorted({(p["block"], p["variant"], p["sigma"]) for p in points})
+    with_f0 = {(k[0], k[1], k[3]) for k in f0 if k[4] == "all"}
+    keys = sorted({(p["block"], p["variant"], p["sigma"]) for p in points} & with_f0)
     for b, var, sig in keys:
         hs = sorted({p["h"] for p in points if (p["block"], p["variant"], p["sigma"]) == (b, var, sig)})
         pos = [h for h in hs if f0.get((b, var, h, sig, "all"), {}).get("positive")]
@@ -320,6 +326,8 @@ def add_parser(sub):
     p.add_argument("--out", default="renders/atlas", help="output folder (default renders/atlas)")
     p.add_argument("--threads", type=int, default=None, help="CPU threads (default: all)")
     p.add_argument("--progress", action="store_true", help="progress bars")
+    p.add_argument("--only", default=None,
+                   help="comma-separated blocks of the mode to (re)run, merged into OUT/runs.json")
     p.add_argument("--replot", action="store_true",
                    help="rewrite ATLAS.md and the figures from OUT/runs.json (no simulation)")
     p.set_defaults(func=run_command, mode="quick")
@@ -346,18 +354,39 @@ def run_command(args) -> int:
         for run in runs:
             run["F"], run["T"] = (np.array(run[k], float) for k in ("F", "T"))
     else:
+        names = [b.name for b in blocks]
+        chosen = names if args.only is None else [n.strip() for n in args.only.split(",") if n.strip()]
+        bad = [n for n in chosen if n not in names]
+        if bad or not chosen:
+            raise ParameterError("--only", f"unknown block(s) {bad}", ", ".join(names))
+        kept, wall_before, sessions = [], 0.0, []
+        if args.only is not None:
+            if not os.path.exists(raw):
+                raise ParameterError("--only", f"no {raw} to merge into", "a full run first")
+            with open(raw) as fh:
+                saved = json.load(fh)
+            kept = [r for r in saved["runs"] if r["block"] not in chosen]
+            wall_before, sessions = saved["wall"], saved.get("sessions", [dict(blocks=names, wall=saved["wall"])])
         runtime.init("cpu", "f64", args.threads)
         t0 = time.perf_counter()
-        runs = []
+        fresh = []
         for block in blocks:
+            if block.name not in chosen:
+                continue
             tb = time.perf_counter()
-            runs += run_block(block, progress=args.progress)
+            fresh += run_block(block, progress=args.progress)
             print(f"taifric atlas: {block.name} done in {time.perf_counter() - tb:.0f} s", flush=True)
-        wall = time.perf_counter() - t0
+        new_wall = time.perf_counter() - t0
+        wall = wall_before + new_wall
+        sessions = sessions + [dict(blocks=chosen, wall=new_wall)]
+        order = {n: i for i, n in enumerate(names)}
+        runs = sorted(kept + [dict(r, F=np.asarray(r["F"]).tolist(), T=np.asarray(r["T"]).tolist()) for r in fresh],
+                      key=lambda r: order.get(r["block"], 99))
         with open(raw, "w") as fh:
-            json.dump(dict(mode=args.mode, wall=wall, runs=[dict(r, F=np.asarray(r["F"]).tolist(),
-                                                                   T=np.asarray(r["T"]).tolist()) for r in runs]),
-                      fh, default=lambda x: None if isinstance(x, float) and not math.isfinite(x) else x)
+            json.dump(dict(mode=args.mode, wall=wall, sessions=sessions, runs=runs), fh,
+                      default=lambda x: None if isinstance(x, float) and not math.isfinite(x) else x)
+        for run in runs:
+            run["F"], run["T"] = (np.array(run[k], float) for k in ("F", "T"))
     points = summarise(runs)
     write_report(args.out, args.mode, blocks, runs, points, wall)
     print(f"taifric atlas: {args.out}/ATLAS.md ({wall:.0f} s)")

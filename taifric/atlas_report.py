@@ -49,9 +49,29 @@ def write_report(out, mode, blocks, runs, points, wall):
         ans = ("**Answer: NO** — at small noise every collision-sustained class seen is short-lived (95 % upper "
                f"bound of its mean lifetime < {A.LONG_LIFE:g} t.u.) or has no F_0 > 0.")
     else:
-        ans = ("**Answer: UNDECIDED at these run lengths** — some collision class at small noise has a lifetime "
-               f"interval that straddles {A.LONG_LIFE:g} t.u. (listed below); longer runs would decide.")
+        rare = sum(r["residences"] <= 1 for r in undecided)
+        ans = ("**Answer: UNDECIDED at these run lengths** — no collision class at small noise is shown to live "
+               f"≫ 10^4 t.u., but {len(undecided)} (point, class) lifetime intervals straddle {A.LONG_LIFE:g} t.u. "
+               f"(listed below; {rare} of them are classes seen in a single residence, whose interval no run "
+               "length short of many residences can close); longer runs would decide.")
     lines += [ans, ""]
+    longs = [p for p in points if p["block"] != p.get("family", p["block"])]
+    if longs:
+        lines += ["Long runs (replicas × windows at one v; the collision class with the most windows, its lifetime "
+                  "and ⟨F⟩ of all windows):", "",
+                  "| block | variant | h | v | σ | reps × windows | class | occupation | τ [95 %] (t.u.) | exits | ⟨F⟩ |",
+                  "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+        for p in sorted(longs, key=lambda p: (p["variant"], p["h"], p["v"], p["sigma"])):
+            coll = {c: f for c, f in p["occupation"].items() if states.is_collision_state(c)}
+            if not coll:
+                continue
+            c = max(coll, key=coll.get)
+            life = p["lifetimes"].get(c)
+            lines.append(f"| {p['block']} | {p['variant']} | {p['h']} | {p['v']} | {_sig(p['sigma'])} | "
+                         f"{p['replicas']} × {p['windows']} | {c} | {coll[c]:.0%} | "
+                         f"{_life(life) if life else 'n/a'} | {life['exits'] if life else 0} | "
+                         f"{_g(p['F_all'][0])} ± {_g(p['F_all'][1], 2)} |")
+        lines.append("")
     # the longest-lived collision classes at small noise
     best = []
     for p in points:

@@ -27,7 +27,7 @@ def quick(tmp_path_factory):
 @pytest.fixture(scope="module")
 def smoke(tmp_path_factory):
     out = str(tmp_path_factory.mktemp("paper_smoke"))
-    results, wall = run_paper("smoke", None, out, progress=False, figures=True)
+    results, wall = run_paper("smoke", None, out, progress=False, figures=True, noise_levels=())
     return results, out
 
 
@@ -132,3 +132,19 @@ def test_cli_registers_paper():
     from taifric.errors import ParameterError
     with pytest.raises(ParameterError):
         select("fig99")
+
+
+def test_noisy_passes_have_their_own_report_and_the_main_report_compares(tmp_path):
+    """fig5 at smoke size, noise-free and at σ = 1e-6, 1e-4: each noisy pass writes its own
+    REPORT.md (saying its σ); the main report opens with the comparison table, every claim
+    of fig5 in it with one verdict per condition."""
+    out = str(tmp_path)
+    results, _ = run_paper("smoke", "fig5", out, progress=False, figures=False, noise_levels=(1e-6, 1e-4))
+    main = open(os.path.join(out, "REPORT.md")).read()
+    assert "## Noise-free or the small-noise limit?" in main.split("- mode:")[0]
+    assert "The paper's claims match **" in main
+    for sigma in ("1e-06", "1e-04"):
+        sub = open(os.path.join(out, "noise", sigma, "REPORT.md")).read()
+        assert f"white noise σ = {float(sigma):g}" in sub
+    table = main.split("| fig | claim | noise-free |")[1].split("\n\n")[0]
+    assert sum(line.startswith("| 5") for line in table.splitlines()) == len(results[0].claims)

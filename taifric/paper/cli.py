@@ -20,7 +20,8 @@ class Runner:
     """Runs one ensemble (one :class:`taifric.Simulation`) and moves the whole-run progress bar,
     whose total is the estimated cost of every selected figure (replica-steps × weight)."""
 
-    def __init__(self, total: float, progress: bool = True):
+    def __init__(self, total: float, progress: bool = True, noise: float = 0.0):
+        self.noise = float(noise)  # σ > 0: every scene of every ensemble gets this white noise
         self.total = total
         self.done = 0.0
         self.ensembles = 0
@@ -33,6 +34,8 @@ class Runner:
     def __call__(self, scenes, protocol, **kw):
         import taifric as tf
         from .experiments import weight
+        if self.noise > 0:
+            scenes = [s.replace(noise=self.noise) for s in scenes]
         sim = tf.Simulation(scenes, protocol, **kw)
         s0 = scenes[0]
         w = weight(s0.particles, s0.rotation, s0.kt > 0 or any(e > 0 for e in s0.eta_t)) * len(scenes)
@@ -91,17 +94,21 @@ def save_figure_data(fd, out_dir, mode):
     write_npz_atomic(os.path.join(out_dir, "data", f"{fd.name}.npz"), arrays)
 
 
-def run_paper(mode="quick", only=None, out="renders/paper", progress=True, figures=True, overrides=None):
-    """Run the selected experiments; write data/figN.npz, figN.png and REPORT.md under ``out``.
-    Returns (list of FigureData, wall time in seconds)."""
-    import taifric as tf
+#: figures whose verdicts depend on how the mirror-symmetric saddles and absorbing traps are left:
+#: run again with white noise (taifric.noise) at every level of NOISE_LEVELS (σ → 0⁺ over decades)
+NOISE_FIGURES = ("fig2", "fig5", "fig6", "fig7", "fig8", "fig10")
+NOISE_LEVELS = (1e-6, 1e-4)
+
+
+def noise_dir(out, sigma):
+    return os.path.join(out, "noise", f"{sigma:.0e}")
+
+
+def _run_figures(names, cfg, out, mode, progress, figures, noise=0.0):
+    """Run ``names`` with one Runner (every scene with noise σ when σ > 0); save data, PNGs."""
     from . import experiments as E
-    from . import report
-    names = select(only)  # validate before Taichi starts
-    tf.init()
-    cfg = E.config(mode, overrides)
     os.makedirs(os.path.join(out, "data"), exist_ok=True)
-    runner = Runner(sum(E.estimate(n, cfg[n]) for n in names), progress=progress)
+    runner = Runner(sum(E.estimate(n, cfg[n]) for n in names), progress=progress, noise=noise)
     context = {}
     if "fig5" in names and "fig3" not in names:
         p = os.path.join(out, "data", "fig3.npz")
@@ -116,6 +123,8 @@ def run_paper(mode="quick", only=None, out="renders/paper", progress=True, figur
             fd = E.EXPERIMENTS[n](runner, cfg[n], context)
             times[n] = time.time() - t1
             fd.params["wall_time_s"] = times[n]
+            if noise > 0:
+                fd.params["noise"] = noise
             save_figure_data(fd, out, mode)
             if figures:
                 from . import figures as Fg
@@ -123,11 +132,38 @@ def run_paper(mode="quick", only=None, out="renders/paper", progress=True, figur
             results.append(fd)
     finally:
         runner.close()
+    return results, times, time.time() - t0, runner.ensembles
+
+
+def run_paper(mode="quick", only=None, out="renders/paper", progress=True, figures=True, overrides=None,
+              noise_levels=NOISE_LEVELS):
+    """Run the selected experiments; write data/figN.npz, figN.png and REPORT.md under ``out``;
+    then the selected NOISE_FIGURES again at every σ of ``noise_levels`` (each in
+    out/noise/σ/ with its own REPORT.md), compared in the main REPORT.md.
+    Returns (list of FigureData, wall time in seconds)."""
+    import taifric as tf
+    from . import experiments as E
+    from . import report
+    names = select(only)  # validate before Taichi starts
+    tf.init()
+    cfg = E.config(mode, overrides)
+    t0 = time.time()
+    results, times, wall0, ensembles = _run_figures(names, cfg, out, mode, progress, figures)
+    noisy = {}
+    noisy_names = [n for n in names if n in NOISE_FIGURES]
+    for sigma in (noise_levels if noisy_names else ()):
+        folder = noise_dir(out, sigma)
+        res, tms, w, ens = _run_figures(noisy_names, cfg, folder, mode, progress, figures, noise=sigma)
+        report.write(res, os.path.join(folder, "REPORT.md"), mode=mode, wall=w, times=tms, ensembles=ens,
+                     noise=sigma)
+        noisy[sigma] = res
+        ensembles += ens
     wall = time.time() - t0
     report.write(results, os.path.join(out, "REPORT.md"), mode=mode, wall=wall, times=times,
-                 ensembles=runner.ensembles)
+                 ensembles=ensembles, noisy=noisy, atlas=report.load_atlas(out))
     with open(os.path.join(out, "data", "run.json"), "w") as f:
-        json.dump(dict(mode=mode, figures=names, wall_s=wall, ensembles=runner.ensembles, times=times), f)
+        json.dump(dict(mode=mode, figures=names, wall_s=wall, ensembles=ensembles, times=times,
+                       noise_levels=list(noisy)), f)
     return results, wall
 
 
@@ -167,9 +203,14 @@ def report_only(out, only=None, figures=True):
     if os.path.exists(p):
         with open(p) as f:
             run = json.load(f)
+    noisy = {}
+    for sigma in run.get("noise_levels", []):
+        res, _ = load_saved(noise_dir(out, sigma), [n for n in select(only) if n in NOISE_FIGURES])
+        if res:
+            noisy[sigma] = res
     if run.get("figures") == [r.name for r in results] and run.get("mode") == mode:
         report.write(results, os.path.join(out, "REPORT.md"), mode=mode, wall=run["wall_s"], times=times,
-                     ensembles=run.get("ensembles"))
+                     ensembles=run.get("ensembles"), noisy=noisy, atlas=report.load_atlas(out))
     else:
         report.write(results, os.path.join(out, "REPORT.md"), mode=mode, wall=float(np.nansum(list(times.values()))),
                      times=times, wall_label="wall time (sum of the figures' own runs, made separately)")
@@ -183,7 +224,7 @@ def _main(args) -> int:
         return 0
     mode = "full" if args.full else "quick"
     results, wall = run_paper(mode, args.only, args.out, progress=not args.no_progress,
-                              figures=not args.no_figures)
+                              figures=not args.no_figures, noise_levels=() if args.no_noise else NOISE_LEVELS)
     n = sum(len(r.claims) for r in results)
     ok = sum(c["verdict"] == "reproduces" for r in results for c in r.claims)
     print(f"taifric paper ({mode}): {len(results)} figures, {ok}/{n} claims reproduce, "
@@ -201,6 +242,8 @@ def add_parser(subparsers):
     p.add_argument("--out", default="renders/paper", help="output folder (default renders/paper)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--no-figures", action="store_true", help="data and report only")
+    p.add_argument("--no-noise", action="store_true",
+                   help="skip the small-noise passes of " + ", ".join(NOISE_FIGURES))
     p.add_argument("--report-only", action="store_true",
                    help="no simulation: rewrite REPORT.md and the PNGs from the saved data/figN.npz")
     p.set_defaults(func=_main)

@@ -27,7 +27,127 @@ def engine_commit():
         return "unknown"
 
 
-def write(results, path, mode, wall, times=None, ensembles=None, wall_label="wall time"):
+#: figures whose rows cite the atlas (renders/atlas/ATLAS.md), and the score a verdict adds
+ATLAS_FIGS = ("5", "6", "7", "8", "10")
+SCORE = {"reproduces": 1.0, "partly": 0.5, "does not": 0.0}
+
+
+def load_atlas(out):
+    """atlas.json of ``taifric atlas --full`` (renders/atlas beside renders/paper), or None."""
+    import json
+    import os
+    here = os.path.abspath(out)
+    for up in (os.path.dirname(here), os.path.dirname(os.path.dirname(here))):
+        p = os.path.join(up, "atlas", "atlas.json")
+        if os.path.exists(p):
+            with open(p) as f:
+                data = json.load(f)
+            data["path"] = os.path.relpath(os.path.join(up, "atlas", "ATLAS.md"), here)
+            return data
+    return None
+
+
+def _fig_number(fig):
+    import re
+    m = re.match(r"(\d+)", str(fig))
+    return m.group(1) if m else ""
+
+
+def atlas_citations(atlas):
+    """One short sentence per figure number (5, 6, 7, 8, 10) from the atlas's summaries."""
+    if not atlas:
+        return {}
+    import math
+    pts = atlas["points"]
+    small = sorted({p["sigma"] for p in pts if 0 < p["sigma"] <= 1e-4})
+    s0 = small[0] if small else None
+    f0 = [d for d in atlas["f0"] if d["cls"] == "all" and d["block"] == "N2" and d["variant"] == "paper"]
+    fric = lambda sig: [d["h"] for d in f0 if d["sigma"] == sig and d["positive"]]
+    link = f"[atlas]({atlas['path']})"
+    out = {"5": f"{link} (N = 2, paper's law, all windows): F_0 > 0 at h = {fric(0.0) or 'none'} noise-free, "
+                f"at h = {fric(s0) or 'none'} with σ = {s0:g}; answer to the lifetime question: {atlas['answer']}"
+           if s0 is not None else f"{link}: no small-noise points"}
+
+    def occ(block, h, v, cls, sig):
+        for p in pts:
+            if (p["block"], p["variant"], p["h"], p["v"], p["sigma"]) == (block, "paper", h, v, sig):
+                return p["occupation"].get(cls, 0.0)
+        return math.nan
+
+    def life(h, v, cls, sig):
+        for block in ("N2-long", "N2"):
+            for p in pts:
+                if (p["block"], p["variant"], p["h"], p["v"], p["sigma"]) == (block, "paper", h, v, sig):
+                    l = p["lifetimes"].get(cls)
+                    if l:
+                        return f"τ = {l['tau']:.3g} [{l['lo']:.3g}, {l['hi']:.3g}] t.u. ({block})"
+        return "no residence"
+    if s0 is not None:
+        o0, o1 = occ("N2", 1.46, 0.01, "1/3|2/3", 0.0), occ("N2", 1.46, 0.01, "1/3|2/3", s0)
+        txt = (f"{link} (h = 1.46, v = 0.01): 1/3|2/3 in {o0:.0%} of windows noise-free, {o1:.0%} at σ = {s0:g}; "
+               f"its lifetime at σ = {s0:g}: {life(1.46, 0.01, '1/3|2/3', s0)}")
+        out["6"] = out["7"] = txt
+        s10 = min((p["sigma"] for p in pts if p["block"] == "N10-L10" and 0 < p["sigma"] <= 1e-4), default=None)
+        if s10 is not None:
+            o0, o1 = occ("N10-L10", 1.3, 0.03, "3/7|4/7", 0.0), occ("N10-L10", 1.3, 0.03, "3/7|4/7", s10)
+            top = [max(p["occupation"], key=p["occupation"].get) for p in pts
+                   if (p["block"], p["h"], p["v"], p["sigma"]) == ("N10-L10", 1.3, 0.03, s10)]
+            out["8"] = (f"{link} (N = 10, L = 10, h = 1.3, v = 0.03): 3/7|4/7 in {o0:.0%} of windows noise-free, "
+                        f"{o1:.0%} at σ = {s10:g} (most windows: {top[0] if top else 'n/a'})")
+    out["10"] = f"{link}: no rotation variant in the atlas; its N = 2 paper-law rows (figs 5–7) are the nearest"
+    return out
+
+
+def noise_comparison(results, noisy, atlas):
+    """Lines of the opening section: the claims of the noisy figures noise-free and at each σ."""
+    if not noisy:
+        return []
+    levels = sorted(noisy)
+    names = {r.name for res in noisy.values() for r in res}
+    base = [c for r in results if r.name in names for c in r.claims]
+    keyed = {s: {(c["fig"], c["claim"]): c for r in noisy[s] for c in r.claims} for s in levels}
+    score0 = sum(SCORE[c["verdict"]] for c in base)
+    scores = {s: sum(SCORE[c["verdict"]] for c in keyed[s].values()) for s in levels}
+    same = sum(len({keyed[s].get((c["fig"], c["claim"]), {}).get("verdict") for s in levels}) == 1 for c in base)
+    best = max(scores.values())
+    which = ("the small-noise limit" if best > score0 else "the noise-free model" if score0 > best
+             else "neither better than the other")
+    n = len(base)
+    cite = atlas_citations(atlas)
+    lines = ["## Noise-free or the small-noise limit? (figs " + ", ".join(sorted((n_[3:] for n_ in names), key=int))
+             + ")", "",
+             f"Score (reproduces 1, partly ½) of the {n} claims of these figures: noise-free **{score0:g}**; "
+             + "; ".join(f"σ = {s:g}: **{scores[s]:g}**" for s in levels)
+             + f". The paper's claims match **{which}**. "
+             + (f"{same} of {n} claims have the same verdict at every σ ({', '.join(f'{s:g}' for s in levels)})"
+                + (": σ makes no difference over these decades, so the noisy columns are the σ → 0⁺ limit."
+                   if same == n else ": σ still changes some verdicts over these decades (see the rows).")
+                if len(levels) > 1 else "(one noise level only: the σ → 0⁺ limit is not shown.)"),
+             ""]
+    if best > score0:
+        lines += ["Why: noise-free, every start funnels onto an exactly mirror-symmetric trajectory (row 6/7, "
+                  "mirror symmetry) and its symmetry breaking is decided by floating-point rounding; the runs then "
+                  "end in the wall trap V/v = 0 or 1 with ⟨F⟩ ∝ v. Any σ > 0, however small, keeps the discs off "
+                  "that singular trajectory; they then collide and spend most windows near the locked 1/3|2/3 "
+                  "motion with a friction that does not vanish as v → 0, which is what the paper reports. "
+                  + (f"The atlas asks whether those states *last*: {cite.get('5', '')}." if cite else ""), ""]
+    elif score0 > best:
+        lines += ["Why: adding noise moves the runs away from the behaviour the paper reports; "
+                  "see the per-row comparison below and the atlas.", ""]
+    lines += ["| fig | claim | noise-free | " + " | ".join(f"σ = {s:g}" for s in levels) + " | atlas |",
+              "| --- | --- | --- | " + " | ".join("---" for _ in levels) + " | --- |"]
+    for c in base:
+        cells = [VERDICT_MARK[c["verdict"]]] + [VERDICT_MARK[keyed[s][(c["fig"], c["claim"])]["verdict"]]
+                                                if (c["fig"], c["claim"]) in keyed[s] else "—" for s in levels]
+        lines.append("| " + " | ".join(_cell(x) for x in [c["fig"], c["claim"]] + cells
+                                       + [cite.get(_fig_number(c["fig"]), "—")]) + " |")
+    lines += ["", "Each noisy run has its own report: "
+              + ", ".join(f"[σ = {s:g}](noise/{s:.0e}/REPORT.md)" for s in levels), ""]
+    return lines
+
+
+def write(results, path, mode, wall, times=None, ensembles=None, wall_label="wall time", noise=0.0,
+          noisy=None, atlas=None):
     import taifric
     from .. import runtime
     claims = [c for r in results for c in r.claims]
@@ -39,6 +159,12 @@ def write(results, path, mode, wall, times=None, ensembles=None, wall_label="wal
         f"Paper: H. Sakaguchi, *Kinetic friction by a small number of intervening inelastic particles "
         f"between rough surfaces* (model and experiment table: `MODEL.md`).",
         "",
+    ]
+    if noise > 0:
+        lines += [f"**Every run of this report has white noise σ = {noise:g}** on the velocities (taifric.noise); "
+                  "the noise-free report is two folders up.", ""]
+    lines += noise_comparison(results, noisy, atlas)
+    lines += [
         f"- mode: **{mode}**" + (" (short runs: fewer points, replicas and shorter stages than the paper; "
                                  "numbers are indicative)" if mode == "quick" else " (the paper's lengths)"),
         f"- {wall_label}: **{wall:.0f} s** ({wall / 60:.1f} min) for {len(results)} figures"
@@ -61,10 +187,14 @@ def write(results, path, mode, wall, times=None, ensembles=None, wall_label="wal
         lines += ["| figure | wall time (s) |", "| --- | --- |"]
         lines += [f"| [{k}]({k}.png) | {v:.0f} |" for k, v in times.items()]
         lines.append("")
+    cite = atlas_citations(atlas)
     lines += ["| fig | claim | paper | ours | verdict | reason | rule |", "| --- | --- | --- | --- | --- | --- | --- |"]
     for c in claims:
+        reason = c["reason"] or "—"
+        if _fig_number(c["fig"]) in cite:
+            reason += "; " + cite[_fig_number(c["fig"])]
         lines.append("| " + " | ".join(_cell(x) for x in (c["fig"], c["claim"], c["paper"], c["ours"],
-                                                           VERDICT_MARK[c["verdict"]], c["reason"] or "—",
+                                                           VERDICT_MARK[c["verdict"]], reason,
                                                            c["rule"])) + " |")
     lines.append("")
     for r in results:
