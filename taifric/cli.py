@@ -19,7 +19,8 @@ import sys
 from .errors import ParameterError
 
 #: modules that register a subcommand (each has add_parser(subparsers))
-SUBCOMMANDS = ("taifric.cli_simulate", "taifric.paper.cli", "taifric.render.cli", "taifric.bench_cli")
+SUBCOMMANDS = ("taifric.cli_simulate", "taifric.paper.cli", "taifric.render.cli", "taifric.bench_cli",
+               "taifric.atlas")
 
 EXIT_OK, EXIT_BAD_INPUT, EXIT_REPLICA_STOPPED, EXIT_OUTPUT_MOVED = 0, 2, 3, 4
 

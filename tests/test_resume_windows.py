@@ -13,7 +13,7 @@ from taifric.checkpoint import load_checkpoint, save_checkpoint
 
 SCENE = tf.Scene(particles=2, height=1.46, velocity=0.02, perturb=0.05, seed=7)
 KW = dict(record=("F", "position"), record_every=0.5, collisions=True)
-OBSERVABLES = ("stage_F_mean", "stage_N_mean", "stage_mu", "stage_F_max", "stage_F_min", "stage_V",
+OBSERVABLES = ("stage_F_mean", "stage_N_mean", "stage_mu", "stage_F_max", "stage_F_min", "stage_V", "stage_temperature",
                "times", "final_state", "max_overlap")
 
 
