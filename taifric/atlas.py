@@ -350,7 +350,7 @@ def run_command(args) -> int:
             saved = json.load(fh)
         if saved["mode"] != args.mode:
             raise ParameterError("--replot", f"{raw} holds mode {saved['mode']!r}", f"--{saved['mode']}")
-        runs, wall = saved["runs"], saved["wall"]
+        runs, wall, sessions = saved["runs"], saved["wall"], saved.get("sessions")
         for run in runs:
             run["F"], run["T"] = (np.array(run[k], float) for k in ("F", "T"))
     else:
@@ -388,6 +388,6 @@ def run_command(args) -> int:
         for run in runs:
             run["F"], run["T"] = (np.array(run[k], float) for k in ("F", "T"))
     points = summarise(runs)
-    write_report(args.out, args.mode, blocks, runs, points, wall)
+    write_report(args.out, args.mode, blocks, runs, points, wall, sessions)
     print(f"taifric atlas: {args.out}/ATLAS.md ({wall:.0f} s)")
     return 0

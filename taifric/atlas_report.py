@@ -32,7 +32,7 @@ def dominant(p):
     return max(occ, key=occ.get)
 
 
-def write_report(out, mode, blocks, runs, points, wall):
+def write_report(out, mode, blocks, runs, points, wall, sessions=None):
     f0 = A.f0_table(points)
     answer, long_lived, undecided = A.verdict(points, f0)
     hc2 = A.h_c2(points, f0)
@@ -54,6 +54,18 @@ def write_report(out, mode, blocks, runs, points, wall):
                f"≫ 10^4 t.u., but {len(undecided)} (point, class) lifetime intervals straddle {A.LONG_LIFE:g} t.u. "
                f"(listed below; {rare} of them are classes seen in a single residence, whose interval no run "
                "length short of many residences can close); longer runs would decide.")
+    longs = [p for p in points if p["block"] != p.get("family", p["block"]) and 0 < p["sigma"] <= A.SMALL_NOISE]
+    main = []
+    for p in longs:
+        coll = {c: f for c, f in p["occupation"].items() if states.is_collision_state(c)}
+        if coll and max(coll, key=coll.get) in p["lifetimes"]:
+            main.append(p["lifetimes"][max(coll, key=coll.get)])
+    if main:
+        top = max(main, key=lambda l: l["hi"])
+        ans += (f" In every long run ({len(main)} points, small σ) the most occupied collision class is "
+                + ("short-lived" if top["hi"] < A.LONG_LIFE else "not shown short-lived")
+                + f": the largest mean lifetime is {_g(max(l['tau'] for l in main))} t.u., the largest 95 % "
+                f"upper bound {_g(top['hi'])} t.u.")
     lines += [ans, ""]
     longs = [p for p in points if p["block"] != p.get("family", p["block"])]
     if longs:
@@ -94,7 +106,10 @@ def write_report(out, mode, blocks, runs, points, wall):
               f"{sum(1 for k, d in f0.items() if k[4] == 'all' and k[3] == 0)}: "
               + (", ".join(f"{b} {var} h={h} σ={_sig(s)}" for b, var, h, s in small) or "none") + ".", ""]
     lines += [f"- mode: **{mode}**; wall time **{wall:.0f} s** ({wall / 60:.1f} min) on this machine "
-              f"(2 shared cores); {steps / 1e9:.2f} G particle-steps ({steps / max(wall, 1e-9) / 1e6:.2f} M/s)",
+              f"(2 shared cores); {steps / 1e9:.2f} G particle-steps ({steps / max(wall, 1e-9) / 1e6:.2f} M/s)"
+              + (" in " + "; ".join(
+                  f"{s['wall']:.0f} s for {', '.join(s['blocks'])}" for s in sessions)
+                 if sessions and len(sessions) > 1 else ""),
               f"- noise: σ per velocity component, dv = F/m dt + σ dW (taifric.noise); the same stream at every σ "
               "of a replica (common random numbers), so σ-to-σ differences are pathwise", ""]
     lines += ["## Rules (fixed in taifric/atlas.py before the results)", ""] + [f"{i + 1}. {r}" for i, r in
@@ -146,6 +161,10 @@ def write_report(out, mode, blocks, runs, points, wall):
     with open(os.path.join(out, "ATLAS.md"), "w") as fh:
         fh.write("\n".join(lines))
     data = dict(mode=mode, wall=wall, answer=answer, rules=A.RULES,
+                h_c2=[dict(block=b, variant=var, sigma=sig, h=h, err=e, positive=pos)
+                      for (b, var, sig), (h, e, pos) in sorted(hc2.items())],
+                long_runs=dict(points=len(main), tau_max=max((l["tau"] for l in main), default=None),
+                               hi_max=max((l["hi"] for l in main), default=None)),
                 points=[{k: v for k, v in p.items() if k != "labels"} for p in points],
                 f0=[dict(zip(("block", "variant", "h", "sigma", "cls"), k), **d) for k, d in f0.items()],
                 long_lived=long_lived, undecided=undecided)

@@ -64,8 +64,13 @@ def atlas_citations(atlas):
     f0 = [d for d in atlas["f0"] if d["cls"] == "all" and d["block"] == "N2" and d["variant"] == "paper"]
     fric = lambda sig: [d["h"] for d in f0 if d["sigma"] == sig and d["positive"]]
     link = f"[atlas]({atlas['path']})"
+    hc = [d for d in atlas.get("h_c2", []) if (d["block"], d["variant"], d["sigma"]) == ("N2", "paper", s0)]
+    hc_txt = ""
+    if hc and hc[0]["h"] is not None and math.isfinite(hc[0]["h"]):
+        hc_txt = f", h_c2 = {hc[0]['h']:.3f} ± {hc[0]['err']:.3f}"
     out = {"5": f"{link} (N = 2, paper's law, all windows): F_0 > 0 at h = {fric(0.0) or 'none'} noise-free, "
-                f"at h = {fric(s0) or 'none'} with σ = {s0:g}; answer to the lifetime question: {atlas['answer']}"
+                f"at h = {fric(s0) or 'none'} with σ = {s0:g}{hc_txt}; answer to the lifetime question: "
+                f"{atlas['answer']}"
            if s0 is not None else f"{link}: no small-noise points"}
 
     def occ(block, h, v, cls, sig):
@@ -98,6 +103,16 @@ def atlas_citations(atlas):
     return out
 
 
+def _long_runs(atlas):
+    lr = (atlas or {}).get("long_runs") or {}
+    if not lr.get("points"):
+        return ""
+    return (f" In its long runs ({lr['points']} points at small σ, 4 × 10^4 t.u. each) the most occupied collision "
+            f"state has a mean lifetime of at most {lr['tau_max']:.3g} t.u. (95 % upper bound ≤ {lr['hi_max']:.3g}): "
+            "the locked states are transients that the discs keep re-entering, and the friction is the average "
+            "over that intermittent collision regime, not the property of one lasting state.")
+
+
 def noise_comparison(results, noisy, atlas):
     """Lines of the opening section: the claims of the noisy figures noise-free and at each σ."""
     if not noisy:
@@ -128,9 +143,10 @@ def noise_comparison(results, noisy, atlas):
         lines += ["Why: noise-free, every start funnels onto an exactly mirror-symmetric trajectory (row 6/7, "
                   "mirror symmetry) and its symmetry breaking is decided by floating-point rounding; the runs then "
                   "end in the wall trap V/v = 0 or 1 with ⟨F⟩ ∝ v. Any σ > 0, however small, keeps the discs off "
-                  "that singular trajectory; they then collide and spend most windows near the locked 1/3|2/3 "
+                  "that singular trajectory; they then collide and spend much of the time in the locked 1/3|2/3 "
                   "motion with a friction that does not vanish as v → 0, which is what the paper reports. "
-                  + (f"The atlas asks whether those states *last*: {cite.get('5', '')}." if cite else ""), ""]
+                  + (f"The atlas asks whether those states *last*: {cite.get('5', '')}." if cite else "")
+                  + _long_runs(atlas), ""]
     elif score0 > best:
         lines += ["Why: adding noise moves the runs away from the behaviour the paper reports; "
                   "see the per-row comparison below and the atlas.", ""]
