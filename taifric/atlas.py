@@ -1,6 +1,6 @@
 """``taifric atlas``: which locking states live, where, and with what friction (issue 11).
 
-    taifric atlas --quick                      # a few minutes on 2 cores
+    taifric atlas --quick                      # a few minutes on 2 cores (renders/atlas/quick)
     taifric atlas --full                       # the committed renders/atlas (see ATLAS.md for its wall time)
     taifric atlas --test --out /tmp/atlas      # the CI grid (< 1 min)
 
@@ -323,7 +323,8 @@ def add_parser(sub):
     g.add_argument("--quick", action="store_const", dest="mode", const="quick", help="a few minutes (default)")
     g.add_argument("--full", action="store_const", dest="mode", const="full", help="the committed atlas")
     g.add_argument("--test", action="store_const", dest="mode", const="test", help="the CI grid (< 1 min)")
-    p.add_argument("--out", default="renders/atlas", help="output folder (default renders/atlas)")
+    p.add_argument("--out", default=None,
+                   help="output folder (default renders/atlas for --full, renders/atlas/MODE otherwise)")
     p.add_argument("--threads", type=int, default=None, help="CPU threads (default: all)")
     p.add_argument("--progress", action="store_true", help="progress bars")
     p.add_argument("--only", default=None,
@@ -341,6 +342,8 @@ def run_command(args) -> int:
     if args.threads is not None and args.threads < 1:
         raise ParameterError("--threads", f"got {args.threads}", "integers >= 1")
     blocks = grid(args.mode)
+    if args.out is None:  # a quick run never overwrites the committed full atlas
+        args.out = "renders/atlas" if args.mode == "full" else os.path.join("renders", "atlas", args.mode)
     os.makedirs(args.out, exist_ok=True)
     raw = os.path.join(args.out, "runs.json")
     if args.replot:

@@ -114,6 +114,10 @@ def write_report(out, mode, blocks, runs, points, wall, sessions=None):
               "of a replica (common random numbers), so σ-to-σ differences are pathwise", ""]
     lines += ["## Rules (fixed in taifric/atlas.py before the results)", ""] + [f"{i + 1}. {r}" for i, r in
                                                                                   enumerate(A.RULES)] + [""]
+    lines += ["Note on rule 1 (seen after the run; the rules are unchanged): a window with one disc held by each "
+              "wall (V/v = 0 and 1) is \"other\", not \"0|1\", since the discs are not at the same fraction; the "
+              "occupation of 0|1 is therefore a lower bound of the trapped time. The lifetime question concerns the "
+              "collision classes and is not affected.", ""]
     lines += ["## h_c2 (end of collision friction, all-window F_0 > 0)", "",
               "| block | variant | σ | h with F_0 > 0 | h_c2 |", "| --- | --- | --- | --- | --- |"]
     for (b, var, sig), (h, e, pos) in sorted(hc2.items()):

@@ -8,7 +8,8 @@ per dtype, reused for any shape). Kernel sets are cached per features tuple.
 One call of ``advance`` moves every replica from step ``step_begin`` to ``step_end``.
 The outermost loop runs over replicas (one replica per task: see ``REPLICA_BLOCK``),
 the time loop is inside it, and the particles and wall semicircles are small inner
-loops. The order of one step is in ARCHITECTURE.md ("One time step").
+loops. The order of one step is in ARCHITECTURE.md ("One time step"). White noise
+(Features.noise) enters at one point, after the integrator's step: taifric.noise.
 """
 
 import dataclasses
