@@ -160,7 +160,7 @@ def write_report(out, mode, blocks, runs, points, wall, sessions=None):
         lines.append(f"- {b.name}: N = {b.particles}, L = {b.box_length}, h = {list(b.heights)}, v = {list(b.velocities)}, "
                      f"σ = {list(b.sigmas)}, variants {list(b.variants)}, starts {list(b.starts)} × {b.seeds} seed(s), "
                      f"{b.t_end:g} t.u. per run (windows of {A.WINDOW_PERIODS:g}/v)")
-    lines += ["", "Starts: *paper* = the paper's positions (MODEL.md default) perturbed by ±1e-3 (seeded); *settled* "
+    lines += ["", "Starts: *paper* = the paper's positions (docs/MODEL.md default) perturbed by ±1e-3 (seeded); *settled* "
               "= random placement with the least overlap of 400 candidates, relaxed 20 t.u. at v = 0, at rest.", ""]
     with open(os.path.join(out, "ATLAS.md"), "w") as fh:
         fh.write("\n".join(lines))

@@ -65,7 +65,7 @@ class Scene:
     (M X'' = F_ex - F), "spring" (M X'' = -F + k (∫v dt - X)).
 
     noise: white-noise amplitude σ on every velocity component (dv = (F/m) dt + σ dW,
-    velocity per √time; MODEL.md, Noise; taifric.noise); noise_spin: σ_ω on ω with
+    velocity per √time; docs/MODEL.md, Noise; taifric.noise); noise_spin: σ_ω on ω with
     rotation (default σ / r1). Its random numbers are keyed by (seed, stream), like the
     initial perturbation.
     """

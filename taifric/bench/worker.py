@@ -426,7 +426,7 @@ def job_anatomy(p):
 
 # ---------------------------------------------------------------------------- reference check
 def job_refcheck(p):
-    """<F> of the N = 1 scene (h = 1.64, v = 0.02, MODEL.md's start) over [avg_from, t_long] in C
+    """<F> of the N = 1 scene (h = 1.64, v = 0.02, docs/MODEL.md's start) over [avg_from, t_long] in C
     at each (integrator, dt) of ``runs``: plain verlet / rk4 (ref.c) and rk4-event (ref_model.c),
     with the CPU time of each run. An independent check of the rk4-event reference at tiny dt,
     and the C series of the work-precision diagram. Needs no taifric Simulation."""

@@ -1,4 +1,4 @@
-/* C reference ("native floor") for the one-particle scene of taifric (MODEL.md).
+/* C reference ("native floor") for the one-particle scene of taifric (docs/MODEL.md).
  *
  * Same scene, integrator and dt as taifric's "rk4" (contacts re-evaluated at every
  * stage) and "verlet" (forces at the new positions with the predicted velocity

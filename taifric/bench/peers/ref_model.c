@@ -1,9 +1,9 @@
-/* Independent C reference for the whole contact model of MODEL.md (not only N = 1).
+/* Independent C reference for the whole contact model of docs/MODEL.md (not only N = 1).
  *
- * Written from MODEL.md, not from taifric's kernels: N discs in a periodic box of length
+ * Written from docs/MODEL.md, not from taifric's kernels: N discs in a periodic box of length
  * L (x in [1, 1 + L), pair contacts by the minimum image), the two rough walls (lower
  * semicircles at (j, 0), upper at (j + s + X, h), radius r2, period 1), the upper wall
- * driven at X' = V, and per contact (MODEL.md eqs. 1-4):
+ * driven at X' = V, and per contact (docs/MODEL.md eqs. 1-4):
  *
  *   n = (x_i - x_j)/|x_i - x_j|, delta = r_i + r_j - |x_i - x_j|, t = (n_y, -n_x)
  *   f_n = K delta + eta (v_j - v_i).n                         (eq. 1; clamp: max(0, f_n))
