@@ -175,7 +175,7 @@ def _check_memory(points, args, protocol):
 _NEW_RUN_ONLY = ("particles", "height", "velocity", "box_length", "kt", "eta_t", "rotation", "clamp",
                  "lever", "drive", "force", "wall_mass", "spring", "sweep", "replicas", "perturb", "seed",
                  "stage_duration", "stage_discard", "dt", "integrator", "record", "record_every",
-                 "collisions")
+                 "collisions", "noise")
 
 
 def _check_options(args, parser_defaults):
