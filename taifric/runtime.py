@@ -34,7 +34,12 @@ def init(arch: str = "cpu", precision: str = "f64", threads: int | None = None, 
             raise ParameterError("init", f"taifric already initialised with {have}, asked for {wanted}",
                                  "one backend, precision and thread count per process")
         return
+    # fast_math off: LLVM may not reorder, fuse or approximate floating-point operations, so a
+    # computation gives the same bits however the kernel around it is shaped (register engine
+    # and former engine, lanes and scalar; ARCHITECTURE.md). TAIFRIC_FAST_MATH=1 turns it on
+    # (benchmarks only).
     kwargs = dict(default_fp=ti.f64 if precision == "f64" else ti.f32,
+                  fast_math=os.environ.get("TAIFRIC_FAST_MATH", "0") == "1",
                   log_level=ti.WARN if quiet else ti.INFO)
     if threads is not None:
         kwargs["cpu_max_num_threads"] = int(threads)

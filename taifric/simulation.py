@@ -29,6 +29,7 @@ from .integrators import (INTEGRATORS, STABILITY_FACTOR, TANGENTIAL_STABILITY, c
                           default_dt, tangential_rate)
 from .kernels import Features, build
 from .scene import Scene
+from .state import EngineState
 
 #: Default guard: a replica stops when an overlap exceeds this fraction of r1. Deep
 #: confinement reaches 0.77 r1 physically (h = 1.2, a disc under a passing upper semicircle).
@@ -102,7 +103,8 @@ def _features(scenes: Sequence[Scene], integrator: str, collisions: bool) -> Fea
                     tangential=tangential, tangential_spring=any(s.kt > 0 for s in scenes),
                     rotation=bool(first.rotation), clamp=bool(first.clamp),
                     contact_lever=first.lever == "contact", collisions=bool(collisions),
-                    replica_block=1 if runtime.settings()["arch"] == "cuda" else 1024)
+                    replica_block=1 if runtime.settings()["arch"] == "cuda" else 1024,
+                    particles=first.particles)
 
 
 def stability_limit(scene: Scene, integrator: str) -> float:
@@ -273,21 +275,19 @@ class Simulation:
         self.events = np.zeros((R, self.max_events, 3), fp)
         self._event_log = [[] for _ in range(R)]
         self.events_lost = np.zeros(R, np.int64)
-
-    def _kernel_args(self, step_begin, step_end, rec, rec_first):
-        return (self.y, self.xi, self.active, self.params, self.sched, self.stage_steps, self.body,
-                self.tab_wall, self.tab_cells, self.tab_count, self.tab_geom, self.acc, self.ist, self.fst, rec,
-                self.rec_cols, self.events, self.n_particles, self.box_length,
-                self.tables["cell_width"], self.dt, step_begin, step_end, self.rec_every, rec_first,
-                self.overlap_limit * self.scenes[0].particle_radius,
-                1e300 if self.fp is np.float64 else 1e37, self.event_tolerance)
+        self.state = EngineState(
+            y=self.y, xi=self.xi, active=self.active, params=self.params, sched=self.sched,
+            stage_steps=self.stage_steps, body=self.body, tab_wall=self.tab_wall, tab_cells=self.tab_cells,
+            tab_count=self.tab_count, tab_geom=self.tab_geom, acc=self.acc, ist=self.ist, fst=self.fst,
+            rec_cols=self.rec_cols, events=self.events, n_particles=n, box_length=self.box_length,
+            cell_width=tables["cell_width"], dt=self.dt, rec_every=self.rec_every,
+            overlap_limit=self.overlap_limit * first.particle_radius,
+            finite_bound=1e300 if fp is np.float64 else 1e37, tolerance=self.event_tolerance)
 
     def probe(self):
         """Forces at the current state: array [R, 4] of (F, N, deepest overlap, elastic energy)."""
         out = np.zeros((len(self.scenes), 4), self.fp)
-        self._probe(self.y, self.xi, self.active, self.params, self.sched, self.body, self.tab_wall,
-                    self.tab_cells, self.tab_count, self.tab_geom, out, self.n_particles, self.box_length,
-                    self.tables["cell_width"])
+        self._probe(self.state, out)
         return out
 
     def _check_start(self):
@@ -315,7 +315,7 @@ class Simulation:
             first, rows = 0, 0
             rec = np.zeros((1, 1, 1), self.fp)
         self.ist[:, Lo.I_EVENTS] = 0
-        self._advance(*self._kernel_args(self.step, to_step, rec, first))
+        self._advance(self.state, self.step, to_step, rec, first)
         if rows > 0:
             self._records.append(rec[:, :rows].copy())
             self._record_steps.append(np.arange(first, first + rows) * self.rec_every)

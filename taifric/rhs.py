@@ -1,0 +1,197 @@
+"""The right-hand side dy/dt of one replica (paper eqs. 1-4 summed over its contacts, the drive).
+
+``derivative(m, geo, rep, y, xi_src, xi_dst, v_now, eta_t_now)`` takes the state y (a local
+vector in the layout of :mod:`taifric.layout`) and returns (dy/dt, F, N, deepest overlap,
+elastic energy); F and N are the resistance and the normal force on the upper wall
+(MODEL.md, Observables). With tangential springs it writes dξ/dt of every contact into
+``rep.xi[r, xi_dst, :]`` (ξ itself is read from slot ``xi_src``): the history stays in the
+ndarray, touched only where a contact is (ARCHITECTURE.md, "State in registers").
+
+Which contacts act: δ > 0 at y, or, for rk4-event, the frozen contact flags.
+"""
+from typing import NamedTuple
+
+import taichi as ti
+
+from . import layout as Lo
+from .contact import lever_arm, normal_force, slip_velocity, spring_energy, tangential_force
+from .drives import wall_acceleration
+from .scan import scan_contacts
+
+vec2 = ti.math.vec2
+
+
+class Replica(NamedTuple):
+    """One replica's numbers and arrays, as the kernel loaded them (read-only here)."""
+
+    r: object            # replica index
+    stiffness: object    # K
+    damping: object      # η
+    stiffness_t: object  # K_t
+    external_force: object
+    wall_mass: object
+    spring: object
+    mass: object         # local vector [N]
+    inertia: object      # local vector [N]
+    xi: object           # ndarray [R, NSLOT, C]: tangential displacement ξ and its rates
+    active: object       # ndarray [R, C]: contact flags
+
+
+class _Env(NamedTuple):
+    rep: object
+    y: object
+    radius: object
+    xi_src: object
+    xi_dst: object
+    damping_t: object
+    wall_velocity: object
+
+
+@ti.func
+def contact_force(m: ti.template(), normal, overlap, relative_velocity, radius_i, spin_i, radius_j, spin_j,
+                  displacement, stiffness, damping, stiffness_t, damping_t):
+    """Force on i from a contact with j (paper eqs. 1 and 3, MODEL.md signs).
+
+    normal: unit vector from j to i; relative_velocity: v_j - v_i; displacement: ξ.
+    Returns (force on i, slip rate u_t = dξ/dt, f_t, elastic energy of the contact).
+    """
+    f = normal_force(overlap, relative_velocity.dot(normal), stiffness, damping, m.clamp) * normal
+    energy = spring_energy(overlap, stiffness)
+    slip = 0.0
+    ft = 0.0
+    if ti.static(m.tangential):
+        tangent = vec2(normal.y, -normal.x)
+        slip = slip_velocity(relative_velocity, tangent, radius_i, spin_i, radius_j, spin_j)
+        ft = tangential_force(displacement, slip, stiffness_t, damping_t)
+        f += ft * tangent
+        if ti.static(m.tangential_spring):
+            energy += spring_energy(displacement, stiffness_t)
+    return f, slip, ft, energy
+
+
+@ti.func
+def _touching(m: ti.template(), env: ti.template(), key, overlap):
+    touching = overlap > 0.0
+    if ti.static(m.event):
+        touching = env.rep.active[env.rep.r, key] != 0
+    return touching
+
+
+@ti.func
+def _displacement(m: ti.template(), env: ti.template(), key):
+    xi = 0.0
+    if ti.static(m.tangential_spring):
+        xi = env.rep.xi[env.rep.r, env.xi_src, key]
+    return xi
+
+
+def _visitor(m):
+    """The force visitor of the contact scan (one per compiled model: it reads m's flags)."""
+
+    class Forces:
+        @staticmethod
+        @ti.func
+        def wall(acc: ti.template(), env: ti.template(), key, i: ti.template(), w: ti.template(), sep, radius_j):
+            b = Lo.PARTICLE_STRIDE * i
+            radius_i = env.radius[i]
+            dist = sep.norm()
+            overlap = radius_i + radius_j - dist
+            if _touching(m, env, key, overlap):
+                vel_i = vec2(env.y[b + Lo.PVX], env.y[b + Lo.PVY])
+                spin_i = 0.0
+                if ti.static(m.rotation):
+                    spin_i = env.y[b + Lo.POM]
+                f, slip, ft, energy = contact_force(
+                    m, sep / dist, overlap, vec2(env.wall_velocity * w, 0.0) - vel_i, radius_i, spin_i,
+                    radius_j, 0.0, _displacement(m, env, key), env.rep.stiffness, env.rep.damping,
+                    env.rep.stiffness_t, env.damping_t)
+                acc.elastic += energy
+                acc.deepest = ti.max(acc.deepest, overlap)
+                if ti.static(m.tangential_spring):
+                    env.rep.xi[env.rep.r, env.xi_dst, key] = slip
+                if ti.static(m.tangential and m.rotation):
+                    acc.torque += lever_arm(radius_i, overlap, m.contact_lever) * ft
+                acc.force += f
+                if ti.static(w == 1):
+                    acc.resistance += f.x
+                    acc.normal -= f.y
+
+        @staticmethod
+        @ti.func
+        def after_walls(acc: ti.template(), env: ti.template(), i: ti.template()):
+            b = Lo.PARTICLE_STRIDE * i
+            acc.dydt[b + Lo.PVX] += acc.force.x
+            acc.dydt[b + Lo.PVY] += acc.force.y
+            acc.dydt[b + Lo.POM] += acc.torque
+            acc.force = vec2(0.0, 0.0)
+            acc.torque = 0.0
+
+        @staticmethod
+        @ti.func
+        def pair(acc: ti.template(), env: ti.template(), key, i: ti.template(), j: ti.template(), sep):
+            b = Lo.PARTICLE_STRIDE * i
+            bj = Lo.PARTICLE_STRIDE * j
+            radius_i = env.radius[i]
+            radius_j = env.radius[j]
+            dist = sep.norm()
+            overlap = radius_i + radius_j - dist
+            if _touching(m, env, key, overlap):
+                spin_i = 0.0
+                spin_j = 0.0
+                if ti.static(m.rotation):
+                    spin_i = env.y[b + Lo.POM]
+                    spin_j = env.y[bj + Lo.POM]
+                vel_i = vec2(env.y[b + Lo.PVX], env.y[b + Lo.PVY])
+                vel_j = vec2(env.y[bj + Lo.PVX], env.y[bj + Lo.PVY])
+                f, slip, ft, energy = contact_force(
+                    m, sep / dist, overlap, vel_j - vel_i, radius_i, spin_i, radius_j, spin_j,
+                    _displacement(m, env, key), env.rep.stiffness, env.rep.damping, env.rep.stiffness_t,
+                    env.damping_t)
+                acc.elastic += energy
+                acc.deepest = ti.max(acc.deepest, overlap)
+                if ti.static(m.tangential_spring):
+                    env.rep.xi[env.rep.r, env.xi_dst, key] = slip
+                if ti.static(m.tangential and m.rotation):
+                    acc.dydt[b + Lo.POM] += lever_arm(radius_i, overlap, m.contact_lever) * ft
+                    acc.dydt[bj + Lo.POM] += lever_arm(radius_j, overlap, m.contact_lever) * ft
+                acc.dydt[b + Lo.PVX] += f.x
+                acc.dydt[b + Lo.PVY] += f.y
+                acc.dydt[bj + Lo.PVX] -= f.x
+                acc.dydt[bj + Lo.PVY] -= f.y
+
+    return Forces
+
+
+@ti.func
+def derivative(m: ti.template(), geo: ti.template(), rep: ti.template(), y: ti.template(), xi_src, xi_dst,
+               v_now, eta_t_now):
+    """dy/dt at y (and dξ/dt into rep.xi[r, xi_dst]); returns (dy/dt, F, N, δmax, E_el)."""
+    acc = m.ForceSum(dydt=m.state_vector(0.0), force=vec2(0.0, 0.0), torque=0.0, resistance=0.0,
+                     normal=0.0, deepest=0.0, elastic=0.0)
+    wall_velocity = y[m.wb + Lo.WV]
+    for i in ti.static(range(m.n)):
+        b = Lo.PARTICLE_STRIDE * i
+        acc.dydt[b + Lo.PX] = y[b + Lo.PVX]
+        acc.dydt[b + Lo.PY] = y[b + Lo.PVY]
+        if ti.static(m.rotation):
+            acc.dydt[b + Lo.PTH] = y[b + Lo.POM]
+    if ti.static(m.tangential_spring):
+        for c in range(rep.xi.shape[2]):
+            rep.xi[rep.r, xi_dst, c] = 0.0
+    env = ti.static(_Env(rep, y, geo.radius, xi_src, xi_dst, eta_t_now, wall_velocity))
+    scan_contacts(m, geo, y, m.force_visitor, acc, env)
+    for i in ti.static(range(m.n)):
+        b = Lo.PARTICLE_STRIDE * i
+        acc.dydt[b + Lo.PVX] = acc.dydt[b + Lo.PVX] / rep.mass[i]
+        acc.dydt[b + Lo.PVY] = acc.dydt[b + Lo.PVY] / rep.mass[i]
+        if ti.static(m.rotation):
+            acc.dydt[b + Lo.POM] = acc.dydt[b + Lo.POM] / rep.inertia[i]
+        else:
+            acc.dydt[b + Lo.POM] = 0.0
+    acc.dydt[m.wb + Lo.WX] = wall_velocity
+    acc.dydt[m.wb + Lo.WV] = wall_acceleration(m.drive, acc.resistance, rep.external_force, rep.wall_mass,
+                                               rep.spring, y[m.wb + Lo.WP], y[m.wb + Lo.WX])
+    acc.dydt[m.wb + Lo.WP] = v_now
+    acc.dydt[m.wb + Lo.WIF] = acc.resistance
+    acc.dydt[m.wb + Lo.WIN] = acc.normal
+    return acc.dydt, acc.resistance, acc.normal, acc.deepest, acc.elastic

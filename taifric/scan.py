@@ -1,0 +1,196 @@
+"""The contact scan: every contact a replica can have, visited once (one place for the keys).
+
+``scan_contacts(m, geo, y, visitor, ctx, env)`` walks, for each particle i, the few wall
+semicircles it can touch (regular walls by ``floor()`` arithmetic, any other wall through
+the cell table of :func:`taifric.geometry.build_wall_tables`), then the pairs i < j
+(minimum image in x), and calls the visitor at each candidate:
+
+- ``visitor.wall(ctx, env, key, i, w, sep, radius_j)``: wall w (0 lower, 1 upper), sep the
+  vector from the semicircle's centre to particle i;
+- ``visitor.after_walls(ctx, env, i)``: after the walls of particle i, before its pairs;
+- ``visitor.pair(ctx, env, key, i, j, sep)``: pair i < j, sep = x_i - x_j.
+
+i, j and w are compile-time integers (N is compiled in: ``m.n``); ``ctx`` is the visitor's
+mutable accumulator (a Taichi struct, passed by reference), ``env`` read-only values. The
+right-hand side, the contact-flag sync, the event search and the overlap probe are four
+visitors of this one scan.
+
+Contact keys (index into the flag array ``active[r, :]`` and the tangential history
+``xi[r, slot, :]``): (particle, wall, semicircle, image parity) for walls, then one key
+per pair; they do not change when a particle crosses the box edge (geometry.py).
+
+``geo`` is a :class:`Geometry` (a NamedTuple made inside the kernel with ``ti.static``):
+the wall tables, the box, and the replica's height and upper-wall offset.
+"""
+from typing import NamedTuple
+
+import taichi as ti
+
+from . import layout as Lo
+from .geometry import BOX_ORIGIN, minimum_image, parity, wrap
+
+vec2 = ti.math.vec2
+
+
+class Geometry(NamedTuple):
+    """What the scan reads (made once per replica inside the kernel)."""
+
+    tab_wall: object    # ndarray [2, S, 3]: semicircle x, y offset, radius
+    tab_cells: object   # ndarray [2, n_cells, max_candidates, 2]: (semicircle, image shift)
+    tab_count: object   # ndarray [2, n_cells]
+    tab_geom: object    # ndarray [2, 4]: regular walls' period, radius, count, reach
+    box_length: object  # L
+    cell_width: object
+    height: object      # h of this replica
+    offset: object      # s: x offset of the upper wall
+    radius: object      # local vector [N]: particle radii
+
+
+@ti.func
+def wall_key(m: ti.template(), geo: ti.template(), i: ti.template(), w: ti.template(), k, image):
+    """Key of particle i's contact with image ``image`` of semicircle k of wall w."""
+    return ((i * 2 + w) * geo.tab_wall.shape[1] + k) * 2 + parity(image)
+
+
+@ti.func
+def wall_keys(m: ti.template(), geo: ti.template()):
+    """Number of wall keys (the first pair key)."""
+    return m.n * 4 * geo.tab_wall.shape[1]
+
+
+@ti.func
+def pair_key(m: ti.template(), geo: ti.template(), i: ti.template(), j: ti.template()):
+    """Key of the pair i < j: after every wall key, pairs in row order (0,1), (0,2), ..."""
+    return wall_keys(m, geo) + i * m.n - i * (i + 1) // 2 + (j - i - 1)
+
+
+@ti.func
+def wall_frame(m: ti.template(), geo: ti.template(), y: ti.template(), i: ti.template(), w: ti.template()):
+    """x of particle i in the frame of wall w (unwrapped), and its y."""
+    shift = 0.0
+    if ti.static(w == 1):
+        shift = geo.offset + y[m.wb + Lo.WX]
+    return y[Lo.PARTICLE_STRIDE * i + Lo.PX] - BOX_ORIGIN - shift, y[Lo.PARTICLE_STRIDE * i + Lo.PY]
+
+
+@ti.func
+def candidate_range(m: ti.template(), geo: ti.template(), w: ti.template(), u):
+    """The semicircles of wall w that a particle at wall-frame x = u can touch: (first, count).
+
+    Regular walls (compiled in): semicircles j with |u - j p| <= reach, from floor()
+    arithmetic; otherwise the cell table's list for the particle's cell (first = cell).
+    """
+    first = 0
+    count = 0
+    if ti.static(m.regular):
+        period = geo.tab_geom[w, Lo.G_PERIOD]
+        reach = geo.tab_geom[w, Lo.G_REACH]
+        first = ti.cast(ti.ceil((u - reach) / period), ti.i32)
+        count = ti.cast(ti.floor((u + reach) / period), ti.i32) - first + 1
+    else:
+        c = ti.cast(ti.floor(wrap(u, geo.box_length) / geo.cell_width), ti.i32)
+        first = ti.min(ti.max(c, 0), geo.tab_count.shape[1] - 1)
+        count = geo.tab_count[w, first]
+    return first, count
+
+
+@ti.func
+def wall_candidate(m: ti.template(), geo: ti.template(), i: ti.template(), w: ti.template(), u, yy, first, q):
+    """Candidate q of the range from ``candidate_range`` for a particle at (u, yy).
+
+    Returns the contact key, the vector from the semicircle centre to the particle,
+    and the semicircle radius; the key is the same whichever lookup found the semicircle.
+    """
+    image = 0
+    k = 0
+    cx = 0.0
+    cy = 0.0
+    radius = 0.0
+    if ti.static(m.regular):
+        j = first + q
+        n_wall = ti.cast(geo.tab_geom[w, Lo.G_COUNT], ti.i32)
+        image = j // n_wall
+        k = j - image * n_wall
+        cx = j * geo.tab_geom[w, Lo.G_PERIOD]
+        radius = geo.tab_geom[w, Lo.G_RADIUS]
+    else:
+        k = geo.tab_cells[w, first, q, 0]
+        image = ti.cast(ti.floor(u / geo.box_length), ti.i32) + geo.tab_cells[w, first, q, 1]
+        cx = geo.tab_wall[w, k, 0] + image * geo.box_length
+        cy = geo.tab_wall[w, k, 1]
+        radius = geo.tab_wall[w, k, 2]
+    if ti.static(w == 1):
+        cy += geo.height
+    return wall_key(m, geo, i, w, k, image), vec2(u - cx, yy - cy), radius
+
+
+@ti.func
+def pair_separation(m: ti.template(), geo: ti.template(), y: ti.template(), i: ti.template(), j: ti.template()):
+    """x_i - x_j (minimum image in x)."""
+    bi = Lo.PARTICLE_STRIDE * i
+    bj = Lo.PARTICLE_STRIDE * j
+    dx = minimum_image(y[bi + Lo.PX] - y[bj + Lo.PX], geo.box_length)
+    return vec2(dx, y[bi + Lo.PY] - y[bj + Lo.PY])
+
+
+@ti.func
+def scan_walls(m: ti.template(), geo: ti.template(), y: ti.template(), i: ti.template(), w: ti.template(),
+               visitor: ti.template(), ctx: ti.template(), env: ti.template()):
+    """Visit the candidate semicircles of wall w for particle i."""
+    u, yy = wall_frame(m, geo, y, i, w)
+    first, count = candidate_range(m, geo, w, u)
+    for q in range(count):
+        key, sep, radius_j = wall_candidate(m, geo, i, w, u, yy, first, q)
+        visitor.wall(ctx, env, key, i, w, sep, radius_j)
+
+
+@ti.func
+def scan_contacts(m: ti.template(), geo: ti.template(), y: ti.template(), visitor: ti.template(),
+                  ctx: ti.template(), env: ti.template()):
+    """Visit every candidate contact of state y: walls of particle 0, its pairs, walls of 1, ..."""
+    for i in ti.static(range(m.n)):
+        for w in ti.static(range(2)):
+            scan_walls(m, geo, y, i, w, visitor, ctx, env)
+        visitor.after_walls(ctx, env, i)
+        if ti.static(m.pairs):
+            for j in ti.static(range(i + 1, m.n)):
+                visitor.pair(ctx, env, pair_key(m, geo, i, j), i, j, pair_separation(m, geo, y, i, j))
+
+
+# ---------------------------------------------------------------------------- overlap probe
+class _OverlapOf:
+    """Visitor: δ of the one contact ``ctx.key`` (left at -1 if it is out of reach)."""
+
+    @staticmethod
+    @ti.func
+    def wall(ctx: ti.template(), env: ti.template(), key, i: ti.template(), w: ti.template(), sep, radius_j):
+        if key == ctx.key:
+            ctx.overlap = env.radius[i] + radius_j - sep.norm()
+
+    @staticmethod
+    @ti.func
+    def after_walls(ctx: ti.template(), env: ti.template(), i: ti.template()):
+        pass
+
+    @staticmethod
+    @ti.func
+    def pair(ctx: ti.template(), env: ti.template(), key, i: ti.template(), j: ti.template(), sep):
+        if key == ctx.key:
+            ctx.overlap = env.radius[i] + env.radius[j] - sep.norm()
+
+
+@ti.func
+def overlap_of(m: ti.template(), geo: ti.template(), y: ti.template(), key):
+    """δ = r_i + r_j - |x_i - x_j| of the contact ``key`` at y (-1 if out of reach)."""
+    probe = m.Overlap(key=key, overlap=-1.0)
+    scan_contacts(m, geo, y, _OverlapOf, probe, geo)
+    return probe.overlap
+
+
+@ti.func
+def wall_overlap_of(m: ti.template(), geo: ti.template(), y: ti.template(), i: ti.template(),
+                    w: ti.template(), key):
+    """δ of the wall contact ``key`` of particle i with wall w at y (-1 if out of reach)."""
+    probe = m.Overlap(key=key, overlap=-1.0)
+    scan_walls(m, geo, y, i, w, _OverlapOf, probe, geo)
+    return probe.overlap

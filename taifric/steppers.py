@@ -1,0 +1,108 @@
+"""One step of the fixed-step integrators, written against one right-hand side.
+
+``rk4(m, geo, rep, y, h, v, eta_t)`` and ``verlet(m, geo, rep, y, dydt, h, v, eta_t)``
+take the state y as a local vector (registers) and call :func:`taifric.rhs.derivative`;
+the event-located RK4 is :mod:`taifric.event_rk4`. Names, defaults and the dt policy are
+in :mod:`taifric.integrators`.
+
+The tangential history ξ (tangential springs only) is integrated alongside, in the
+slots ``rep.xi[r, slot, :]``: S_STATE holds ξ, S_TMP a stage's ξ, S_K1..S_K4 the rates,
+S_END the end of an RK4 step.
+"""
+import taichi as ti
+
+from . import layout as Lo
+from .rhs import derivative
+
+
+@ti.func
+def combine_xi(m: ti.template(), rep: ti.template(), dst, base, coeff, k):
+    """ξ[dst] = ξ[base] + coeff ξ[k] (tangential springs only)."""
+    if ti.static(m.tangential_spring):
+        for c in range(rep.xi.shape[2]):
+            rep.xi[rep.r, dst, c] = rep.xi[rep.r, base, c] + coeff * rep.xi[rep.r, k, c]
+
+
+@ti.func
+def copy_xi(m: ti.template(), rep: ti.template(), dst, src):
+    if ti.static(m.tangential_spring):
+        for c in range(rep.xi.shape[2]):
+            rep.xi[rep.r, dst, c] = rep.xi[rep.r, src, c]
+
+
+@ti.func
+def rk4(m: ti.template(), geo: ti.template(), rep: ti.template(), y: ti.template(), h, v_now, eta_t_now):
+    """Classic RK4 from y (ξ in S_STATE) over h; ξ at the end goes to S_END.
+
+    Returns (y at the end, F, N, E_el at the start, δmax over the stages). One loop over the
+    stages keeps a single inlined copy of the right-hand side (compile time).
+    """
+    F = 0.0
+    N = 0.0
+    deep = 0.0
+    el = 0.0
+    stage_state = y
+    weighted = m.state_vector(0.0)  # k1 + 2 k2 + 2 k3 + k4, summed left to right
+    for stage in ti.static(range(4)):
+        src = Lo.S_STATE if stage == 0 else Lo.S_TMP
+        k, F_s, N_s, deep_s, el_s = derivative(m, geo, rep, stage_state, src, Lo.S_K1 + stage, v_now, eta_t_now)
+        if ti.static(stage == 0):
+            F = F_s
+            N = N_s
+            el = el_s
+            weighted = k
+        elif ti.static(stage < 3):
+            weighted = weighted + 2.0 * k
+        else:
+            weighted = weighted + k
+        deep = ti.max(deep, deep_s)
+        if ti.static(stage < 3):
+            coeff = (0.5 if stage < 2 else 1.0) * h
+            stage_state = y + coeff * k
+            combine_xi(m, rep, Lo.S_TMP, Lo.S_STATE, coeff, Lo.S_K1 + stage)
+    sixth = h / 6.0
+    if ti.static(m.tangential_spring):
+        for c in range(rep.xi.shape[2]):
+            rep.xi[rep.r, Lo.S_END, c] = rep.xi[rep.r, Lo.S_STATE, c] + sixth * (
+                rep.xi[rep.r, Lo.S_K1, c] + 2.0 * rep.xi[rep.r, Lo.S_K2, c] + 2.0 * rep.xi[rep.r, Lo.S_K3, c]
+                + rep.xi[rep.r, Lo.S_K4, c])
+    return y + sixth * weighted, F, N, deep, el
+
+
+@ti.func
+def verlet(m: ti.template(), geo: ti.template(), rep: ti.template(), y: ti.template(), dydt: ti.template(),
+           h, v_now, eta_t_now):
+    """Velocity Verlet over h, in place: y and dydt (dy/dt at y, kept between steps) advance.
+
+    Positions (x, y, θ, X) advance with the half-step velocities; forces are taken at the
+    new positions with the predicted velocity v + h a; ξ advances by h u_t; ∫F dt and ∫N dt
+    by the trapezoid rule. Returns (F, N, δmax, E_el): F, N at the start, δ, E at the end.
+    """
+    F = dydt[m.wb + Lo.WIF]
+    N = dydt[m.wb + Lo.WIN]
+    moved = y
+    half = m.state_vector(0.0)
+    for i in ti.static(range(m.n)):
+        b = Lo.PARTICLE_STRIDE * i
+        for c in ti.static([(Lo.PX, Lo.PVX), (Lo.PY, Lo.PVY), (Lo.PTH, Lo.POM)]):
+            half[b + c[1]] = y[b + c[1]] + 0.5 * h * dydt[b + c[1]]
+            moved[b + c[0]] = y[b + c[0]] + h * half[b + c[1]]
+            moved[b + c[1]] = half[b + c[1]] + 0.5 * h * dydt[b + c[1]]
+    half_wall = y[m.wb + Lo.WV] + 0.5 * h * dydt[m.wb + Lo.WV]
+    moved[m.wb + Lo.WX] = y[m.wb + Lo.WX] + h * half_wall
+    moved[m.wb + Lo.WV] = half_wall + 0.5 * h * dydt[m.wb + Lo.WV]
+    moved[m.wb + Lo.WP] = y[m.wb + Lo.WP] + h * v_now
+    combine_xi(m, rep, Lo.S_TMP, Lo.S_STATE, h, Lo.S_K1)
+    k2, _, _, deep, el = derivative(m, geo, rep, moved, Lo.S_TMP, Lo.S_K2, v_now, eta_t_now)
+    for i in ti.static(range(m.n)):
+        b = Lo.PARTICLE_STRIDE * i
+        for c in ti.static([Lo.PVX, Lo.PVY, Lo.POM]):
+            moved[b + c] = half[b + c] + 0.5 * h * k2[b + c]
+    moved[m.wb + Lo.WV] = half_wall + 0.5 * h * k2[m.wb + Lo.WV]
+    for c in ti.static([Lo.WIF, Lo.WIN]):
+        moved[m.wb + c] = y[m.wb + c] + 0.5 * h * (dydt[m.wb + c] + k2[m.wb + c])
+    y = moved
+    dydt = k2
+    copy_xi(m, rep, Lo.S_STATE, Lo.S_TMP)
+    copy_xi(m, rep, Lo.S_K1, Lo.S_K2)
+    return F, N, deep, el

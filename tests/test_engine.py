@@ -1,0 +1,103 @@
+"""The register-local engine against the former engine (kernels_v1): the same bits.
+
+Both perform the same floating-point operations in the same order (Taichi runs with
+fast_math off, so LLVM may not reorder or fuse them), so every state, accumulator, record
+and collision event must be bitwise equal, for N = 1, 2, 10, every integrator and drive,
+tangential history with rotation, the clamp, the contact lever arm, schedules and the
+cell-table wall lookup. Runs are short: the engines are compared, not the physics.
+"""
+import dataclasses
+
+import numpy as np
+import pytest
+
+import taifric as tf
+from taifric import kernels
+from taifric import layout as Lo
+
+ALL_RECORDS = ("F", "N", "X", "wall_velocity", "pull", "energy", "position", "velocity", "angle", "spin", "gap")
+
+
+def _pair(scenes, protocol, general_walls=False, **kw):
+    """The same Simulation twice: register engine and former engine."""
+    sims = []
+    for engine in ("registers", "general"):
+        sim = tf.Simulation(scenes, protocol, record=ALL_RECORDS, **kw)
+        if general_walls:
+            sim.features = dataclasses.replace(sim.features, regular_walls=False)
+            fresh = kernels.build(sim.features)
+            sim._advance, sim._probe = fresh["advance"], fresh["probe"]
+        if engine == "general":
+            old = kernels._general(sim.features)
+            sim._advance, sim._probe = old["advance"], old["probe"]
+        sims.append(sim)
+    return sims
+
+
+def _assert_same_bits(a, b):
+    ra, rb = a.run(), b.run()
+    assert np.array_equal(a.y[:, Lo.S_STATE], b.y[:, Lo.S_STATE])
+    for name in ("acc", "ist", "fst", "active"):
+        assert np.array_equal(getattr(a, name), getattr(b, name)), name
+    assert np.array_equal(a.xi[:, Lo.S_STATE], b.xi[:, Lo.S_STATE])
+    for q in ALL_RECORDS:
+        assert np.array_equal(ra.series[q], rb.series[q]), q
+    assert all(np.array_equal(x, y) for x, y in zip(ra.events, rb.events))
+    assert ra.status == rb.status
+    return ra
+
+
+def _scene(n, **kw):
+    kw.setdefault("height", 1.64 if n == 1 else 1.55)
+    kw.setdefault("velocity", 0.05)
+    return tf.Scene(particles=n, **kw)
+
+
+DRIVES = {"velocity": {}, "force": dict(force=0.05), "spring": dict(wall_mass=5.0, spring=5.0)}
+
+
+@pytest.mark.parametrize("n", [1, 2, 10])
+@pytest.mark.parametrize("integrator", ["rk4-event", "rk4", "verlet"])
+def test_register_engine_gives_the_former_engines_bits(n, integrator):
+    """Every N and integrator, each with one of the drives (a Latin square: every drive meets
+    every N and every integrator), two replicas with different heights."""
+    drive = list(DRIVES)[([1, 2, 10].index(n) + ["rk4-event", "rk4", "verlet"].index(integrator)) % 3]
+    scenes = [_scene(n, drive=drive, **DRIVES[drive]), _scene(n, drive=drive, height=1.5, **DRIVES[drive])]
+    t_end = 4.0 if n == 10 else 10.0
+    a, b = _pair(scenes, tf.Protocol(t_end=t_end), integrator=integrator, collisions=n > 1)
+    res = _assert_same_bits(a, b)
+    assert res.status == ["ok", "ok"]
+    assert np.all(np.isfinite(res.F_mean))
+
+
+@pytest.mark.parametrize("integrator", ["rk4-event", "rk4", "verlet"])
+def test_tangential_history_rotation_clamp_and_lever_give_the_same_bits(integrator):
+    scenes = [_scene(2, kt=42.0, eta_t=8.0, rotation=True, clamp=True, lever="contact"),
+              _scene(2, kt=20.0, eta_t=4.0, rotation=True, clamp=True, lever="contact", height=1.6)]
+    a, b = _pair(scenes, tf.Protocol(t_end=10.0), integrator=integrator, collisions=True)
+    res = _assert_same_bits(a, b)
+    assert any(len(e) for e in res.events)  # the pair met: the collision log was exercised
+
+
+def test_schedules_and_the_cell_table_give_the_same_bits():
+    """Stages of a velocity and η_t schedule, one particle without pairs, walls looked up
+    through the cell table (the path of irregular walls)."""
+    scenes = [_scene(1, velocity=(0.05, 0.1, 0.02), eta_t=(0.0, 3.0, 1.0))]
+    proto = tf.Protocol(stage_duration=3.0)
+    a, b = _pair(scenes, proto, general_walls=True)
+    assert not a.features.regular_walls
+    _assert_same_bits(a, b)
+
+
+def test_chunks_do_not_change_the_register_engines_bits():
+    """State written back at the end of a call: chunk boundaries (and so resume) change nothing."""
+    scene = _scene(2, kt=42.0, eta_t=8.0, rotation=True)
+    whole = tf.Simulation(scene, tf.Protocol(t_end=6.0), integrator="verlet", record=ALL_RECORDS)
+    pieces = tf.Simulation(scene, tf.Protocol(t_end=6.0), integrator="verlet", record=ALL_RECORDS)
+    whole.run()
+    for k in range(1, 8):
+        pieces.advance(k * pieces.n_steps // 7 + 3)
+    pieces.advance(pieces.n_steps)
+    assert np.array_equal(whole.y[:, Lo.S_STATE], pieces.y[:, Lo.S_STATE])
+    assert np.array_equal(whole.y[:, Lo.S_K1], pieces.y[:, Lo.S_K1])  # Verlet's stored dy/dt
+    assert np.array_equal(whole.acc, pieces.acc)
