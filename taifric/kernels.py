@@ -24,7 +24,7 @@ from . import layout as Lo
 from .event_rk4 import rk4_event
 from .flags import Log, init_flags, sync_flags
 from .rhs import Replica, _visitor, derivative
-from .scan import Geometry, pair_separation
+from .scan import Geometry, pair_separation, wall_table
 from .steppers import copy_xi, rk4, verlet
 
 #: Iterations of the padded outer loop per replica. Taichi 1.7's CPU backend hands a
@@ -168,17 +168,16 @@ def body_vectors(m: ti.template(), body: ti.template()):
 def guard(m: ti.template(), geo: ti.template(), y: ti.template(), deep, overlap_limit, finite_bound):
     """0 if the replica may go on, else the status that stops it: a non-finite state, an overlap
     deeper than the limit, a particle outside the channel (y < 0 or y > h)."""
-    bad = 0
+    finite = True
     for q in ti.static(range(m.wb + 2)):
-        if not (ti.abs(y[q]) <= finite_bound):
-            bad = Lo.STATUS_NONFINITE
-    if bad == 0 and deep > overlap_limit:
-        bad = Lo.STATUS_OVERLAP
-    if bad == 0:
-        for i in ti.static(range(m.n)):
-            height_i = y[Lo.PARTICLE_STRIDE * i + Lo.PY]
-            if height_i < 0.0 or height_i > geo.height:
-                bad = Lo.STATUS_ESCAPED
+        finite = finite and ti.abs(y[q]) <= finite_bound
+    escaped = False
+    for i in ti.static(range(m.n)):
+        height_i = y[Lo.PARTICLE_STRIDE * i + Lo.PY]
+        escaped = escaped or height_i < 0.0 or height_i > geo.height
+    # without branches: the guard runs every step
+    bad = ti.select(not finite, Lo.STATUS_NONFINITE,
+                    ti.select(deep > overlap_limit, Lo.STATUS_OVERLAP, ti.select(escaped, Lo.STATUS_ESCAPED, 0)))
     return bad
 
 
@@ -243,6 +242,7 @@ def _build_registers(m: Model, block: int):
         """Advance every running replica from step_begin to step_end (see ARCHITECTURE.md)."""
         n_stages = stage_steps.shape[0]
         radius, mass, inertia = body_vectors(m, body)
+        walls = wall_table(tab_geom)
         ti.loop_config(block_dim=THREAD_BLOCK)
         for it in range(y_arr.shape[0] * block):
             if it % block == 0:
@@ -257,7 +257,7 @@ def _build_registers(m: Model, block: int):
                     wall_mass = params[r, Lo.P_WALL_MASS]
                     spring = params[r, Lo.P_SPRING]
                     geo = ti.static(Geometry(tab_wall, tab_cells, tab_count, tab_geom, box_length, cell_width,
-                                             height, offset, radius))
+                                             height, offset, radius, walls))
                     rep = ti.static(Replica(r, stiffness, damping, stiffness_t, external_force, wall_mass, spring,
                                             mass, inertia, xi, active))
                     log = ti.static(Log(events, ist, r))
@@ -374,9 +374,10 @@ def _build_registers(m: Model, block: int):
               overlap_limit: float, finite_bound: float, tolerance: float):
         """out[r] = (F, N, deepest overlap, elastic energy) at y[r, S_STATE] (flags from δ > 0)."""
         radius, mass, inertia = body_vectors(m, body)
+        walls = wall_table(tab_geom)
         for r in range(y_arr.shape[0]):
             geo = ti.static(Geometry(tab_wall, tab_cells, tab_count, tab_geom, box_length, cell_width,
-                                     params[r, Lo.P_HEIGHT], params[r, Lo.P_OFFSET], radius))
+                                     params[r, Lo.P_HEIGHT], params[r, Lo.P_OFFSET], radius, walls))
             rep = ti.static(Replica(r, params[r, Lo.P_K], params[r, Lo.P_ETA], params[r, Lo.P_KT],
                                     params[r, Lo.P_FORCE], params[r, Lo.P_WALL_MASS], params[r, Lo.P_SPRING],
                                     mass, inertia, xi, active))

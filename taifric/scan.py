@@ -44,6 +44,18 @@ class Geometry(NamedTuple):
     height: object      # h of this replica
     offset: object      # s: x offset of the upper wall
     radius: object      # local vector [N]: particle radii
+    walls: object       # local matrix [2, 5]: tab_geom's period, radius, count, reach, and 1 / period
+
+
+@ti.func
+def wall_table(tab_geom: ti.template()):
+    """tab_geom [2, 4] as a local matrix [2, 5], with 1 / period in the last column."""
+    walls = ti.Matrix.zero(float, 2, 5)
+    for w in ti.static(range(2)):
+        for c in ti.static(range(4)):
+            walls[w, c] = tab_geom[w, c]
+        walls[w, 4] = 1.0 / tab_geom[w, Lo.G_PERIOD]
+    return walls
 
 
 @ti.func
@@ -83,10 +95,12 @@ def candidate_range(m: ti.template(), geo: ti.template(), w: ti.template(), u):
     first = 0
     count = 0
     if ti.static(m.regular):
-        period = geo.tab_geom[w, Lo.G_PERIOD]
-        reach = geo.tab_geom[w, Lo.G_REACH]
-        first = ti.cast(ti.ceil((u - reach) / period), ti.i32)
-        count = ti.cast(ti.floor((u + reach) / period), ti.i32) - first + 1
+        # u / p as u * (1 / p): at most one ulp apart, which moves a candidate only at the
+        # edge of the reach, where no contact is (the reach has a margin)
+        inverse_period = geo.walls[w, 4]
+        reach = geo.walls[w, Lo.G_REACH]
+        first = ti.cast(ti.ceil((u - reach) * inverse_period), ti.i32)
+        count = ti.cast(ti.floor((u + reach) * inverse_period), ti.i32) - first + 1
     else:
         c = ti.cast(ti.floor(wrap(u, geo.box_length) / geo.cell_width), ti.i32)
         first = ti.min(ti.max(c, 0), geo.tab_count.shape[1] - 1)
@@ -108,11 +122,11 @@ def wall_candidate(m: ti.template(), geo: ti.template(), i: ti.template(), w: ti
     radius = 0.0
     if ti.static(m.regular):
         j = first + q
-        n_wall = ti.cast(geo.tab_geom[w, Lo.G_COUNT], ti.i32)
+        n_wall = ti.cast(geo.walls[w, Lo.G_COUNT], ti.i32)
         image = j // n_wall
         k = j - image * n_wall
-        cx = j * geo.tab_geom[w, Lo.G_PERIOD]
-        radius = geo.tab_geom[w, Lo.G_RADIUS]
+        cx = j * geo.walls[w, Lo.G_PERIOD]
+        radius = geo.walls[w, Lo.G_RADIUS]
     else:
         k = geo.tab_cells[w, first, q, 0]
         image = ti.cast(ti.floor(u / geo.box_length), ti.i32) + geo.tab_cells[w, first, q, 1]

@@ -91,9 +91,10 @@ def test_schedules_and_the_cell_table_give_the_same_bits():
 
 def test_chunks_do_not_change_the_register_engines_bits():
     """State written back at the end of a call: chunk boundaries (and so resume) change nothing."""
-    scene = _scene(2, kt=42.0, eta_t=8.0, rotation=True)
-    whole = tf.Simulation(scene, tf.Protocol(t_end=6.0), integrator="verlet", record=ALL_RECORDS)
-    pieces = tf.Simulation(scene, tf.Protocol(t_end=6.0), integrator="verlet", record=ALL_RECORDS)
+    scene = _scene(2, kt=42.0, eta_t=8.0, rotation=True, clamp=True, lever="contact")  # kernels shared above
+    whole = tf.Simulation(scene, tf.Protocol(t_end=6.0), integrator="verlet", record=ALL_RECORDS, collisions=True)
+    pieces = tf.Simulation(scene, tf.Protocol(t_end=6.0), integrator="verlet", record=ALL_RECORDS,
+                           collisions=True)
     whole.run()
     for k in range(1, 8):
         pieces.advance(k * pieces.n_steps // 7 + 3)
@@ -101,3 +102,14 @@ def test_chunks_do_not_change_the_register_engines_bits():
     assert np.array_equal(whole.y[:, Lo.S_STATE], pieces.y[:, Lo.S_STATE])
     assert np.array_equal(whole.y[:, Lo.S_K1], pieces.y[:, Lo.S_K1])  # Verlet's stored dy/dt
     assert np.array_equal(whole.acc, pieces.acc)
+
+
+@pytest.mark.validate
+@pytest.mark.parametrize("integrator", ["rk4", "verlet"])
+def test_ten_particles_compiled_in_give_the_general_paths_bits(integrator):
+    """N = 10 above the compiled-in limit, forced into the register engine (minutes of compile)."""
+    scenes = [_scene(10, height=1.3), _scene(10, height=1.35)]
+    a, b = _pair(scenes, tf.Protocol(t_end=2.0), integrator=integrator, collisions=True)
+    forced = kernels._registers_for(a.features)
+    a._advance, a._probe = forced["advance"], forced["probe"]
+    _assert_same_bits(a, b)
