@@ -344,7 +344,7 @@ def _build_registers(m: Model, block: int):
                         bad = guard(m, geo, y, deep, overlap_limit, finite_bound)
                         if bad != 0:
                             ist[r, Lo.I_STATUS] = bad
-                            fst[r, Lo.F_STOP_TIME] = t + dt
+                            ist[r, Lo.I_STOP_STEP] = ti.cast(s + 1, ti.i32)
                             fst[r, Lo.F_STOP_VALUE] = deep
                             break
                         if s + 1 == stage_end:

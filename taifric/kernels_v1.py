@@ -798,7 +798,7 @@ def build(features: Features):
                                     bad = Lo.STATUS_ESCAPED
                         if bad != 0:
                             ist[r, Lo.I_STATUS] = bad
-                            fst[r, Lo.F_STOP_TIME] = t + dt
+                            ist[r, Lo.I_STOP_STEP] = ti.cast(s + 1, ti.i32)
                             fst[r, Lo.F_STOP_VALUE] = deep
                             break
                         if s + 1 == stage_steps[stage, Lo.ST_END]:

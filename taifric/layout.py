@@ -35,15 +35,19 @@ SCH_V, SCH_ETA_T = range(2)
 ST_START, ST_WINDOW, ST_END = range(3)
 
 # integer status ist[r, :]
-I_STATUS, I_EVENTS, I_STAGE, I_EVENTS_TOTAL = range(4)
-NIST = 4
+# I_STOP_STEP: the step at whose end the guard stopped the replica (the stop time is
+# I_STOP_STEP * dt)
+I_STATUS, I_EVENTS, I_STAGE, I_EVENTS_TOTAL, I_STOP_STEP = range(5)
+NIST = 5
+#: steps are counted in int32 in ist (the kernels' step counters are int64)
+MAX_STEPS = 2 ** 31 - 1
 STATUS_OK, STATUS_NONFINITE, STATUS_OVERLAP, STATUS_ESCAPED = 0, 1, 2, 3
 STATUS_NAMES = {STATUS_OK: "ok", STATUS_NONFINITE: "non-finite state (NaN or Inf)",
                 STATUS_OVERLAP: "overlap deeper than the limit",
                 STATUS_ESCAPED: "a particle left the channel (y < 0 or y > h: tunnelled through a wall)"}
-# float status fst[r, :]: guard stop time and value, deepest overlap seen in the run
-F_STOP_TIME, F_STOP_VALUE, F_DEEPEST = range(3)
-NFST = 3
+# float status fst[r, :]: the guard's stop value, the deepest overlap seen in the run
+F_STOP_VALUE, F_DEEPEST = range(2)
+NFST = 2
 
 # accumulators acc[r, stage, :], then one V per particle
 A_F, A_N, A_FMAX, A_FMIN = range(4)

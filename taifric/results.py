@@ -51,7 +51,7 @@ class Result:
         ok = sim.ist[:, Lo.I_STATUS] == Lo.STATUS_OK
         valid = done & ok[:, None]
         # a replica that stopped keeps the stages it finished
-        stop_step = np.where(ok, np.inf, sim.fst[:, Lo.F_STOP_TIME] / sim.dt)
+        stop_step = np.where(ok, np.inf, sim.ist[:, Lo.I_STOP_STEP])
         for k, (_, _, end) in enumerate(sim.stage_steps):
             valid[:, k] |= done[:, k] & (stop_step >= end)
         nan = np.where(valid, 1.0, np.nan)
@@ -85,7 +85,7 @@ class Result:
             times=times, series=series, events=events,
             events_lost=sim.events_lost.copy(),
             max_overlap=sim.fst[:, Lo.F_DEEPEST].astype(np.float64).copy(),
-            status=status, stop_time=np.where(ok, np.nan, sim.fst[:, Lo.F_STOP_TIME]).astype(float),
+            status=status, stop_time=np.where(ok, np.nan, sim.ist[:, Lo.I_STOP_STEP] * sim.dt).astype(float),
             final_state=sim.y[:, Lo.S_STATE].astype(np.float64).copy(),
             version=_version(),
         )

@@ -216,6 +216,8 @@ class Simulation:
             raise ParameterError("dt", f"{self.dt} leaves an empty averaging window", "smaller")
         self.stage_steps = steps.astype(np.int64)
         self.n_steps = int(steps[-1, 2])
+        if self.n_steps > Lo.MAX_STEPS:
+            raise ParameterError("t_end", f"{self.n_steps} steps of dt = {self.dt}", f"at most {Lo.MAX_STEPS} steps")
 
         fp = np.float64 if runtime.precision() == "f64" else np.float32
         self.fp = fp

@@ -28,8 +28,8 @@ class EngineState:
     tab_count: np.ndarray
     tab_geom: np.ndarray
     acc: np.ndarray          # [R, S, ACC_FIXED + N] stage accumulators
-    ist: np.ndarray          # [R, NIST] int32 status, event counters, stage
-    fst: np.ndarray          # [R, NFST] guard stop time and value, deepest overlap
+    ist: np.ndarray          # [R, NIST] int32 status, event counters, stage, stop step
+    fst: np.ndarray          # [R, NFST] guard stop value, deepest overlap
     rec_cols: np.ndarray     # [len(RECORDABLE)] int32 column of each recorded quantity (-1: off)
     events: np.ndarray       # [R, max_events, 3] collision events of the current chunk
     n_particles: int
