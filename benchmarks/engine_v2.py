@@ -85,6 +85,43 @@ def _worker(threads: int, budget: float, repeat: int, ns=ROWS_N):
     return out
 
 
+def _features_worker(budget: float, repeat: int):
+    """N = 2, one thread, R = 8: the price of the ndarray-kept parts (flags, ξ) in both engines."""
+    import taifric as tf
+    from benchmarks import common
+    from taifric import kernels
+    tf.init(threads=1)
+    variants = {"normal forces only": {}, "η_t (flags tracked)": dict(eta_t=8.0),
+                "K_t, η_t, rotation (ξ in ndarray slots)": dict(kt=42.0, eta_t=8.0, rotation=True)}
+    out = []
+    for integ in ("rk4-event", "verlet"):
+        for label, kw in variants.items():
+            scene = tf.Scene(**dict(common.SCENES[2], **kw))
+            dt = tf.integrators.default_dt(integ, [scene])
+            n_steps = common.steps_for(budget, 8, 2, 200)
+
+            def make(engine):
+                sim = tf.Simulation(tf.replicate(scene.replace(perturb=1e-3, seed=5), 8),
+                                    common.protocol_for(n_steps, dt), dt=dt, integrator=integ)
+                if engine == "old":
+                    g = kernels._general(sim.features)
+                    sim._advance, sim._probe = g["advance"], g["probe"]
+                return sim
+
+            times = {"old": [], "new": []}
+            for engine in times:
+                make(engine).advance(2)
+            for _ in range(repeat):
+                for engine in times:
+                    sim = make(engine)
+                    with common.Timer() as t:
+                        sim.advance(sim.n_steps)
+                    times[engine].append(t.cpu / (8 * 2 * sim.n_steps) * 1e9)
+            out.append(dict(integrator=integ, variant=label, old=min(times["old"]), new=min(times["new"])))
+            print(json.dumps(out[-1]), file=sys.stderr, flush=True)
+    return out
+
+
 def _compile_worker(integ: str, n: int, engine: str):
     """Seconds to compile (or load) and launch the advance kernel once, in this process."""
     import taifric as tf
@@ -101,6 +138,47 @@ def _compile_worker(integ: str, n: int, engine: str):
     t0 = time.perf_counter()
     sim.advance(2)
     return time.perf_counter() - t0
+
+
+_STARTUP = r"""
+import time, sys
+t0 = time.perf_counter()
+import taifric as tf
+t1 = time.perf_counter()
+tf.init()
+t2 = time.perf_counter()
+sim = tf.Simulation(tf.Scene(particles=1, height=1.64, velocity=0.02), tf.Protocol(t_end=10.0))
+t3 = time.perf_counter()
+sim.advance(1)
+t4 = time.perf_counter()
+res = sim.run()
+t5 = time.perf_counter()
+print(repr(dict(import_taifric=t1 - t0, ti_init=t2 - t1, simulation_and_probe=t3 - t2,
+                first_step=t4 - t3, rest_of_run=t5 - t4)))
+"""
+
+
+def startup(repeat: int):
+    """Parts of a short run (N = 1, rk4-event, 10 t.u.) in fresh processes on a warm offline
+    cache, best of ``repeat``; and ``taifric simulate --t-end 10`` whole, from the shell."""
+    import ast
+    env = dict(os.environ, PYTHONPATH=REPO + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    parts = []
+    for _ in range(repeat + 1):  # the first run fills the cache
+        p = subprocess.run([sys.executable, "-c", _STARTUP], capture_output=True, text=True, env=env, cwd=REPO)
+        parts.append(ast.literal_eval(p.stdout.strip().splitlines()[-1]))
+    best = {k: min(d[k] for d in parts[1:]) for k in parts[0]}
+    whole = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        subprocess.run([sys.executable, "-m", "taifric.cli", "simulate", "--t-end", "10", "--json"],
+                       capture_output=True, env=env, cwd=REPO, check=True)
+        whole.append(time.perf_counter() - t0)
+    t0 = time.perf_counter()
+    subprocess.run([sys.executable, "-c", "import taichi as ti; ti.init(arch=ti.cpu)"], capture_output=True,
+                   env=env, check=True)
+    bare = time.perf_counter() - t0
+    return best, min(whole), bare
 
 
 def _spawn(args, env=None):
@@ -120,6 +198,8 @@ def main(argv=None):
     ap.add_argument("--out", default=os.path.join(REPO, "renders", "bench", "ENGINE_V2.md"))
     ap.add_argument("--compile-n", default="1,2,3,4")
     ap.add_argument("--skip-speed", action="store_true")
+    ap.add_argument("--startup", action="store_true", help="only the start-up breakdown")
+    ap.add_argument("--features", action="store_true", help="only the feature costs (N = 2, 1 thread)")
     ap.add_argument("--only-n", default="", help=argparse.SUPPRESS)
     ap.add_argument("--worker", type=int, default=0, help=argparse.SUPPRESS)
     ap.add_argument("--compile", default="", help=argparse.SUPPRESS)
@@ -131,6 +211,20 @@ def main(argv=None):
     if a.compile:
         integ, n, engine = a.compile.split(":")
         print(json.dumps(_compile_worker(integ, int(n), engine)))
+        return
+    if a.features:
+        rows = _features_worker(a.budget, a.repeat)
+        print("| integrator | N = 2, R = 8 | old ns | new ns | old/new |\n| --- | --- | --- | --- | --- |")
+        for r in rows:
+            print(f"| {r['integrator']} | {r['variant']} | {r['old']:.1f} | {r['new']:.1f} | {r['old'] / r['new']:.2f} |")
+        return
+    if a.startup:
+        best, whole, bare = startup(a.repeat)
+        print("| part | s |\n| --- | --- |")
+        for k, v in best.items():
+            print(f"| {k} | {v:.3f} |")
+        print(f"| whole `taifric simulate --t-end 10 --json` from the shell | {whole:.3f} |")
+        print(f"| bare `import taichi; ti.init()` process | {bare:.3f} |")
         return
     t_start = time.time()
     lines = ["# Engine v2: register-local engine against the former engine", "",

@@ -18,6 +18,7 @@ both give the same bits.
 import dataclasses
 import functools
 
+import numpy as np
 import taichi as ti
 
 from . import layout as Lo
@@ -105,10 +106,12 @@ def _registers_for(features: Features):
     kernels = _build_registers(Model(features), features.replica_block)
 
     def advance(state, step_begin, step_end, rec, rec_first):
-        kernels["advance"](*state.arrays(), rec, *state.numbers(), int(step_begin), int(step_end), int(rec_first))
+        kernels["advance"](*state.arrays(), rec, np.zeros((1, 4), state.y.dtype), *state.numbers(),
+                           int(step_begin), int(step_end), int(rec_first), 0)
 
     def probe(state, out):
-        kernels["probe"](*state.arrays(), out, *state.numbers())
+        # the same kernel in its probe mode: one kernel to compile or load at start-up
+        kernels["advance"](*state.arrays(), np.zeros((1, 1, 1), state.y.dtype), out, *state.numbers(), 0, 0, 0, 1)
 
     return {"advance": advance, "probe": probe}
 
@@ -235,11 +238,15 @@ def _build_registers(m: Model, block: int):
                 body: ti.types.ndarray(), tab_wall: ti.types.ndarray(), tab_cells: ti.types.ndarray(),
                 tab_count: ti.types.ndarray(), tab_geom: ti.types.ndarray(), acc: ti.types.ndarray(),
                 ist: ti.types.ndarray(), fst: ti.types.ndarray(), rec_cols: ti.types.ndarray(),
-                events: ti.types.ndarray(), rec: ti.types.ndarray(),
+                events: ti.types.ndarray(), rec: ti.types.ndarray(), out: ti.types.ndarray(),
                 box_length: float, cell_width: float, dt: float, rec_every: ti.i64,
                 overlap_limit: float, finite_bound: float, tolerance: float,
-                step_begin: ti.i64, step_end: ti.i64, rec_first: ti.i64):
-        """Advance every running replica from step_begin to step_end (see ARCHITECTURE.md)."""
+                step_begin: ti.i64, step_end: ti.i64, rec_first: ti.i64, probe_only: ti.i32):
+        """Advance every running replica from step_begin to step_end (see ARCHITECTURE.md).
+
+        probe_only: instead, out[r] = (F, N, deepest overlap, elastic energy) at the state,
+        with the contact flags set from δ > 0 (the start of a run).
+        """
         n_stages = stage_steps.shape[0]
         radius, mass, inertia = body_vectors(m, body)
         walls = wall_table(tab_geom)
@@ -247,20 +254,29 @@ def _build_registers(m: Model, block: int):
         for it in range(y_arr.shape[0] * block):
             if it % block == 0:
                 r = it // block
-                if ist[r, Lo.I_STATUS] == Lo.STATUS_OK:
-                    height = params[r, Lo.P_HEIGHT]
-                    offset = params[r, Lo.P_OFFSET]
-                    stiffness = params[r, Lo.P_K]
-                    damping = params[r, Lo.P_ETA]
-                    stiffness_t = params[r, Lo.P_KT]
-                    external_force = params[r, Lo.P_FORCE]
-                    wall_mass = params[r, Lo.P_WALL_MASS]
-                    spring = params[r, Lo.P_SPRING]
-                    geo = ti.static(Geometry(tab_wall, tab_cells, tab_count, tab_geom, box_length, cell_width,
-                                             height, offset, radius, walls))
-                    rep = ti.static(Replica(r, stiffness, damping, stiffness_t, external_force, wall_mass, spring,
-                                            mass, inertia, xi, active))
-                    log = ti.static(Log(events, ist, r))
+                height = params[r, Lo.P_HEIGHT]
+                offset = params[r, Lo.P_OFFSET]
+                stiffness = params[r, Lo.P_K]
+                damping = params[r, Lo.P_ETA]
+                stiffness_t = params[r, Lo.P_KT]
+                external_force = params[r, Lo.P_FORCE]
+                wall_mass = params[r, Lo.P_WALL_MASS]
+                spring = params[r, Lo.P_SPRING]
+                geo = ti.static(Geometry(tab_wall, tab_cells, tab_count, tab_geom, box_length, cell_width,
+                                         height, offset, radius, walls))
+                rep = ti.static(Replica(r, stiffness, damping, stiffness_t, external_force, wall_mass, spring,
+                                        mass, inertia, xi, active))
+                log = ti.static(Log(events, ist, r))
+                if probe_only != 0:
+                    y = load_replica(m, y_arr, Lo.S_STATE, r)
+                    init_flags(m, geo, rep, y)
+                    _, F, N, deep, el = derivative(m, geo, rep, y, Lo.S_STATE, Lo.S_AUX, sched[r, 0, Lo.SCH_V],
+                                                   sched[r, 0, Lo.SCH_ETA_T])
+                    out[r, 0] = F
+                    out[r, 1] = N
+                    out[r, 2] = deep
+                    out[r, 3] = el
+                elif ist[r, Lo.I_STATUS] == Lo.STATUS_OK:
                     # the replica's state, in registers until the end of the call
                     y = load_replica(m, y_arr, Lo.S_STATE, r)
                     # Verlet keeps dy/dt of the state in S_K1 between calls (and in
@@ -363,31 +379,4 @@ def _build_registers(m: Model, block: int):
                     if ti.static(m.verlet):
                         store_replica(m, y_arr, Lo.S_K1, r, dydt)
 
-    @ti.kernel
-    def probe(y_arr: ti.types.ndarray(), xi: ti.types.ndarray(), active: ti.types.ndarray(),
-              params: ti.types.ndarray(), sched: ti.types.ndarray(), stage_steps: ti.types.ndarray(),
-              body: ti.types.ndarray(), tab_wall: ti.types.ndarray(), tab_cells: ti.types.ndarray(),
-              tab_count: ti.types.ndarray(), tab_geom: ti.types.ndarray(), acc: ti.types.ndarray(),
-              ist: ti.types.ndarray(), fst: ti.types.ndarray(), rec_cols: ti.types.ndarray(),
-              events: ti.types.ndarray(), out: ti.types.ndarray(),
-              box_length: float, cell_width: float, dt: float, rec_every: ti.i64,
-              overlap_limit: float, finite_bound: float, tolerance: float):
-        """out[r] = (F, N, deepest overlap, elastic energy) at y[r, S_STATE] (flags from δ > 0)."""
-        radius, mass, inertia = body_vectors(m, body)
-        walls = wall_table(tab_geom)
-        for r in range(y_arr.shape[0]):
-            geo = ti.static(Geometry(tab_wall, tab_cells, tab_count, tab_geom, box_length, cell_width,
-                                     params[r, Lo.P_HEIGHT], params[r, Lo.P_OFFSET], radius, walls))
-            rep = ti.static(Replica(r, params[r, Lo.P_K], params[r, Lo.P_ETA], params[r, Lo.P_KT],
-                                    params[r, Lo.P_FORCE], params[r, Lo.P_WALL_MASS], params[r, Lo.P_SPRING],
-                                    mass, inertia, xi, active))
-            y = load_replica(m, y_arr, Lo.S_STATE, r)
-            init_flags(m, geo, rep, y)
-            _, F, N, deep, el = derivative(m, geo, rep, y, Lo.S_STATE, Lo.S_AUX, sched[r, 0, Lo.SCH_V],
-                                           sched[r, 0, Lo.SCH_ETA_T])
-            out[r, 0] = F
-            out[r, 1] = N
-            out[r, 2] = deep
-            out[r, 3] = el
-
-    return {"advance": advance, "probe": probe}
+    return {"advance": advance}
