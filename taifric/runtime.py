@@ -12,6 +12,26 @@ PRECISIONS = ("f64", "f32")
 _state = {"initialised": False, "arch": None, "precision": None, "threads": None}
 
 
+def _short_source_positions():
+    """Taichi 1.7 formats a source excerpt (textwrap, a caret line) for every AST node of a
+    kernel it builds, for its error messages only: half the time of loading a kernel from the
+    offline cache (measured: ARCHITECTURE.md, "Start-up"). Keep file, line and function.
+    TAIFRIC_TAICHI_EXCERPTS=1 keeps Taichi's full excerpts (when debugging a kernel)."""
+    if os.environ.get("TAIFRIC_TAICHI_EXCERPTS", "0") == "1":
+        return
+    try:
+        from taichi.lang.ast.ast_transformer_utils import ASTTransformerContext
+    except ImportError:  # another Taichi: leave it as it is
+        return
+    if not hasattr(ASTTransformerContext, "get_pos_info"):
+        return
+
+    def get_pos_info(self, node):
+        return f'File "{self.file}", line {node.lineno + self.lineno_offset}, in {self.func.func.__name__}:\n'
+
+    ASTTransformerContext.get_pos_info = get_pos_info
+
+
 def init(arch: str = "cpu", precision: str = "f64", threads: int | None = None, quiet: bool = True):
     """Initialise Taichi for taifric (idempotent when called again with the same settings).
 
@@ -45,6 +65,8 @@ def init(arch: str = "cpu", precision: str = "f64", threads: int | None = None, 
         kwargs["cpu_max_num_threads"] = int(threads)
     import contextlib
     import sys
+
+    _short_source_positions()
 
     # ti.init prints "[Taichi] Starting on arch=..." on stdout: send it to stderr
     with contextlib.redirect_stdout(sys.stderr):
