@@ -95,9 +95,17 @@ class Model:
 def build(features: Features):
     """Kernels for ``features`` (cached): {"advance": f(state, step_begin, step_end, rec,
     rec_first), "probe": f(state, out)}."""
-    if features.particles > MAX_COMPILED_PARTICLES[features.integrator]:
+    if features.particles > MAX_COMPILED_PARTICLES[features.integrator] or not _scalarized():
         return _general(features)
     return _registers_for(features)
+
+
+def _scalarized() -> bool:
+    """Taichi's default real_matrix_scalarize=True (taifric.init keeps it). Under False (a
+    benchmark's choice) Taichi 1.7 crashes compiling the register engine's local vectors and
+    structs (segfault, measured), so the general engine serves."""
+    from taichi.lang import impl
+    return bool(getattr(impl.current_cfg(), "real_matrix_scalarize", True))
 
 
 @functools.lru_cache(maxsize=None)
