@@ -32,6 +32,29 @@ def _short_source_positions():
     ASTTransformerContext.get_pos_info = get_pos_info
 
 
+def _remember_sources():
+    """Taichi 1.7 reads and tokenizes a ti.func's source again at every call site it inlines
+    (inspect.getsourcelines), also on an offline-cache hit; the register engine inlines its
+    small functions at hundreds of sites. Read each function's source once per process."""
+    try:
+        from taichi.lang import kernel_impl
+    except ImportError:
+        return
+    read = getattr(kernel_impl, "getsourcelines", None)
+    if read is None or getattr(read, "_taifric_memo", False):
+        return
+    seen = {}
+
+    def getsourcelines(func):
+        if func not in seen:
+            seen[func] = read(func)
+        lines, start = seen[func]
+        return list(lines), start
+
+    getsourcelines._taifric_memo = True
+    kernel_impl.getsourcelines = getsourcelines
+
+
 def init(arch: str = "cpu", precision: str = "f64", threads: int | None = None, quiet: bool = True):
     """Initialise Taichi for taifric (idempotent when called again with the same settings).
 
@@ -67,6 +90,7 @@ def init(arch: str = "cpu", precision: str = "f64", threads: int | None = None, 
     import sys
 
     _short_source_positions()
+    _remember_sources()
 
     # ti.init prints "[Taichi] Starting on arch=..." on stdout: send it to stderr
     with contextlib.redirect_stdout(sys.stderr):
