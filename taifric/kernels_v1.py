@@ -1,4 +1,11 @@
-"""The Taichi kernels: one ``advance`` kernel per set of compile-time features.
+"""The general engine (the former engine): state in ndarray slots, N a runtime number.
+
+It serves N above ``kernels.MAX_COMPILED_PARTICLES`` and Taichi set up without matrix
+scalarization; the register engine (``taifric.kernels``) gives its bits, which
+tests/test_engine.py checks. Callers go through ``kernels.build``, which hides the
+positional arguments below behind an ``EngineState``.
+
+The Taichi kernels: one ``advance`` kernel per set of compile-time features.
 
 ``build(features)`` returns a compiled kernel set for the model choices in
 ``features`` (integrator, drive, pairs, tangential forces, rotation, clamp, lever arm);
