@@ -117,18 +117,51 @@ def apply_velocity_kick(y: ti.template(), params: ti.template(), noise_key: ti.t
     sigma_spin = params[r, Lo.P_NOISE_SPIN]
     kicked = sigma > 0.0 or sigma_spin > 0.0
     if kicked:
-        root = ti.sqrt(dt)
         key = noise_key[r]
         for i in range(n):
             b = Lo.PARTICLE_STRIDE * i
-            counter = (ti.cast(step, ti.i64) * n + i) * DRAWS_PER_PARTICLE
+            dvx, dvy, dw = particle_kick(key, step, n, i, sigma, sigma_spin, dt)
             if sigma > 0.0:
-                gx, gy = gaussian_pair(key, counter)
-                y[r, Lo.S_STATE, b + Lo.PVX] += sigma * root * gx
-                y[r, Lo.S_STATE, b + Lo.PVY] += sigma * root * gy
+                y[r, Lo.S_STATE, b + Lo.PVX] += dvx
+                y[r, Lo.S_STATE, b + Lo.PVY] += dvy
             if sigma_spin > 0.0:
-                gw, _ = gaussian_pair(key, counter + 2)
-                y[r, Lo.S_STATE, b + Lo.POM] += sigma_spin * root * gw
+                y[r, Lo.S_STATE, b + Lo.POM] += dw
+    return kicked
+
+
+@ti.func
+def particle_kick(key, step, n, i, sigma, sigma_spin, dt):
+    """(Δv_x, Δv_y, Δω) = (σ √dt ξ_x, σ √dt ξ_y, σ_ω √dt ξ_ω) of particle i of N = n at step
+    ``step``: draws 0, 1 (and 2 with σ_ω > 0) of its counter. Both engines add it."""
+    root = ti.sqrt(dt)
+    counter = (ti.cast(step, ti.i64) * n + i) * DRAWS_PER_PARTICLE
+    dvx = 0.0
+    dvy = 0.0
+    dw = 0.0
+    if sigma > 0.0:
+        gx, gy = gaussian_pair(key, counter)
+        dvx = sigma * root * gx
+        dvy = sigma * root * gy
+    if sigma_spin > 0.0:
+        gw, _ = gaussian_pair(key, counter + 2)
+        dw = sigma_spin * root * gw
+    return dvx, dvy, dw
+
+
+@ti.func
+def kick_registers(m: ti.template(), y: ti.template(), sigma, sigma_spin, key, step, dt):
+    """The register engine's :func:`apply_velocity_kick`: the same draws added, in the same
+    order, to the local state vector y (N = m.n compiled in)."""
+    kicked = sigma > 0.0 or sigma_spin > 0.0
+    if kicked:
+        for i in ti.static(range(m.n)):
+            b = Lo.PARTICLE_STRIDE * i
+            dvx, dvy, dw = particle_kick(key, step, m.n, i, sigma, sigma_spin, dt)
+            if sigma > 0.0:
+                y[b + Lo.PVX] += dvx
+                y[b + Lo.PVY] += dvy
+            if sigma_spin > 0.0:
+                y[b + Lo.POM] += dw
     return kicked
 
 

@@ -12,6 +12,49 @@ PRECISIONS = ("f64", "f32")
 _state = {"initialised": False, "arch": None, "precision": None, "threads": None}
 
 
+def _short_source_positions():
+    """Taichi 1.7 formats a source excerpt (textwrap, a caret line) for every AST node of a
+    kernel it builds, for its error messages only: half the time of loading a kernel from the
+    offline cache (measured: ARCHITECTURE.md, "Start-up"). Keep file, line and function.
+    TAIFRIC_TAICHI_EXCERPTS=1 keeps Taichi's full excerpts (when debugging a kernel)."""
+    if os.environ.get("TAIFRIC_TAICHI_EXCERPTS", "0") == "1":
+        return
+    try:
+        from taichi.lang.ast.ast_transformer_utils import ASTTransformerContext
+    except ImportError:  # another Taichi: leave it as it is
+        return
+    if not hasattr(ASTTransformerContext, "get_pos_info"):
+        return
+
+    def get_pos_info(self, node):
+        return f'File "{self.file}", line {node.lineno + self.lineno_offset}, in {self.func.func.__name__}:\n'
+
+    ASTTransformerContext.get_pos_info = get_pos_info
+
+
+def _remember_sources():
+    """Taichi 1.7 reads and tokenizes a ti.func's source again at every call site it inlines
+    (inspect.getsourcelines), also on an offline-cache hit; the register engine inlines its
+    small functions at hundreds of sites. Read each function's source once per process."""
+    try:
+        from taichi.lang import kernel_impl
+    except ImportError:
+        return
+    read = getattr(kernel_impl, "getsourcelines", None)
+    if read is None or getattr(read, "_taifric_memo", False):
+        return
+    seen = {}
+
+    def getsourcelines(func):
+        if func not in seen:
+            seen[func] = read(func)
+        lines, start = seen[func]
+        return list(lines), start
+
+    getsourcelines._taifric_memo = True
+    kernel_impl.getsourcelines = getsourcelines
+
+
 def init(arch: str = "cpu", precision: str = "f64", threads: int | None = None, quiet: bool = True):
     """Initialise Taichi for taifric (idempotent when called again with the same settings).
 
@@ -36,12 +79,20 @@ def init(arch: str = "cpu", precision: str = "f64", threads: int | None = None, 
             raise ParameterError("init", f"taifric already initialised with {have}, asked for {wanted}",
                                  "one backend, precision and thread count per process")
         return
+    # fast_math off: LLVM may not reorder, fuse or approximate floating-point operations, so a
+    # computation gives the same bits however the kernel around it is shaped (register engine
+    # and former engine, lanes and scalar; ARCHITECTURE.md). TAIFRIC_FAST_MATH=1 turns it on
+    # (benchmarks only).
     kwargs = dict(default_fp=ti.f64 if precision == "f64" else ti.f32,
+                  fast_math=os.environ.get("TAIFRIC_FAST_MATH", "0") == "1",
                   log_level=ti.WARN if quiet else ti.INFO)
     if threads is not None:
         kwargs["cpu_max_num_threads"] = int(threads)
     import contextlib
     import sys
+
+    _short_source_positions()
+    _remember_sources()
 
     # ti.init prints "[Taichi] Starting on arch=..." on stdout: send it to stderr
     with contextlib.redirect_stdout(sys.stderr):
