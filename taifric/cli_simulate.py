@@ -79,6 +79,10 @@ def add_parser(sub):
     g.add_argument("--force", type=_floats("force"), default=[0.0], help="external force F_ex (--drive force)")
     g.add_argument("--wall-mass", type=_floats("wall-mass"), default=[5.0], help="upper wall mass M")
     g.add_argument("--spring", type=_floats("spring"), default=[5.0], help="spring constant k (--drive spring)")
+    g.add_argument("--polydispersity", type=_number, default=0.0,
+                   help="per-disc radii uniform within r1 (1 ± p) (many-disc engine)")
+    g.add_argument("--normal-load", type=_number, default=None,
+                   help="normal load P on an upper wall free in y (mass --wall-mass): h(t) measured")
     g.add_argument("--sweep", action="store_true", help="outer product of the listed values")
     g.add_argument("--replicas", type=_integer, default=1, help="copies of every parameter point")
     g.add_argument("--perturb", type=_number, default=0.0,
@@ -92,7 +96,8 @@ def add_parser(sub):
                    help="time discarded at the start of each stage (default half a stage)")
     n = p.add_argument_group("numerics and output")
     n.add_argument("--dt", type=_number, default=None, help="time step (default: the integrator's)")
-    n.add_argument("--integrator", default="rk4-event", help="rk4-event | rk4 | verlet")
+    n.add_argument("--integrator", default=None,
+                   help="rk4-event | rk4 | verlet (default: rk4-event; verlet for many discs)")
     n.add_argument("--threads", type=_integer, default=None, help="CPU threads (default: all)")
     n.add_argument("--arch", default="cpu", help="cpu | cuda")
     n.add_argument("--precision", default="f64", help="f64 | f32")
@@ -142,7 +147,8 @@ def scenes_from_args(args, protocol=None):
         count = lengths.pop() if lengths else 1
         points = [{k: (v[i] if len(v) > 1 else v[0]) for k, v in lists.items()} for i in range(count)]
     base = dict(particles=args.particles, box_length=args.box_length, rotation=args.rotation,
-                clamp=args.clamp, lever=args.lever, drive=args.drive, perturb=args.perturb, seed=args.seed)
+                clamp=args.clamp, lever=args.lever, drive=args.drive, perturb=args.perturb, seed=args.seed,
+                polydispersity=args.polydispersity, normal_load=args.normal_load)
     points = [Scene(**base, **pt) for pt in points]
     if protocol is not None:
         _check_memory(points, args, protocol)
@@ -153,21 +159,29 @@ def scenes_from_args(args, protocol=None):
 
 
 def _check_memory(points, args, protocol):
-    from .integrators import check_integrator, default_dt
+    from .integrators import DEFAULT_INTEGRATOR, check_integrator, default_dt
+    from .layer import uses_layer_engine
+    from .layer.simulation import layer_memory_estimate
     from .simulation import check_memory, memory_estimate
 
-    check_integrator(args.integrator)
-    dt = args.dt if args.dt is not None and args.dt > 0 else default_dt(args.integrator, points)
+    if args.integrator is not None:
+        check_integrator(args.integrator)
     n_schedule = max(max(len(s.velocity), len(s.eta_t)) for s in points)
     stages = protocol.stages(n_schedule)
-    n_steps = int(round(stages[-1][2] / dt))
-    need = len(points) * memory_estimate(points[0], args.replicas, n_steps, len(stages))
+    if uses_layer_engine(points, args.integrator):
+        need = len(points) * layer_memory_estimate(points[0], args.replicas)
+    else:
+        integrator = args.integrator or DEFAULT_INTEGRATOR
+        dt = args.dt if args.dt is not None and args.dt > 0 else default_dt(integrator, points)
+        n_steps = int(round(stages[-1][2] / dt))
+        need = len(points) * memory_estimate(points[0], args.replicas, n_steps, len(stages))
     check_memory(need, "--replicas")
 
 
 #: options that describe a new run; with --resume the checkpoint holds them
 _NEW_RUN_ONLY = ("particles", "height", "velocity", "box_length", "kt", "eta_t", "rotation", "clamp",
                  "lever", "drive", "force", "wall_mass", "spring", "sweep", "replicas", "perturb", "seed",
+                 "polydispersity", "normal_load",
                  "stage_duration", "stage_discard", "dt", "integrator", "record", "record_every",
                  "collisions")
 
@@ -209,9 +223,12 @@ def run_command(args) -> int:
         protocol = Protocol(t_end=args.t_end, stage_duration=args.stage_duration,
                             stage_discard=args.stage_discard, average_from=args.average_from)
         scenes = scenes_from_args(args, protocol)
-        sim = Simulation(scenes, protocol, dt=args.dt, integrator=args.integrator, record=args.record,
-                         record_every=args.record_every, collisions=args.collisions)
+        from .layer import make_simulation
+        sim = make_simulation(scenes, protocol, integrator=args.integrator, dt=args.dt, record=args.record,
+                              record_every=args.record_every, collisions=args.collisions)
         path, every = args.checkpoint, args.checkpoint_every
+        if path and not isinstance(sim, Simulation):
+            raise ParameterError("--checkpoint", "not kept by the many-disc engine yet", "no --checkpoint")
     writer = checkpoint.Checkpointer(sim, path, every, argv=sys.argv[1:]) if path and every else None
     with checkpoint.graceful_stop(sim, path):
         result = sim.run(progress=args.progress, on_chunk=writer.maybe_write if writer else None,

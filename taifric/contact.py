@@ -55,3 +55,24 @@ def lever_arm(radius, overlap, contact_point: ti.template()):
 def spring_energy(overlap, stiffness):
     """Elastic energy K δ^2 / 2 stored in a contact (normal or tangential)."""
     return 0.5 * stiffness * overlap * overlap
+
+
+@ti.func
+def contact_force(normal, overlap, relative_velocity, radius_i, spin_i, radius_j, spin_j,
+                  displacement, stiffness, damping, stiffness_t, damping_t,
+                  clamp: ti.template(), tangential: ti.template()):
+    """Force on i from one contact with j: eq. 1 along n plus, with ``tangential``, eq. 3 along t.
+
+    normal: unit vector n from j to i; relative_velocity: v_j - v_i; displacement: ξ.
+    Returns (force vector on i, slip rate u_t = dξ/dt, f_t). Used by the many-disc engine
+    (taifric.layer); it composes the laws above exactly as ``kernels.contact_force`` does.
+    """
+    f = normal_force(overlap, relative_velocity.dot(normal), stiffness, damping, clamp) * normal
+    slip = 0.0
+    ft = 0.0
+    if ti.static(tangential):
+        tangent = ti.math.vec2(normal.y, -normal.x)
+        slip = slip_velocity(relative_velocity, tangent, radius_i, spin_i, radius_j, spin_j)
+        ft = tangential_force(displacement, slip, stiffness_t, damping_t)
+        f += ft * tangent
+    return f, slip, ft

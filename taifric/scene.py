@@ -21,6 +21,10 @@ from .geometry import (BOX_ORIGIN, PARTICLE_RADIUS, UPPER_WALL_OFFSET, WALL_RADI
                        critical_height)
 
 LEVERS = ("radius", "contact")
+#: Largest N of a scene (the many-disc engine, taifric.layer); the small-N engine takes up to 64.
+MAX_PARTICLES = 100_000
+#: Largest relative spread of per-disc radii (uniform within r1 (1 ± polydispersity)).
+MAX_POLYDISPERSITY = 0.5
 
 
 def _as_tuple(value):
@@ -89,11 +93,18 @@ class Scene:
     perturb: float = 0.0
     seed: int = 0
     stream: int = 0
+    #: per-disc radii (N values), or None: all r1 (or drawn with ``polydispersity``)
+    radii: Optional[tuple] = None
+    #: radii uniform within r1 (1 ± polydispersity), drawn from ``seed`` (the same in every stream)
+    polydispersity: float = 0.0
+    #: normal load P on an upper wall free in y (mass wall_mass): h(t) is then measured;
+    #: None: the wall stays at y = height (the paper)
+    normal_load: Optional[float] = None
 
     def __post_init__(self):
         if isinstance(self.particles, bool) or not isinstance(self.particles, (int, np.integer)) \
-                or not 1 <= self.particles <= 64:
-            raise ParameterError("particles", f"got {self.particles!r}", "integers 1..64")
+                or not 1 <= self.particles <= MAX_PARTICLES:
+            raise ParameterError("particles", f"got {self.particles!r}", f"integers 1..{MAX_PARTICLES}")
         object.__setattr__(self, "particles", int(self.particles))
         object.__setattr__(self, "velocity", _as_tuple(self.velocity))
         object.__setattr__(self, "eta_t", _as_tuple(self.eta_t))
@@ -120,13 +131,27 @@ class Scene:
         for name in ("rotation", "clamp"):
             if not isinstance(getattr(self, name), (bool, np.bool_)):
                 raise ParameterError(name, f"must be true or false, got {getattr(self, name)!r}", "bool")
+        check_range("polydispersity", self.polydispersity, 0.0, MAX_POLYDISPERSITY, hi_open=True)
+        if self.radii is not None:
+            radii = np.asarray(self.radii, float).ravel()
+            if radii.shape != (self.particles,):
+                raise ParameterError("radii", f"{radii.size} values for {self.particles} particles",
+                                     f"{self.particles} positive radii")
+            check_range("radii", radii, 0.0, 5.0, lo_open=True)
+            if self.polydispersity > 0:
+                raise ParameterError("polydispersity", f"got {self.polydispersity} with explicit radii",
+                                     "0 when radii are given")
+            object.__setattr__(self, "radii", tuple(float(r) for r in radii))
+        if self.normal_load is not None:
+            check_positive("normal_load", self.normal_load)
+            object.__setattr__(self, "normal_load", float(self.normal_load))
         L = self.length
         check_positive("box_length", L)
         # a whole number of wall periods (raises otherwise)
         self.walls()
-        if self.particles > 1 and L < 4 * self.particle_radius:
+        if self.particles > 1 and L < 4 * self.largest_radius:
             raise ParameterError("box_length", f"{L} too short for {self.particles} particles "
-                                 "(a pair would touch two images)", f">= {4 * self.particle_radius}")
+                                 "(a pair would touch two images)", f">= {4 * self.largest_radius}")
         if self.initial is not None:
             p = np.asarray(self.initial.positions)
             if p.shape != (self.particles, 2):
@@ -154,6 +179,35 @@ class Scene:
         """I = m r1^2 / 2 (paper sec. 4)."""
         return 0.5 * self.mass * self.particle_radius ** 2
 
+    def radii_array(self) -> np.ndarray:
+        """Radius of every disc [N]: ``radii``, else r1 (1 + p u) with u uniform in [-1, 1]
+        drawn from ``seed`` (p = polydispersity), else r1."""
+        if self.radii is not None:
+            return np.array(self.radii, float)
+        if self.polydispersity > 0:
+            rng = np.random.default_rng([int(self.seed), 0x7261646969])  # "radii": not a stream
+            return self.particle_radius * (1.0 + self.polydispersity * rng.uniform(-1.0, 1.0, self.particles))
+        return np.full(self.particles, float(self.particle_radius))
+
+    @property
+    def largest_radius(self) -> float:
+        if self.radii is not None:
+            return max(self.radii)
+        return self.particle_radius * (1.0 + self.polydispersity)
+
+    @property
+    def uniform_radii(self) -> bool:
+        return self.radii is None and self.polydispersity == 0
+
+    @property
+    def many_disc(self) -> bool:
+        """Needs the many-disc engine (taifric.layer): N > 64, per-disc radii or a normal load."""
+        return self.particles > 64 or not self.uniform_radii or self.normal_load is not None
+
+    def fits_one_row(self) -> bool:
+        """The docs/MODEL.md start (one row at y = h/2, spacing L/N) leaves neighbours apart."""
+        return self.particles == 1 or self.length / self.particles >= 2.0 * self.largest_radius
+
     @property
     def critical_height(self) -> float:
         return critical_height(self.particle_radius, self.wall_radius)
@@ -170,12 +224,19 @@ class Scene:
         """(positions [N,2], velocities [N,2], angles [N], spins [N], X0, V0) as arrays.
 
         Default (docs/MODEL.md): x_i = 1.05 + i L/N (N = 2: the paper's 1.05, 2.102),
-        y = h/2, v = (-0.05, -0.05); then the seeded uniform perturbation of amplitude
+        y = h/2, v = (-0.05, -0.05); when N discs do not fit that one row, a settled random
+        packing at rest (taifric.layer.packing, seeded by (seed, stream)); then the seeded uniform perturbation of amplitude
         ``perturb`` on every coordinate and velocity component (stream ``stream`` of
         seed ``seed``: the same whatever else is in the ensemble or how many threads run).
         """
         n = self.particles
-        if self.initial is None:
+        if self.initial is None and not self.fits_one_row():
+            from .layer.packing import settled_packing
+            pos, vel = settled_packing(self)
+            ang = np.zeros(n)
+            spin = np.zeros(n)
+            X0, V0 = 0.0, 0.0
+        elif self.initial is None:
             x = BOX_ORIGIN + 0.05 + np.arange(n) * self.length / n
             if n == 2 and self.length == 2.0:
                 x = np.array([1.05, 2.102])
@@ -212,6 +273,8 @@ class Scene:
             d["initial"] = InitialState.make(**d["initial"])
         d["velocity"] = tuple(d["velocity"])
         d["eta_t"] = tuple(d["eta_t"])
+        if d.get("radii") is not None:
+            d["radii"] = tuple(d["radii"])
         return Scene(**d)
 
     def parameters(self) -> dict:
@@ -220,6 +283,8 @@ class Scene:
         d["box_length"] = self.length
         d["velocity"] = list(self.velocity)
         d["eta_t"] = list(self.eta_t)
+        if self.radii is not None:
+            d["radii"] = list(self.radii)
         if self.initial is not None:
             d["initial"] = {k: (list(map(list, v)) if k in ("positions", "velocities") else v)
                             for k, v in dataclasses.asdict(self.initial).items()}

@@ -91,8 +91,16 @@ class Protocol:
         return [(k * d, k * d + disc, (k + 1) * d) for k in range(n)]
 
 
+#: Largest N of the small-N engine (its pair loop is O(N²); the many-disc engine takes more).
+SMALL_ENGINE_MAX_PARTICLES = 64
+
+
 def _features(scenes: Sequence[Scene], integrator: str, collisions: bool) -> Features:
     first = scenes[0]
+    if any(s.many_disc for s in scenes):
+        raise ParameterError("particles", f"N = {first.particles}, per-disc radii or a normal load need the "
+                             "many-disc engine", f"taifric.layer.LayerSimulation (this engine: N <= "
+                             f"{SMALL_ENGINE_MAX_PARTICLES}, equal radii, fixed h)")
     for name in ("particles", "drive", "rotation", "clamp", "lever", "box_length", "wall_period",
                  "upper_wall_period", "particle_radius", "wall_radius"):
         vals = {getattr(s, name) for s in scenes}

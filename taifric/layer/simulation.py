@@ -1,0 +1,511 @@
+"""The many-disc engine: an ensemble of large scenes advanced by the kernels of
+:mod:`taifric.layer.kernels` (discs in parallel, velocity Verlet, cell + neighbour lists).
+
+    sim = LayerSimulation(Scene(particles=400, box_length=100, height=5, velocity=0.05),
+                          Protocol(t_end=50), observe=("profiles", "coordination"))
+    result = sim.run()            # a taifric.Result; result.observables: profiles, z, ...
+
+``LayerSimulation.run`` in pseudocode:
+
+    pack scenes -> per-replica arrays; start states (one row, or a settled packing)
+    prime: neighbour lists, forces of the start (a start deeper than the guard is refused)
+    for each stage:  set v, η_t (and V = v for the velocity drive); prime again (Verlet refresh)
+        step in launches of ``steps_per_launch`` steps; at the window start: ∫F, ∫N, x̃ reset
+        at record / sample steps: copy the state out (series, profiles, z)
+    Result: stage ⟨F⟩, ⟨N⟩, μ, F_max/min, V_i; series; observables; status
+"""
+from __future__ import annotations
+
+import math
+import time
+from typing import Optional, Sequence
+
+import numpy as np
+import taichi as ti
+
+from .. import layout as Lo
+from .. import runtime
+from ..errors import ParameterError, check_positive
+from ..geometry import build_wall_tables
+from ..integrators import DEFAULT_DT_WITH_PAIRS, STABILITY_FACTOR, TANGENTIAL_STABILITY, TANGENTIAL_DEFAULT_FRACTION
+from ..scene import Scene
+from . import kernels as K
+from .observables import DEFAULT_BINS, Sampler, check_observables
+
+#: skin of the neighbour lists, in units of r1: lists are rebuilt when a disc moved skin/2
+DEFAULT_SKIN = 0.25
+#: steps per kernel launch (benchmarks/layer.py measured 1 vs 4 vs 16: see renders/bench/LAYER.md)
+DEFAULT_STEPS_PER_LAUNCH = 4
+#: quantities a layer run can record (``record=``), besides observables
+RECORDABLE = ("F", "N", "X", "wall_velocity", "pull", "energy", "position", "velocity", "angle", "spin",
+              "height", "contacts")
+DEFAULT_OVERLAP_LIMIT = 0.9
+#: densest packing fraction of discs in the plane (hexagonal), for list and cell sizes
+_HEX = math.pi / (2 * math.sqrt(3))
+
+
+def _same(scenes, names):
+    for name in names:
+        vals = {str(getattr(s, name)) for s in scenes}
+        if len(vals) > 1:
+            raise ParameterError(name, f"differs between replicas ({sorted(vals)})",
+                                 "one value per ensemble (compiled in or shared); run separate ensembles")
+
+
+def layer_stability_limit(scene: Scene) -> float:
+    """Largest accepted dt (Verlet): 0.32 sqrt(m_min / 2K) for the lightest pair, and 3/4 of
+    the tangential-damping limit (integrators.TANGENTIAL_STABILITY) of the lightest disc."""
+    radii = scene.radii_array()
+    m = 4.0 * radii.min() ** 2
+    limit = STABILITY_FACTOR["verlet"] * math.sqrt(m / 2.0 / scene.stiffness)
+    rate = max(scene.eta_t) * (1.0 / m + (2.0 / m if scene.rotation else 0.0))
+    if rate > 0:
+        limit = min(limit, 0.75 * TANGENTIAL_STABILITY["verlet"] / rate)
+    return limit
+
+
+def layer_default_dt(scene: Scene) -> float:
+    dt = DEFAULT_DT_WITH_PAIRS["verlet"]
+    radii = scene.radii_array()
+    dt = min(dt, DEFAULT_DT_WITH_PAIRS["verlet"] * radii.min() / scene.particle_radius)
+    rate = max(scene.eta_t) * (1.0 / (4 * radii.min() ** 2)) * (3.0 if scene.rotation else 1.0)
+    if rate > 0:
+        dt = min(dt, TANGENTIAL_DEFAULT_FRACTION * TANGENTIAL_STABILITY["verlet"] / rate)
+    return dt
+
+
+class LayerSimulation:
+    """Many discs per replica (N up to 10^5), velocity Verlet, any Protocol.
+
+    scenes: a Scene or a list (model choices and radii shared). dt: default 2.5e-4 (the
+    small-N engine's Verlet default, scaled by r_min/r1). record: names from ``RECORDABLE``
+    every ``record_every`` time units. observe: names from observables.OBSERVABLES, sampled
+    every ``sample_every`` time units in each stage's window (default 100 samples per window).
+    skin: neighbour-list skin in units of r1. steps_per_launch: steps per kernel launch.
+    """
+
+    integrator = "verlet"
+
+    def __init__(self, scenes, protocol, dt: Optional[float] = None, record: Sequence[str] = (),
+                 record_every: Optional[float] = None, observe: Sequence[str] = (),
+                 sample_every: Optional[float] = None, bins: int = DEFAULT_BINS,
+                 skin: float = DEFAULT_SKIN, steps_per_launch: int = DEFAULT_STEPS_PER_LAUNCH,
+                 overlap_limit: float = DEFAULT_OVERLAP_LIMIT, collisions: bool = False):
+        runtime.ensure_init()
+        if isinstance(scenes, Scene):
+            scenes = [scenes]
+        scenes = list(scenes)
+        if not scenes:
+            raise ParameterError("replicas", "no scene given", ">= 1")
+        for s in scenes:
+            if not isinstance(s, Scene):
+                raise ParameterError("scenes", f"expected Scene, got {type(s).__name__}", "Scene objects")
+        if collisions:
+            raise ParameterError("collisions", "the pair event log is not kept for many discs",
+                                 "observe=('collisions',) for the collision rate")
+        _same(scenes, ("particles", "drive", "rotation", "clamp", "lever", "box_length", "wall_period",
+                       "upper_wall_period", "particle_radius", "wall_radius", "radii", "polydispersity"))
+        if len({s.normal_load is None for s in scenes}) > 1:
+            raise ParameterError("normal_load", "set in some replicas only", "all or none")
+        radii = scenes[0].radii_array()
+        for s in scenes[1:]:
+            if not np.array_equal(s.radii_array(), radii):
+                raise ParameterError("radii", "differ between replicas (polydispersity drawn from another seed)",
+                                     "one seed for the radii of an ensemble")
+        first = scenes[0]
+        self.scenes = scenes
+        self.protocol = protocol
+        self.dt = layer_default_dt(first) if dt is None else dt
+        check_positive("dt", self.dt)
+        limit = min(layer_stability_limit(s) for s in scenes)
+        if self.dt > limit:
+            raise ParameterError("dt", f"{self.dt} above the stability limit of verlet for the stiffest "
+                                 "contact", f"(0, {limit:.4g}]")
+        check_positive("skin", skin)
+        check_positive("overlap_limit", overlap_limit)
+        if int(steps_per_launch) != steps_per_launch or not 1 <= steps_per_launch <= 64:
+            raise ParameterError("steps_per_launch", f"got {steps_per_launch!r}", "integers 1..64")
+        self.record_names = tuple(record)
+        for q in self.record_names:
+            if q not in RECORDABLE:
+                raise ParameterError("record", f"unknown quantity {q!r}", ", ".join(RECORDABLE))
+        self.observe = check_observables(observe)
+        if "height" in self.observe and first.normal_load is None:
+            raise ParameterError("observe", "height is measured only under a normal load",
+                                 "normal_load > 0, or leave height out")
+        self.collisions = False
+        self.radii = radii
+        self.n = first.particles
+        self.box_length = first.length
+        self.r_max = float(radii.max())
+        self.r_min = float(radii.min())
+        self.skin = float(skin) * first.particle_radius
+        self.overlap_limit = overlap_limit
+        self.cutoff = 2 * self.r_max + self.skin
+        if self.n > 1 and self.box_length < 2 * self.cutoff:
+            raise ParameterError("box_length", f"{self.box_length} shorter than twice the list reach "
+                                 f"2 (2 r_max + skin) = {2 * self.cutoff:.4g}", f">= {2 * self.cutoff:.4g}")
+        lower, upper = first.walls()
+        tables = build_wall_tables(lower, upper, self.box_length, reach=self.r_max + 0.05)
+        if not tables["regular"]:
+            raise ParameterError("walls", "irregular walls", "evenly spaced equal semicircles (many-disc engine)")
+        self.geom = tables["geom"]
+        # lists and cells: sized from the densest packing of the smallest discs in reach
+        reach = self.cutoff + self.r_min
+        self.max_neighbours = int(math.ceil(_HEX * (reach / self.r_min) ** 2 * 1.15)) + 2
+        self.n_cells_x = max(1, int(self.box_length // self.cutoff))
+        self.cell_x = self.box_length / self.n_cells_x
+        self.y_grid = max(s.height for s in scenes) * (2.0 if first.normal_load is not None else 1.0)
+        self.n_cells_y = max(1, int(self.y_grid // self.cutoff))
+        self.cell_y = self.y_grid / self.n_cells_y
+        side = max(self.cell_x, self.cell_y) + 2 * self.r_min
+        self.cell_capacity = int(math.ceil(_HEX * side * side / (math.pi * self.r_min ** 2) * 1.15)) + 2
+        if first.normal_load is not None:
+            self.cell_capacity *= 2  # the top row also holds discs above the grid
+        tangential = any(s.kt > 0 or max(s.eta_t) > 0 for s in scenes)
+        self.steps_per_launch = int(steps_per_launch)
+        self.features = K.LayerFeatures(
+            drive=first.drive, load=first.normal_load is not None, tangential=tangential,
+            rotation=bool(first.rotation), clamp=bool(first.clamp), contact_lever=first.lever == "contact",
+            track="collisions" in self.observe, steps_per_launch=self.steps_per_launch,
+            max_neighbours=self.max_neighbours, cell_capacity=self.cell_capacity)
+        self._kernels = K.build(self.features)
+        self._single = K.build(K.LayerFeatures(**{**self.features.__dict__, "steps_per_launch": 1}))
+        self._pack(record_every, sample_every, bins)
+        self._prime()
+        ctl = self.a_ctl.to_numpy()
+        ctl[:, K.C_BEGINS] = 0  # contacts of the start are not collisions
+        self.a_ctl.from_numpy(ctl)
+        deep = self.wall[:, K.W_DEEP]
+        limit = overlap_limit * self.r_min
+        bad = np.nonzero(deep > limit)[0]
+        if bad.size:
+            r = int(bad[0])
+            raise ParameterError("height", f"replica {r} (h = {scenes[r].height}) starts with an overlap of "
+                                 f"{deep[r]:.3g} > {limit:.3g} = overlap_limit r_min: the discs do not fit",
+                                 "a larger h, or other initial positions")
+
+    # ------------------------------------------------------------------ packing
+    def _pack(self, record_every, sample_every, bins):
+        scenes = self.scenes
+        R, n = len(scenes), self.n
+        n_sched = max(max(len(s.velocity), len(s.eta_t)) for s in scenes)
+        stages = self.protocol.stages(n_sched)
+        steps = np.rint(np.array(stages) / self.dt).astype(np.int64)
+        if np.any(steps[:, 2] <= steps[:, 1]):
+            raise ParameterError("dt", f"{self.dt} leaves an empty averaging window", "a smaller dt")
+        self.stage_steps = steps
+        self.stage_times = steps * self.dt
+        self.n_steps = int(steps[-1, 2])
+        S = len(stages)
+        fp = np.float64 if runtime.precision() == "f64" else np.float32
+        self.fp = fp
+        self.sched = np.zeros((R, S, 2))
+        ps = np.zeros((R, n, K.NPS), fp)
+        wall = np.zeros((R, K.NW), fp)
+        params = np.zeros((R, K.NWALL - K.NW), fp)
+        for r, s in enumerate(scenes):
+            for name, col in (("velocity", 0), ("eta_t", 1)):
+                vals = getattr(s, name)
+                if len(vals) not in (1, S):
+                    raise ParameterError(name, f"{len(vals)} schedule values for {S} stages", f"1 or {S}")
+                self.sched[r, :, col] = np.broadcast_to(vals, (S,))
+            pos, vel, ang, spin, X0, V0 = s.initial_state()
+            ps[r, :, K.PX], ps[r, :, K.PY] = pos[:, 0], pos[:, 1]
+            ps[r, :, K.VX], ps[r, :, K.VY] = vel[:, 0], vel[:, 1]
+            ps[r, :, K.TH], ps[r, :, K.OM] = ang, spin
+            wall[r, K.W_X] = X0
+            wall[r, K.W_V] = V0 if s.drive != "velocity" else s.velocity[0]
+            wall[r, K.W_H] = s.height
+            wall[r, K.W_FMAX], wall[r, K.W_FMIN] = -1e300, 1e300
+            params[r, :10] = (s.stiffness, s.damping, s.kt, s.upper_offset, s.force, s.wall_mass, s.spring,
+                              s.normal_load or 0.0, s.velocity[0], s.eta_t[0])
+        body = np.stack([self.radii, 4 * self.radii ** 2, 2 * self.radii ** 4], axis=1)
+        ps[:, :, K.RAD], ps[:, :, K.MASS], ps[:, :, K.INER] = body[:, 0], body[:, 1], body[:, 2]
+        geom = self.geom
+        params[:, K.P_PERIOD0 - K.NW:K.P_REACH1 - K.NW + 1] = [geom[0, 0], geom[0, 1], geom[0, 3],
+                                                              geom[1, 0], geom[1, 1], geom[1, 3]]
+        wall = np.concatenate([wall, params], axis=1)
+        Kn, MW = self.max_neighbours, K.WALL_SLOTS
+        C = self.n_cells_x * self.n_cells_y
+        tang = self.features.tangential
+        f = ti.f64 if fp is np.float64 else ti.f32
+        self.a_ps = ti.ndarray(f, (R, n, K.NPS))
+        self.a_ps.from_numpy(ps)
+        self.a_nb = ti.ndarray(ti.i32, (2, R, n, Kn + 2))
+        self.a_nx = ti.ndarray(f, (2, R, n, Kn, 2) if tang else (1, 1, 1, 1, 2))
+        self.a_wx = ti.ndarray(f, (R, n, 2, MW, 3) if tang else (1, 1, 2, MW, 3))
+        if tang:
+            wx = np.zeros((R, n, 2, MW, 3), fp)
+            wx[..., 0] = K.NO_KEY
+            self.a_wx.from_numpy(wx)
+        self.a_cells = ti.ndarray(ti.i32, (R, C, self.cell_capacity + 1))
+        self.a_wall = ti.ndarray(f, (R, K.NWALL))
+        self.a_wall.from_numpy(wall.astype(fp))
+        self.a_ctl = ti.ndarray(ti.i32, (R, K.NC))
+        for a in (self.a_nb, self.a_cells, self.a_ctl):
+            a.fill(0)
+        if not tang:
+            self.a_nx.fill(0)
+        self.body = body
+        self.step = 0
+        self.stage = 0
+        self.acc = np.full((R, S, 4 + 2 * n), np.nan)
+        self.x_window = np.zeros((R, n))
+        self.begins_window = np.zeros(R, np.int64)
+        self.collision_rate = np.full((R, S), np.nan)
+        # records and samples
+        self.rec_every = 0
+        if self.record_names:
+            every = record_every if record_every is not None else max(self.dt, self.n_steps * self.dt / 2000)
+            check_positive("record_every", every)
+            self.rec_every = max(1, int(round(every / self.dt)))
+        self._records = {q: [] for q in self.record_names}
+        self._record_times = []
+        self.sampler = None
+        self.sample_every = 0
+        if set(self.observe) & {"profiles", "coordination"}:
+            window = float(np.min(steps[:, 2] - steps[:, 1]))
+            every = sample_every if sample_every is not None else max(self.dt, window * self.dt / 100)
+            check_positive("sample_every", every)
+            self.sample_every = max(1, int(round(every / self.dt)))
+            self.sampler = Sampler(R, S, self.box_length, self.y_grid, bins)
+        self.wall = wall
+        self._last_observed = -1
+
+    def _args(self):
+        return (self.a_ps, self.a_nb, self.a_nx, self.a_wx, self.a_cells, self.a_wall, self.a_ctl,
+                self.box_length, self.cell_x, self.n_cells_x, self.cell_y, self.n_cells_y, self.skin)
+
+    def _prime(self):
+        self._kernels["prime"](*self._args())
+        self.wall = self.a_wall.to_numpy()
+
+    # ------------------------------------------------------------------ running
+    def _set_stage(self, k: int):
+        self.stage = k
+        wall = self.a_wall.to_numpy()
+        wall[:, K.P_V] = self.sched[:, k, 0]
+        wall[:, K.P_ETAT] = self.sched[:, k, 1]
+        if self.scenes[0].drive == "velocity":
+            wall[:, K.W_V] = self.sched[:, k, 0]
+        self.a_wall.from_numpy(wall)
+        if k > 0 or self.step > 0:
+            self._prime()   # Verlet refresh: accelerations of the state with the stage's values
+
+    def _window(self, k: int, on: bool):
+        wall = self.a_wall.to_numpy()
+        ctl = self.a_ctl.to_numpy()
+        ps = self.a_ps.to_numpy()
+        if on:
+            wall[:, K.W_IF] = wall[:, K.W_IN] = 0.0
+            wall[:, K.W_FMAX], wall[:, K.W_FMIN] = -1e300, 1e300
+            self.x_window = ps[:, :, K.PX].astype(np.float64)
+            self.begins_window = ctl[:, K.C_BEGINS].astype(np.int64)
+            ctl[:, K.C_WINDOW] = 1
+        else:
+            t = (self.stage_steps[k, 2] - self.stage_steps[k, 1]) * self.dt
+            ok = ctl[:, K.C_STATUS] == K.STATUS_OK
+            self.acc[:, k, 0] = np.where(ok, wall[:, K.W_IF] / t, np.nan)
+            self.acc[:, k, 1] = np.where(ok, wall[:, K.W_IN] / t, np.nan)
+            self.acc[:, k, 2] = np.where(ok, wall[:, K.W_FMAX], np.nan)
+            self.acc[:, k, 3] = np.where(ok, wall[:, K.W_FMIN], np.nan)
+            self.acc[:, k, 4:4 + self.n] = self.x_window
+            self.acc[:, k, 4 + self.n:] = np.where(ok[:, None], (ps[:, :, K.PX] - self.x_window) / t, np.nan)
+            self.collision_rate[:, k] = np.where(ok, (ctl[:, K.C_BEGINS] - self.begins_window) / (t * self.n),
+                                                 np.nan)
+            ctl[:, K.C_WINDOW] = 0
+        self.a_wall.from_numpy(wall)
+        self.a_ctl.from_numpy(ctl)
+
+    def _observe(self):
+        s = self.step
+        if s == self._last_observed:
+            return
+        self._last_observed = s
+        need_rec = self.rec_every and s % self.rec_every == 0
+        k = self.stage
+        in_window = self.stage_steps[k, 1] <= s < self.stage_steps[k, 2]
+        need_sample = self.sampler is not None and in_window and s % self.sample_every == 0 \
+            and s > self.stage_steps[k, 1]
+        if not (need_rec or need_sample):
+            return
+        ps = self.a_ps.to_numpy()
+        contacts = self.a_nb.to_numpy()[0, :, :, self.max_neighbours + 1]
+        wall = self.a_wall.to_numpy()
+        running = self.a_ctl.to_numpy()[:, K.C_STATUS] == K.STATUS_OK
+        if need_sample:
+            self.sampler.add(k, ps[:, :, K.PY], ps[:, :, K.VX], contacts, running)
+        if need_rec:
+            self._record_times.append(s * self.dt)
+            m = self.body[:, 1]
+            for q in self.record_names:
+                if q == "F":
+                    v = wall[:, [K.W_F]]
+                elif q == "N":
+                    v = wall[:, [K.W_N]]
+                elif q == "X":
+                    v = wall[:, [K.W_X]]
+                elif q == "wall_velocity":
+                    v = wall[:, [K.W_V]]
+                elif q == "pull":
+                    v = wall[:, [K.W_P]]
+                elif q == "height":
+                    v = wall[:, [K.W_H]]
+                elif q == "energy":
+                    kinetic = 0.5 * (m * (ps[:, :, K.VX] ** 2 + ps[:, :, K.VY] ** 2)
+                                     + self.body[:, 2] * ps[:, :, K.OM] ** 2).sum(axis=1)
+                    v = (kinetic + ps[:, :, K.EL].sum(axis=1))[:, None]
+                elif q == "position":
+                    v = ps[:, :, [K.PX, K.PY]].reshape(len(ps), -1)
+                elif q == "velocity":
+                    v = ps[:, :, [K.VX, K.VY]].reshape(len(ps), -1)
+                elif q == "angle":
+                    v = ps[:, :, K.TH]
+                elif q == "spin":
+                    v = ps[:, :, K.OM]
+                else:  # contacts
+                    v = contacts.astype(float)
+                self._records[q].append(np.array(v, np.float64))
+
+    def _next_event(self) -> int:
+        """The next step at which Python must look: stage or window boundary, record or sample."""
+        s = self.step
+        cands = [self.n_steps]
+        for a, b, c in self.stage_steps:
+            cands += [x for x in (a, b, c) if x > s]
+        if self.rec_every:
+            cands.append((s // self.rec_every + 1) * self.rec_every)
+        if self.sample_every:
+            cands.append((s // self.sample_every + 1) * self.sample_every)
+        return min(cands)
+
+    def advance(self, to_step: int):
+        """Advance every replica to ``to_step``: stage changes, windows, records and samples on the way."""
+        to_step = min(int(to_step), self.n_steps)
+        finite = 1e300 if self.fp is np.float64 else 1e37
+        limit = self.overlap_limit * self.r_min
+        while self.step < to_step:
+            k = self.stage
+            while k < len(self.stage_steps) - 1 and self.step >= self.stage_steps[k, 2]:
+                k += 1
+            if self.step == self.stage_steps[k, 0] and (k != self.stage or self.step == 0):
+                self._set_stage(k)
+            if self.step == self.stage_steps[k, 1]:
+                self._window(k, True)
+            self._observe()
+            target = min(self._next_event(), to_step)
+            args = self._args() + (self.dt, limit, finite)
+            while self.step < target:
+                if target - self.step >= self.steps_per_launch:
+                    self._kernels["step"](*args)
+                    self.step += self.steps_per_launch
+                else:
+                    self._single["step"](*args)
+                    self.step += 1
+            if self.step == self.stage_steps[k, 2]:
+                self._window(k, False)
+        if self.step == self.n_steps:
+            self._observe()
+
+    def run(self, progress: bool = False, on_chunk=None, every_steps=None):
+        """Run to the end of the protocol and return the :class:`~taifric.results.Result`."""
+        bar = None
+        if progress:
+            from tqdm import tqdm
+            bar = tqdm(total=self.n_steps, initial=self.step, unit="step", unit_scale=True, desc="simulate",
+                       leave=False)
+        chunk = max(1, min(self.n_steps, 2000))
+        while self.step < self.n_steps:
+            before = self.step
+            t0 = time.perf_counter()
+            self.advance(self.step + chunk)
+            elapsed = time.perf_counter() - t0
+            if elapsed > 0:
+                chunk = int(max(100, min(chunk * 1.0 / elapsed, 10 ** 7)))
+            if bar is not None:
+                bar.update(self.step - before)
+            if on_chunk is not None:
+                on_chunk(self)
+        if bar is not None:
+            bar.close()
+        return self.result()
+
+    @property
+    def time(self) -> float:
+        return self.step * self.dt
+
+    # ------------------------------------------------------------------ state views
+    def state(self) -> dict:
+        """Current state as NumPy arrays: positions [R, N, 2] (x̃, y), velocities, angles, spins,
+        accelerations [R, N, 2], pair contacts per disc [R, N], wall [R, NW], status [R]."""
+        ps = self.a_ps.to_numpy().astype(np.float64)
+        ctl = self.a_ctl.to_numpy()
+        return dict(positions=ps[:, :, [K.PX, K.PY]], velocities=ps[:, :, [K.VX, K.VY]], angles=ps[:, :, K.TH],
+                    spins=ps[:, :, K.OM], accelerations=ps[:, :, [K.AX, K.AY]],
+                    contacts=self.a_nb.to_numpy()[0, :, :, self.max_neighbours + 1], wall=self.a_wall.to_numpy(),
+                    status=ctl[:, K.C_STATUS], rebuilds=ctl[:, K.C_REBUILDS], elastic=ps[:, :, K.EL])
+
+    def pair_forces(self) -> np.ndarray:
+        """Pair forces on every disc [R, N, 2] from the neighbour lists (no walls)."""
+        out = np.zeros((len(self.scenes), self.n, 2), self.fp)
+        self._kernels["pair_forces"](self.a_ps, self.a_nb, self.a_nx, self.a_wx, self.a_wall, self.a_ctl, out,
+                                     self.box_length)
+        return out
+
+    def result(self):
+        from ..results import Result
+        R, n = len(self.scenes), self.n
+        ps = self.a_ps.to_numpy().astype(np.float64)
+        wall = self.a_wall.to_numpy().astype(np.float64)
+        ctl = self.a_ctl.to_numpy()
+        done = np.array([self.step >= e for _, _, e in self.stage_steps])
+        ok = ctl[:, K.C_STATUS] == K.STATUS_OK
+        acc = np.where(done[None, :, None], self.acc, np.nan)
+        F, N = acc[:, :, 0], acc[:, :, 1]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            mu = F / N
+        series = {}
+        times = np.array(self._record_times)
+        for q, rows in self._records.items():
+            series[q] = np.stack(rows, axis=1) if rows else np.zeros((R, 0, 1))
+        final = np.zeros((R, Lo.state_size(n)))
+        for c, src in enumerate((K.PX, K.PY, K.VX, K.VY, K.TH, K.OM)):
+            final[:, c:Lo.PARTICLE_STRIDE * n:Lo.PARTICLE_STRIDE] = ps[:, :, src]
+        wb = Lo.PARTICLE_STRIDE * n
+        final[:, wb + Lo.WX], final[:, wb + Lo.WV], final[:, wb + Lo.WP] = wall[:, K.W_X], wall[:, K.W_V], wall[:, K.W_P]
+        observables = dict(collision_rate=self.collision_rate, rebuilds=ctl[:, K.C_REBUILDS].astype(float),
+                           final_height=wall[:, K.W_H])
+        if self.sampler is not None:
+            observables.update(self.sampler.results())
+        status = [K.STATUS_NAMES[int(s)] for s in ctl[:, K.C_STATUS]]
+        return Result(
+            parameters=[s.parameters() for s in self.scenes],
+            run=dict(dt=self.dt, integrator="verlet", engine="layer", n_steps=self.n_steps, steps_done=self.step,
+                     record=list(self.record_names), record_every=self.rec_every * self.dt, collisions=False,
+                     overlap_limit=self.overlap_limit, skin=self.skin, steps_per_launch=self.steps_per_launch,
+                     observe=list(self.observe), precision="f64" if self.fp is np.float64 else "f32"),
+            stage_times=np.array(self.stage_times, float), stage_velocity=self.sched[:, :, 0].copy(),
+            stage_eta_t=self.sched[:, :, 1].copy(), stage_F_mean=F, stage_N_mean=N, stage_mu=mu,
+            stage_F_max=acc[:, :, 2], stage_F_min=acc[:, :, 3], stage_V=acc[:, :, 4 + n:],
+            times=times, series=series, events=[np.zeros((0, 3)) for _ in range(R)],
+            events_lost=np.zeros(R, np.int64), max_overlap=wall[:, K.W_DEEP].copy(), status=status,
+            stop_time=np.where(ok, np.nan, wall[:, K.W_STOP]), final_state=final, observables=observables,
+            version=_version())
+
+
+def _version():
+    from .. import __version__
+    return __version__
+
+
+def layer_memory_estimate(scene: Scene, replicas: int, skin: float = DEFAULT_SKIN) -> int:
+    """Bytes a many-disc run of ``replicas`` copies of ``scene`` needs (state, lists, cells;
+    records not counted), checked before anything is allocated."""
+    n = scene.particles
+    r_min = float(scene.radii_array().min())
+    reach = 2 * scene.largest_radius + skin * scene.particle_radius + r_min
+    k = int(math.ceil(_HEX * (reach / r_min) ** 2 * 1.15)) + 4
+    tangential = scene.kt > 0 or max(scene.eta_t) > 0
+    per_disc = K.NPS * 8 * 3 + 2 * k * 4 + (2 * k * 2 * 8 + 2 * K.WALL_SLOTS * 3 * 8 if tangential else 0) + 64
+    return int(replicas) * (n * per_disc + 4096)

@@ -1,0 +1,165 @@
+"""The many-disc engine (taifric.layer): cell lists, Verlet, packings, the loaded wall."""
+import numpy as np
+import pytest
+
+import taifric as tf
+from taifric.errors import ParameterError
+from taifric.layer import LayerSimulation, make_simulation
+from taifric.layer import kernels as K
+from taifric.layer.packing import MAX_OVERLAP, capacity, place, settled_packing
+from taifric.simulation import Simulation
+
+
+def random_discs(n, box_length, height, radius=0.425, spread=0.2, min_gap=-0.3, seed=1, margin=1.2):
+    """Random positions with overlaps up to -min_gap r (a dense, jammed-looking set), some x̃ shifted
+    by whole boxes (unwrapped coordinates) so that contacts straddle the periodic boundary."""
+    rng = np.random.default_rng(seed)
+    radii = radius * (1 + spread * rng.uniform(-1, 1, n))
+    pos = []
+    for _ in range(200 * n):
+        if len(pos) == n:
+            break
+        p = np.array([1 + rng.uniform(0, box_length), rng.uniform(margin, height - margin)])
+        ok = True
+        for q, rq in zip(pos, radii):
+            d = p - q
+            d[0] -= box_length * np.round(d[0] / box_length)
+            if np.hypot(*d) < radii[len(pos)] + rq + min_gap * radius:
+                ok = False
+                break
+        if ok:
+            pos.append(p)
+    assert len(pos) == n, "too dense for random sequential addition"
+    pos = np.array(pos)
+    pos[::3, 0] += box_length * rng.integers(-2, 3, len(pos[::3]))
+    return pos, rng.uniform(-0.5, 0.5, (n, 2)), radii
+
+
+def layer_scene(pos, vel, radii=None, height=10.0, box_length=12.0, **kw):
+    ini = tf.InitialState.make(pos, vel)
+    kw.setdefault("velocity", 0.0)
+    return tf.Scene(particles=len(pos), height=height, box_length=box_length, initial=ini,
+                    radii=None if radii is None else tuple(radii), **kw)
+
+
+def test_cell_list_pair_forces_equal_the_all_pairs_loop_across_the_periodic_boundary():
+    pos, vel, radii = random_discs(100, 12.0, 10.0)
+    sim = LayerSimulation(layer_scene(pos, vel, radii), tf.Protocol(t_end=1.0))
+    lists = sim.pair_forces()[0]
+    ref = np.zeros((len(pos), 2))
+    K.all_pairs(False)(pos, vel, radii, ref, 12.0, tf.Scene().stiffness, tf.Scene().damping)
+    straddling = sum(1 for i in range(len(pos)) for j in range(i)
+                     if abs((pos[i, 0] - 1) % 12 - (pos[j, 0] - 1) % 12) > 6
+                     and np.hypot((pos[i, 0] - pos[j, 0] + 6) % 12 - 6, pos[i, 1] - pos[j, 1]) < radii[i] + radii[j])
+    assert straddling >= 2                       # the periodic boundary is crossed by real contacts
+    assert np.count_nonzero(np.hypot(*ref.T)) > 60
+    # the same contacts summed in the same order (list sorted by j): equal to round-off (bitwise here)
+    np.testing.assert_allclose(lists, ref, rtol=0, atol=1e-12 * np.abs(ref).max())
+
+
+def test_pair_forces_conserve_momentum():
+    pos, vel, radii = random_discs(80, 12.0, 14.0, margin=3.0, min_gap=-0.1, seed=3)
+    scene = layer_scene(pos, vel, radii, height=14.0)
+    sim = LayerSimulation(scene, tf.Protocol(t_end=3.0), record=("velocity", "contacts"), record_every=0.5)
+    res = sim.run()
+    masses = 4 * radii ** 2
+    v = res.series["velocity"][0].reshape(len(res.times), -1, 2)
+    momentum = (masses[None, :, None] * v).sum(axis=1)
+    assert res.series["contacts"][0].sum() > 20             # discs did collide
+    assert np.all(res.max_overlap > 0)
+    np.testing.assert_allclose(momentum, np.broadcast_to(momentum[0], momentum.shape), rtol=0, atol=1e-12)
+    assert np.all(np.abs(sim.state()["positions"][0, :, 1] - 7) < 6.5)   # no wall was touched
+
+
+def test_energy_never_rises_undriven():
+    pos, vel, radii = random_discs(24, 12.0, 4.5, margin=0.95, min_gap=0.0, seed=5)
+    scene = layer_scene(pos, 2 * vel, radii, height=4.5, box_length=12.0, kt=420.0, eta_t=40.0, rotation=True)
+    res = LayerSimulation(scene, tf.Protocol(t_end=2.0), record=("energy",), record_every=5e-3).run()
+    E = res.series["energy"][0, :, 0]
+    assert np.all(np.diff(E) <= 1e-9 * E[0])
+    assert E[-1] < 0.5 * E[0]
+
+
+@pytest.mark.parametrize("options", [{}, dict(kt=42.0, eta_t=8.39, rotation=True)], ids=["normal", "tangential"])
+def test_small_and_large_paths_give_the_same_trajectory_for_ten_discs(options):
+    """Same forces, same Verlet scheme; only the order of the force sums differs (round-off). A
+    contact whose onset lies within round-off of a step begins one step earlier on one path: a
+    jump of order η v_n dt²/m ≈ 1e-7 that the dissipative dynamics contracts again. Tolerance 1e-5
+    on the state, 2e-5 relative on ⟨F⟩ and ⟨N⟩ (measured: 2e-15 at t = 5, 7e-7 at worst)."""
+    scene = tf.Scene(particles=10, box_length=10, height=1.3, velocity=0.03, **options)
+    protocol = tf.Protocol(t_end=5.0)
+    small = tf.Simulation(scene, protocol, integrator="verlet").run()
+    large = LayerSimulation(scene, protocol).run()
+    np.testing.assert_allclose(large.final_state[:, :60], small.final_state[:, :60], rtol=0, atol=1e-5)
+    np.testing.assert_allclose(large.F_mean, small.F_mean, rtol=2e-5)
+    np.testing.assert_allclose(large.N_mean, small.N_mean, rtol=2e-5)
+    np.testing.assert_allclose(large.V, small.V, rtol=0, atol=1e-5)
+
+
+def test_replicas_of_a_large_scene_are_independent():
+    base = tf.Scene(particles=60, box_length=20, height=4.0, velocity=0.1, seed=2)
+    protocol = tf.Protocol(t_end=0.5)
+    together = LayerSimulation([base, base.replace(velocity=0.3, height=4.2)], protocol).run()
+    alone = LayerSimulation(base.replace(velocity=0.3, height=4.2), protocol).run()
+    assert np.array_equal(together.final_state[1], alone.final_state[0])
+    assert not np.array_equal(together.final_state[0], together.final_state[1])
+
+
+def test_a_packing_has_no_overlap_beyond_the_stated_delta_and_is_reproducible():
+    scene = tf.Scene(particles=70, box_length=20, height=5.0, polydispersity=0.2, seed=4)
+    pos, vel = settled_packing(scene)
+    radii = scene.radii_array()
+    assert np.all(vel == 0)
+
+    def overlaps(p):
+        d = p[:, None, :] - p[None, :, :]
+        d[..., 0] -= 20 * np.round(d[..., 0] / 20)
+        o = radii[:, None] + radii[None, :] - np.hypot(d[..., 0], d[..., 1])
+        np.fill_diagonal(o, -1)
+        return o
+
+    assert overlaps(place(70, 20, 5.0, radii, seed=4)).max() < 0     # placed without any contact
+    assert overlaps(pos).max() <= MAX_OVERLAP * radii.min()           # relaxed: at most δ
+    assert not np.array_equal(pos, place(70, 20, 5.0, radii, seed=4))  # and it did move
+    for yw in (0.0, 5.0):   # walls: semicircles of radius 1/2 at integer x (upper: + s, X = 0)
+        cx = np.round(pos[:, 0] - (yw > 0) * scene.upper_offset) + (yw > 0) * scene.upper_offset
+        for shift in (-1, 0, 1):
+            gap = np.hypot(pos[:, 0] - cx - shift, pos[:, 1] - yw) - radii - 0.5
+            assert gap.min() >= -MAX_OVERLAP * radii.min()
+    again, _ = settled_packing(scene.replace(velocity=0.3))
+    other, _ = settled_packing(scene.replace(stream=1))
+    assert np.array_equal(pos, again) and not np.array_equal(pos, other)
+
+
+def test_a_packing_that_cannot_fit_is_a_one_line_error():
+    most = capacity(10.0, 3.0, 0.425)
+    with pytest.raises(ParameterError) as err:
+        tf.Scene(particles=most + 1, box_length=10, height=3.0).initial_state()
+    msg = str(err.value)
+    assert "\n" not in msg and f"{most + 1} discs" in msg and "L = 10" in msg and "h = 3" in msg
+    assert f"at most {most}" in msg
+
+
+def test_the_loaded_wall_at_rest_carries_the_load():
+    load = 40.0
+    scene = tf.Scene(particles=36, box_length=12, height=4.0, velocity=0.0, normal_load=load, wall_mass=5.0)
+    res = LayerSimulation(scene, tf.Protocol(t_end=30.0, average_from=10.0), record=("height",),
+                          record_every=0.5).run()
+    assert res.status == ["ok"]
+    assert res.N_mean[0] == pytest.approx(load, rel=0.02)
+    h = res.series["height"][0, :, 0]
+    assert h[-1] < 4.0 and np.ptp(h[-10:]) < 0.01          # it came down onto the layer and rests
+
+
+def test_the_engine_is_picked_by_size_and_the_small_engine_refuses_many_discs():
+    big = tf.Scene(particles=100, box_length=50, height=3.0)
+    with pytest.raises(ParameterError, match="many-disc engine"):
+        Simulation(big, tf.Protocol(t_end=0.1))
+    assert isinstance(make_simulation(big, tf.Protocol(t_end=0.1)), LayerSimulation)
+    assert isinstance(make_simulation(tf.Scene(particles=2, box_length=2), tf.Protocol(t_end=0.1)), Simulation)
+    with pytest.raises(ParameterError, match="integrator"):
+        make_simulation(big, tf.Protocol(t_end=0.1), integrator="rk4")
+    with pytest.raises(ParameterError, match="radii"):
+        tf.Scene(particles=3, box_length=3, radii=(0.4, 0.4))
+    with pytest.raises(ParameterError, match="polydispersity"):
+        tf.Scene(particles=3, box_length=3, polydispersity=0.7)
