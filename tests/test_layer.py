@@ -163,3 +163,14 @@ def test_the_engine_is_picked_by_size_and_the_small_engine_refuses_many_discs():
         tf.Scene(particles=3, box_length=3, radii=(0.4, 0.4))
     with pytest.raises(ParameterError, match="polydispersity"):
         tf.Scene(particles=3, box_length=3, polydispersity=0.7)
+
+
+@pytest.mark.parametrize("options", [{}, dict(kt=42.0, eta_t=8.39, rotation=True, normal_load=30.0)],
+                         ids=["normal", "tangential-loaded"])
+def test_discs_in_parallel_and_replicas_in_parallel_give_the_same_numbers_bit_for_bit(options):
+    scene = tf.Scene(particles=40, box_length=16, height=4.0, velocity=0.2, polydispersity=0.1, seed=3, **options)
+    protocol = tf.Protocol(t_end=0.5)
+    a = LayerSimulation(scene, protocol, parallel="discs", steps_per_launch=4).run()
+    b = LayerSimulation(scene, protocol, parallel="replicas").run()
+    assert np.array_equal(a.final_state, b.final_state)
+    assert np.array_equal(a.F_mean, b.F_mean) and np.array_equal(a.N_mean, b.N_mean)

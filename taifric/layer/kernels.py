@@ -20,11 +20,15 @@ this order, so that no disc reads in a loop what another writes in it):
     F  (discs)    forces at the new positions with v_pred (contact.contact_force; walls by
                   the floor() rule of the small-N engine, pairs from the list); a = F/m;
                   v = v½ + ½h a; ξ ← ξ + h u_t while touching, ξ = 0 once a contact ends;
-                  guard flags; the displacement after the next drift (atomic max)
-    G  (replicas) F = Σ upper-wall f_x, N = -Σ f_y (serial: the same sum at any thread
-                  count); wall acceleration (drives.wall_acceleration, and (N - P)/M in y
+                  guard flags; the displacement after the next drift (stored per disc)
+    G  (replicas) F = Σ upper-wall f_x, N = -Σ f_y, the deepest overlap and the largest
+                  displacement (serial: the same at any thread count); wall acceleration (drives.wall_acceleration, and (N - P)/M in y
                   under a load); ∫F dt, ∫N dt by the trapezoid rule; guard status; a
                   rebuild is due when some disc will have moved more than skin/2
+
+``step`` runs these as parallel loops over discs (``steps_per_launch`` steps per launch: large N);
+``advance`` runs the same functions with one task per replica and the time loop inside (small N,
+or many replicas: no launch per step). Both give the same numbers bit for bit.
 
 Forces on i are summed over its own contacts (a full neighbour list: each pair is
 evaluated twice, once from each side, with negated inputs, so f_ji = -f_ij bit for bit and
@@ -45,9 +49,10 @@ vec2 = ti.math.vec2
 
 # per-disc floats ps[r, i, :]: state, predicted velocities, accelerations, list origin,
 # upper-wall force, elastic energy, and the body (radius, mass, moment of inertia)
-(PX, PY, VX, VY, VPX, VPY, AX, AY, TH, OM, OMP, AL, XB, YB, FWX, FWY, EL,
- RAD, MASS, INER) = range(20)
-NPS = 20
+# (what a neighbour reads comes first: one cache line)
+(PX, PY, VPX, VPY, RAD, OMP, VX, VY, AX, AY, TH, OM, AL, XB, YB, FWX, FWY, EL,
+ MASS, INER, D2, DEEP) = range(22)
+NPS = 22
 # per-replica floats wall[r, :]: the upper wall and bookkeeping, then the parameters
 (W_X, W_V, W_VP, W_A, W_P, W_H, W_HV, W_HVP, W_HA, W_F, W_N, W_IF, W_IN, W_FMAX, W_FMIN,
  W_MAXD2, W_DEEP, W_STOP, W_STOPV, W_TIME) = range(20)
@@ -68,6 +73,9 @@ STATUS_NAMES = {0: "ok", 1: "non-finite state (NaN or Inf)", 2: "overlap deeper 
 #: slots of wall-contact history per disc and wall (candidate semicircles of one lookup)
 WALL_SLOTS = 4
 NO_KEY = -1.0e300
+#: replicas-in-parallel kernel: a padded outer loop so that each replica is its own CPU task
+#: (the small-N engine's REPLICA_BLOCK, taifric.kernels: a loop of only R iterations runs on one thread)
+REPLICA_BLOCK = 1024
 
 
 @dataclasses.dataclass(frozen=True)
@@ -275,9 +283,11 @@ def build(features: LayerFeatures):
             j = nb[0, r, i, a] // 2
             radius_j = ps[r, j, RAD]
             sep = separation(ps, r, i, j, box_length)
-            dist = sep.norm()
-            overlap = radius_i + radius_j - dist
-            if overlap > 0.0:
+            touch = radius_i + radius_j
+            dist2 = sep.norm_sqr()
+            if dist2 < touch * touch:
+                dist = ti.sqrt(dist2)
+                overlap = touch - dist
                 xi_used = 0.0
                 if ti.static(TANG):
                     xi_used = nx_[0, r, i, a, 0] + h_xi * nx_[0, r, i, a, 1]
@@ -320,16 +330,23 @@ def build(features: LayerFeatures):
         ps[r, i, FWX] = upper.x
         ps[r, i, FWY] = upper.y
         ps[r, i, EL] = elastic
-        ti.atomic_max(wall[r, W_DEEP], deepest)
+        ps[r, i, DEEP] = deepest
 
     @ti.func
-    def wall_forces(ps: ti.template(), n, r):
-        """F = Σ f_x and N = -Σ f_y of the upper wall's contacts (serial: a fixed order)."""
+    def wall_forces(ps: ti.template(), wall: ti.template(), n, r):
+        """F = Σ f_x and N = -Σ f_y of the upper wall's contacts (serial: a fixed order); also
+        the deepest overlap and the largest displacement since the list build (no atomics)."""
         F = 0.0
         N = 0.0
+        deep = wall[r, W_DEEP]
+        d2 = 0.0
         for i in range(n):
             F += ps[r, i, FWX]
             N -= ps[r, i, FWY]
+            deep = ti.max(deep, ps[r, i, DEEP])
+            d2 = ti.max(d2, ps[r, i, D2])
+        wall[r, W_DEEP] = deep
+        wall[r, W_MAXD2] = d2
         return F, N
 
     @ti.func
@@ -369,111 +386,146 @@ def build(features: LayerFeatures):
                                                                  0.0, True)
             store_forces(ps, wall, r, i, force, torque, upper, elastic, deepest)
         for r in range(R):
-            F, N = wall_forces(ps, n, r)
+            F, N = wall_forces(ps, wall, n, r)
             wall[r, W_F] = F
             wall[r, W_N] = N
             wall_accelerations(wall, r, F, N)
             ctl[r, C_REBUILD] = 0
             wall[r, W_MAXD2] = 0.0
 
+    @ti.func
+    def drift_disc(ps: ti.template(), nb: ti.template(), nx_: ti.template(), cells: ti.template(),
+                   wall: ti.template(), ctl: ti.template(), r, i, h, box_length, cell_x, nx, cell_y, ny):
+        """A: half-kick and drift of disc i (disc 0 also moves the wall); binning if a rebuild is due."""
+        if i == 0:
+            if ti.static(DYNAMIC):
+                half = wall[r, W_V] + 0.5 * h * wall[r, W_A]
+                wall[r, W_X] += h * half
+                wall[r, W_V] = half
+                wall[r, W_VP] = half + 0.5 * h * wall[r, W_A]
+            else:
+                wall[r, W_V] = wall[r, P_V]
+                wall[r, W_VP] = wall[r, P_V]
+                wall[r, W_X] += h * wall[r, P_V]
+            wall[r, W_P] += h * wall[r, P_V]
+            if ti.static(LOAD):
+                half = wall[r, W_HV] + 0.5 * h * wall[r, W_HA]
+                wall[r, W_H] += h * half
+                wall[r, W_HV] = half
+                wall[r, W_HVP] = half + 0.5 * h * wall[r, W_HA]
+        for c in ti.static([(PX, VX, VPX, AX), (PY, VY, VPY, AY)]):
+            half = ps[r, i, c[1]] + 0.5 * h * ps[r, i, c[3]]
+            ps[r, i, c[0]] += h * half
+            ps[r, i, c[1]] = half
+            ps[r, i, c[2]] = half + 0.5 * h * ps[r, i, c[3]]
+        if ti.static(ROT):
+            half = ps[r, i, OM] + 0.5 * h * ps[r, i, AL]
+            ps[r, i, TH] += h * half
+            ps[r, i, OM] = half
+            ps[r, i, OMP] = half + 0.5 * h * ps[r, i, AL]
+        if ctl[r, C_REBUILD] == 1:
+            bin_disc(ps, nb, nx_, cells, ctl, r, i, box_length, cell_x, nx, cell_y, ny)
+
+    @ti.func
+    def kick_disc(ps: ti.template(), nb: ti.template(), nx_: ti.template(), wx: ti.template(),
+                  wall: ti.template(), ctl: ti.template(), r, i, h, box_length, overlap_limit, finite_bound):
+        """F: forces at the new position with the predicted velocities; second half-kick; guard
+        flags; the displacement after the next drift, from the list's origin."""
+        force, torque, upper, elastic, deepest = disc_forces(ps, nb, nx_, wx, wall, ctl, r, i, box_length, h, True)
+        store_forces(ps, wall, r, i, force, torque, upper, elastic, deepest)
+        ps[r, i, VX] += 0.5 * h * ps[r, i, AX]
+        ps[r, i, VY] += 0.5 * h * ps[r, i, AY]
+        if ti.static(ROT):
+            ps[r, i, OM] += 0.5 * h * ps[r, i, AL]
+        bad = 0
+        for c in ti.static([PX, PY, VX, VY, OM]):
+            if not (ti.abs(ps[r, i, c]) <= finite_bound):
+                bad = STATUS_NONFINITE
+        if bad == 0 and deepest > overlap_limit:
+            bad = STATUS_OVERLAP
+        if bad == 0 and (ps[r, i, PY] < 0.0 or ps[r, i, PY] > wall[r, W_H]):
+            bad = STATUS_ESCAPED
+        if bad != 0:
+            ti.atomic_max(ctl[r, C_BAD], bad)
+        dx = h * (ps[r, i, VX] + 0.5 * h * ps[r, i, AX]) + ps[r, i, PX] - ps[r, i, XB]
+        dy = h * (ps[r, i, VY] + 0.5 * h * ps[r, i, AY]) + ps[r, i, PY] - ps[r, i, YB]
+        ps[r, i, D2] = dx * dx + dy * dy
+
+    @ti.func
+    def close_step(ps: ti.template(), cells: ti.template(), wall: ti.template(), ctl: ti.template(), r, n, h,
+                   half_skin2):
+        """G: wall forces and kick, integrals, guard; is a rebuild due at the next step?"""
+        F_old = wall[r, W_F]
+        N_old = wall[r, W_N]
+        F, N = wall_forces(ps, wall, n, r)
+        wall[r, W_F] = F
+        wall[r, W_N] = N
+        wall_accelerations(wall, r, F, N)
+        if ti.static(DYNAMIC):
+            wall[r, W_V] += 0.5 * h * wall[r, W_A]
+        if ti.static(LOAD):
+            wall[r, W_HV] += 0.5 * h * wall[r, W_HA]
+        if ctl[r, C_WINDOW] == 1:
+            wall[r, W_IF] += 0.5 * h * (F_old + F)
+            wall[r, W_IN] += 0.5 * h * (N_old + N)
+            wall[r, W_FMAX] = ti.max(wall[r, W_FMAX], F)
+            wall[r, W_FMIN] = ti.min(wall[r, W_FMIN], F)
+        wall[r, W_TIME] += h
+        ctl[r, C_REBUILD] = 0
+        if wall[r, W_MAXD2] > half_skin2:
+            ctl[r, C_REBUILD] = 1
+            ctl[r, C_REBUILDS] += 1
+            clear_cells(cells, r)
+        wall[r, W_MAXD2] = 0.0
+        if ctl[r, C_BAD] != 0:
+            ctl[r, C_STATUS] = ctl[r, C_BAD]
+            wall[r, W_STOP] = wall[r, W_TIME]
+            wall[r, W_STOPV] = wall[r, W_DEEP]
+
     @ti.kernel
     def step(ps: Arr, nb: Arr, nx_: Arr, wx: Arr, cells: Arr, wall: Arr, ctl: Arr,
              box_length: float, cell_x: float, nx: ti.i32, cell_y: float, ny: ti.i32, skin: float,
              dt: float, overlap_limit: float, finite_bound: float):
-        """``steps_per_launch`` velocity-Verlet steps of every running replica (module docstring)."""
+        """``steps_per_launch`` steps, discs in parallel: four parallel loops per step (module docstring)."""
         R = ps.shape[0]
         n = ps.shape[1]
-        h = dt
-        half_skin2 = 0.25 * skin * skin
         for _ in ti.static(range(SPL)):
-            # A: half-kick and drift (discs; the wall by disc 0); binning if a rebuild is due
             for r, i in ti.ndrange(R, n):
                 if ctl[r, C_STATUS] == STATUS_OK:
-                    if i == 0:
-                        if ti.static(DYNAMIC):
-                            half = wall[r, W_V] + 0.5 * h * wall[r, W_A]
-                            wall[r, W_X] += h * half
-                            wall[r, W_V] = half
-                            wall[r, W_VP] = half + 0.5 * h * wall[r, W_A]
-                        else:
-                            wall[r, W_V] = wall[r, P_V]
-                            wall[r, W_VP] = wall[r, P_V]
-                            wall[r, W_X] += h * wall[r, P_V]
-                        wall[r, W_P] += h * wall[r, P_V]
-                        if ti.static(LOAD):
-                            half = wall[r, W_HV] + 0.5 * h * wall[r, W_HA]
-                            wall[r, W_H] += h * half
-                            wall[r, W_HV] = half
-                            wall[r, W_HVP] = half + 0.5 * h * wall[r, W_HA]
-                    for c in ti.static([(PX, VX, VPX, AX), (PY, VY, VPY, AY)]):
-                        half = ps[r, i, c[1]] + 0.5 * h * ps[r, i, c[3]]
-                        ps[r, i, c[0]] += h * half
-                        ps[r, i, c[1]] = half
-                        ps[r, i, c[2]] = half + 0.5 * h * ps[r, i, c[3]]
-                    if ti.static(ROT):
-                        half = ps[r, i, OM] + 0.5 * h * ps[r, i, AL]
-                        ps[r, i, TH] += h * half
-                        ps[r, i, OM] = half
-                        ps[r, i, OMP] = half + 0.5 * h * ps[r, i, AL]
-                    if ctl[r, C_REBUILD] == 1:
-                        bin_disc(ps, nb, nx_, cells, ctl, r, i, box_length, cell_x, nx, cell_y, ny)
-            # L: neighbour lists (only replicas whose discs moved more than skin/2)
+                    drift_disc(ps, nb, nx_, cells, wall, ctl, r, i, dt, box_length, cell_x, nx, cell_y, ny)
             for r, i in ti.ndrange(R, n):
                 if ctl[r, C_REBUILD] == 1 and ctl[r, C_STATUS] == STATUS_OK:
                     list_disc(ps, nb, nx_, cells, ctl, r, i, box_length, cell_x, nx, cell_y, ny, skin)
-            # F: forces at the new positions with the predicted velocities; second half-kick; guard
             for r, i in ti.ndrange(R, n):
                 if ctl[r, C_STATUS] == STATUS_OK:
-                    force, torque, upper, elastic, deepest = disc_forces(ps, nb, nx_, wx, wall, ctl, r, i,
-                                                                         box_length, h, True)
-                    store_forces(ps, wall, r, i, force, torque, upper, elastic, deepest)
-                    ps[r, i, VX] += 0.5 * h * ps[r, i, AX]
-                    ps[r, i, VY] += 0.5 * h * ps[r, i, AY]
-                    if ti.static(ROT):
-                        ps[r, i, OM] += 0.5 * h * ps[r, i, AL]
-                    bad = 0
-                    for c in ti.static([PX, PY, VX, VY, OM]):
-                        if not (ti.abs(ps[r, i, c]) <= finite_bound):
-                            bad = STATUS_NONFINITE
-                    if bad == 0 and deepest > overlap_limit:
-                        bad = STATUS_OVERLAP
-                    if bad == 0 and (ps[r, i, PY] < 0.0 or ps[r, i, PY] > wall[r, W_H]):
-                        bad = STATUS_ESCAPED
-                    if bad != 0:
-                        ti.atomic_max(ctl[r, C_BAD], bad)
-                    # where the next drift takes the disc, measured from the list's origin
-                    dx = h * (ps[r, i, VX] + 0.5 * h * ps[r, i, AX]) + ps[r, i, PX] - ps[r, i, XB]
-                    dy = h * (ps[r, i, VY] + 0.5 * h * ps[r, i, AY]) + ps[r, i, PY] - ps[r, i, YB]
-                    ti.atomic_max(wall[r, W_MAXD2], dx * dx + dy * dy)
-            # G: wall forces and kick, integrals, guard; is a rebuild due at the next step?
+                    kick_disc(ps, nb, nx_, wx, wall, ctl, r, i, dt, box_length, overlap_limit, finite_bound)
             for r in range(R):
                 if ctl[r, C_STATUS] == STATUS_OK:
-                    F_old = wall[r, W_F]
-                    N_old = wall[r, W_N]
-                    F, N = wall_forces(ps, n, r)
-                    wall[r, W_F] = F
-                    wall[r, W_N] = N
-                    wall_accelerations(wall, r, F, N)
-                    if ti.static(DYNAMIC):
-                        wall[r, W_V] += 0.5 * h * wall[r, W_A]
-                    if ti.static(LOAD):
-                        wall[r, W_HV] += 0.5 * h * wall[r, W_HA]
-                    if ctl[r, C_WINDOW] == 1:
-                        wall[r, W_IF] += 0.5 * h * (F_old + F)
-                        wall[r, W_IN] += 0.5 * h * (N_old + N)
-                        wall[r, W_FMAX] = ti.max(wall[r, W_FMAX], F)
-                        wall[r, W_FMIN] = ti.min(wall[r, W_FMIN], F)
-                    wall[r, W_TIME] += h
-                    ctl[r, C_REBUILD] = 0
-                    if wall[r, W_MAXD2] > half_skin2:
-                        ctl[r, C_REBUILD] = 1
-                        ctl[r, C_REBUILDS] += 1
-                        clear_cells(cells, r)
-                    wall[r, W_MAXD2] = 0.0
-                    if ctl[r, C_BAD] != 0:
-                        ctl[r, C_STATUS] = ctl[r, C_BAD]
-                        wall[r, W_STOP] = wall[r, W_TIME]
-                        wall[r, W_STOPV] = wall[r, W_DEEP]
+                    close_step(ps, cells, wall, ctl, r, n, dt, 0.25 * skin * skin)
+
+    @ti.kernel
+    def advance(ps: Arr, nb: Arr, nx_: Arr, wx: Arr, cells: Arr, wall: Arr, ctl: Arr,
+                box_length: float, cell_x: float, nx: ti.i32, cell_y: float, ny: ti.i32, skin: float,
+                dt: float, overlap_limit: float, finite_bound: float, n_steps: ti.i32):
+        """``n_steps`` steps, replicas in parallel (one task each, its discs in turn): the same
+        per-disc functions in the same order as ``step``, so the same numbers bit for bit; no
+        launch per step (small N, or many replicas)."""
+        R = ps.shape[0]
+        n = ps.shape[1]
+        ti.loop_config(block_dim=REPLICA_BLOCK)
+        for it in range(R * REPLICA_BLOCK):
+            if it % REPLICA_BLOCK == 0:
+                r = it // REPLICA_BLOCK
+                for _ in range(n_steps):
+                    if ctl[r, C_STATUS] == STATUS_OK:
+                        for i in range(n):
+                            drift_disc(ps, nb, nx_, cells, wall, ctl, r, i, dt, box_length, cell_x, nx, cell_y, ny)
+                        if ctl[r, C_REBUILD] == 1:
+                            for i in range(n):
+                                list_disc(ps, nb, nx_, cells, ctl, r, i, box_length, cell_x, nx, cell_y, ny, skin)
+                        for i in range(n):
+                            kick_disc(ps, nb, nx_, wx, wall, ctl, r, i, dt, box_length, overlap_limit, finite_bound)
+                        close_step(ps, cells, wall, ctl, r, n, dt, 0.25 * skin * skin)
 
     @ti.kernel
     def pair_forces(ps: Arr, nb: Arr, nx_: Arr, wx: Arr, wall: Arr, ctl: Arr, out: Arr, box_length: float):
@@ -483,7 +535,7 @@ def build(features: LayerFeatures):
             out[r, i, 0] = force.x
             out[r, i, 1] = force.y
 
-    return {"prime": prime, "step": step, "pair_forces": pair_forces}
+    return {"prime": prime, "step": step, "advance": advance, "pair_forces": pair_forces}
 
 
 @functools.lru_cache(maxsize=None)
@@ -497,9 +549,10 @@ def all_pairs(clamp: bool = False):
             for j in range(pos.shape[0]):
                 if j != i:
                     sep = vec2(minimum_image(pos[i, 0] - pos[j, 0], box_length), pos[i, 1] - pos[j, 1])
-                    dist = sep.norm()
-                    overlap = radii[i] + radii[j] - dist
-                    if overlap > 0.0:
+                    touch = radii[i] + radii[j]
+                    if sep.norm_sqr() < touch * touch:
+                        dist = sep.norm()
+                        overlap = touch - dist
                         f, _, _ = contact_force(sep / dist, overlap, vec2(vel[j, 0] - vel[i, 0], vel[j, 1] - vel[i, 1]),
                                                 radii[i], 0.0, radii[j], 0.0, 0.0, stiffness, damping, 0.0, 0.0,
                                                 clamp, False)

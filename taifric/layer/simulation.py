@@ -40,6 +40,11 @@ DEFAULT_STEPS_PER_LAUNCH = 4
 RECORDABLE = ("F", "N", "X", "wall_velocity", "pull", "energy", "position", "velocity", "angle", "spin",
               "height", "contacts")
 DEFAULT_OVERLAP_LIMIT = 0.9
+#: "discs" (parallel loops over discs, a launch per few steps) from this N on for one replica;
+#: below it, and for several replicas, "replicas" (one task per replica, the time loop inside).
+#: Measured: benchmarks/layer.py, renders/bench/LAYER.md.
+DISCS_PARALLEL_FROM = 1000
+PARALLEL = ("discs", "replicas")
 #: densest packing fraction of discs in the plane (hexagonal), for list and cell sizes
 _HEX = math.pi / (2 * math.sqrt(3))
 
@@ -90,7 +95,8 @@ class LayerSimulation:
                  record_every: Optional[float] = None, observe: Sequence[str] = (),
                  sample_every: Optional[float] = None, bins: int = DEFAULT_BINS,
                  skin: float = DEFAULT_SKIN, steps_per_launch: int = DEFAULT_STEPS_PER_LAUNCH,
-                 overlap_limit: float = DEFAULT_OVERLAP_LIMIT, collisions: bool = False):
+                 overlap_limit: float = DEFAULT_OVERLAP_LIMIT, collisions: bool = False,
+                 parallel: Optional[str] = None):
         runtime.ensure_init()
         if isinstance(scenes, Scene):
             scenes = [scenes]
@@ -164,6 +170,12 @@ class LayerSimulation:
             self.cell_capacity *= 2  # the top row also holds discs above the grid
         tangential = any(s.kt > 0 or max(s.eta_t) > 0 for s in scenes)
         self.steps_per_launch = int(steps_per_launch)
+        if parallel is None:
+            few = len(scenes) < runtime.available_cores()
+            parallel = "discs" if few and self.n >= DISCS_PARALLEL_FROM else "replicas"
+        if parallel not in PARALLEL:
+            raise ParameterError("parallel", f"unknown mode {parallel!r}", ", ".join(PARALLEL))
+        self.parallel = parallel
         self.features = K.LayerFeatures(
             drive=first.drive, load=first.normal_load is not None, tangential=tangential,
             rotation=bool(first.rotation), clamp=bool(first.clamp), contact_lever=first.lever == "contact",
@@ -396,6 +408,10 @@ class LayerSimulation:
             self._observe()
             target = min(self._next_event(), to_step)
             args = self._args() + (self.dt, limit, finite)
+            while self.step < target and self.parallel == "replicas":
+                count = min(target - self.step, 1 << 30)
+                self._kernels["advance"](*args, count)
+                self.step += count
             while self.step < target:
                 if target - self.step >= self.steps_per_launch:
                     self._kernels["step"](*args)
@@ -483,7 +499,7 @@ class LayerSimulation:
             parameters=[s.parameters() for s in self.scenes],
             run=dict(dt=self.dt, integrator="verlet", engine="layer", n_steps=self.n_steps, steps_done=self.step,
                      record=list(self.record_names), record_every=self.rec_every * self.dt, collisions=False,
-                     overlap_limit=self.overlap_limit, skin=self.skin, steps_per_launch=self.steps_per_launch,
+                     overlap_limit=self.overlap_limit, skin=self.skin, steps_per_launch=self.steps_per_launch, parallel=self.parallel,
                      observe=list(self.observe), precision="f64" if self.fp is np.float64 else "f32"),
             stage_times=np.array(self.stage_times, float), stage_velocity=self.sched[:, :, 0].copy(),
             stage_eta_t=self.sched[:, :, 1].copy(), stage_F_mean=F, stage_N_mean=N, stage_mu=mu,

@@ -1,0 +1,237 @@
+"""Many-disc benchmark (issue 13): ns per particle-step of the many-disc engine for N = 10^2 … 10^4
+on 1 and 2 threads, the crossover with the small-N engine (one replica, Verlet), the launch
+structure (steps per launch), and LAMMPS (``pair_style granular`` hooke + velocity damping, the
+same contact law, packing, dt, skin; one MPI rank) as an optional peer.
+
+    python3.11 -m benchmarks.layer [--quick] [--out renders/bench/LAYER.md]
+
+Every configuration runs in its own process (Taichi is initialised once per process, with
+its thread count); the configurations of one table are interleaved and the best of
+``--repeat`` is kept, so the ratios are measured side by side in one run.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import platform
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+
+REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+DT = 2.5e-4
+SKIN = 0.25          # in units of r1, as the engine's default
+RADIUS = 0.425
+HEIGHT = 5.0
+VELOCITY = 0.05
+
+
+def layer_scene(n: int):
+    """N discs, L = N/4 wall periods, h = 5 (four to five rows), wall at v = 0.05; a seeded
+    jittered-lattice packing (no relaxation, so LAMMPS gets exactly the same start) with small
+    seeded velocities."""
+    import numpy as np
+    import taifric as tf
+    from taifric.layer.packing import place
+    L = max(4.0, float(math.ceil(n / 4)))
+    pos = place(n, L, HEIGHT, np.full(n, RADIUS), seed=11)
+    vel = np.random.default_rng(12).uniform(-0.05, 0.05, (n, 2))
+    return tf.Scene(particles=n, box_length=L, height=HEIGHT, velocity=VELOCITY,
+                    initial=tf.InitialState.make(pos, vel)), pos, vel, L
+
+
+def _steps(n: int, budget: float) -> int:
+    return int(max(200, min(20000, budget / n)))
+
+
+# ---------------------------------------------------------------------------- workers
+def worker(job: dict) -> dict:
+    import taifric as tf
+    tf.init(threads=job["threads"])
+    n = job["n"]
+    scene, *_ = layer_scene(n)
+    steps = _steps(n, job["budget"])
+    total = steps * 3 + 100
+    protocol = tf.Protocol(t_end=total * DT)
+    if job["engine"] == "small":
+        from taifric.simulation import Simulation
+        sim = Simulation(scene, protocol, integrator="verlet", dt=DT)
+    else:
+        from taifric.layer import LayerSimulation
+        sim = LayerSimulation(scene, protocol, dt=DT, steps_per_launch=job.get("spl", 4), skin=SKIN)
+    sim.advance(100)  # compile and warm
+    best = math.inf
+    for k in range(3):
+        t0 = time.perf_counter()
+        sim.advance(100 + (k + 1) * steps)
+        best = min(best, time.perf_counter() - t0)
+    rusage = os.times()
+    return dict(job, steps=steps, seconds=best, ns=best / steps / n * 1e9,
+                cpu_over_wall=(rusage.user + rusage.system) / max(rusage.elapsed, 1e-9))
+
+
+LAMMPS_INPUT = """units lj
+dimension 2
+atom_style sphere
+boundary p f p
+atom_modify map array
+comm_modify vel yes
+read_data {data}
+group discs type 1
+group lower type 2
+group upper type 3
+set group discs mass {mass}
+pair_style granular
+pair_coeff * * hooke {k} {eta} tangential linear_nohistory 0.0 0.0 damping velocity
+neighbor {skin} bin
+neigh_modify delay 0 every 1 check yes exclude type 2 2 exclude type 3 3 exclude type 2 3
+fix integrate discs nve/sphere disc
+fix plane all enforce2d
+fix drive upper move linear {v} 0.0 0.0
+timestep {dt}
+thermo {steps}
+run 100
+run {steps}
+"""
+
+
+def lammps_job(job: dict) -> dict:
+    """One LAMMPS run of the same scene: discs of type 1, wall semicircles as frozen discs
+    (radius 1/2 at integer x, y = 0; upper at x + s, y = h moved with the wall)."""
+    import numpy as np
+    exe = shutil.which("lmp") or shutil.which("lmp_serial")
+    n = job["n"]
+    scene, pos, vel, L = layer_scene(n)
+    steps = _steps(n, job["budget"])
+    with tempfile.TemporaryDirectory() as tmp:
+        rows = []
+        for i in range(n):
+            rows.append((1, 2 * RADIUS, 4 / math.pi, pos[i, 0] - 1.0, pos[i, 1]))
+        for j in range(int(L)):
+            rows.append((2, 1.0, 1.0, j + 0.0, 0.0))
+            rows.append((3, 1.0, 1.0, (j + scene.upper_offset) % L, HEIGHT))
+        with open(os.path.join(tmp, "layer.data"), "w") as f:
+            f.write(f"layer\n\n{len(rows)} atoms\n3 atom types\n0 {L} xlo xhi\n-1.0 {HEIGHT + 1.0} ylo yhi\n"
+                    f"-0.5 0.5 zlo zhi\n\nAtoms # sphere\n\n")
+            for a, (t, d, rho, x, y) in enumerate(rows, 1):
+                f.write(f"{a} {t} {d} {rho} {x:.17g} {y:.17g} 0.0\n")
+            f.write("\nVelocities\n\n")
+            for a in range(1, len(rows) + 1):
+                vx, vy = (vel[a - 1] if a <= n else (VELOCITY if rows[a - 1][0] == 3 else 0.0, 0.0))
+                f.write(f"{a} {vx:.17g} {vy:.17g} 0 0 0 0\n")
+        with open(os.path.join(tmp, "in.layer"), "w") as f:
+            f.write(LAMMPS_INPUT.format(data="layer.data", mass=4 * RADIUS ** 2, k=scene.stiffness,
+                                        eta=scene.damping, skin=SKIN * RADIUS, v=VELOCITY, dt=DT, steps=steps))
+        best = math.inf
+        for _ in range(3):
+            out = subprocess.run([exe, "-in", "in.layer", "-log", "none", "-screen", "log.txt"], cwd=tmp,
+                                 capture_output=True, text=True, env=dict(os.environ, OMP_NUM_THREADS="1"))
+            text = open(os.path.join(tmp, "log.txt")).read() if os.path.exists(os.path.join(tmp, "log.txt")) else ""
+            loops = [line for line in text.splitlines() if line.startswith("Loop time of")]
+            if out.returncode != 0 or len(loops) < 2:
+                return dict(job, error=(out.stderr or text)[-300:])
+            best = min(best, float(loops[-1].split()[3]))
+    return dict(job, steps=steps, seconds=best, ns=best / steps / n * 1e9)
+
+
+def run_job(job: dict) -> dict:
+    cmd = [sys.executable, "-m", "benchmarks.layer", "--worker", json.dumps(job)]
+    out = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True)
+    if out.returncode != 0:
+        return dict(job, error=out.stderr.strip().splitlines()[-1] if out.stderr.strip() else "failed")
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+# ---------------------------------------------------------------------------- the tables
+def interleaved(jobs, repeat):
+    """Run every job ``repeat`` times, interleaved; keep the fastest of each."""
+    best = {}
+    for _ in range(repeat):
+        for key, job in jobs:
+            res = lammps_job(job) if job.get("engine") == "lammps" else run_job(job)
+            if "error" in res:
+                best.setdefault(key, res)
+                continue
+            if key not in best or "error" in best[key] or res["ns"] < best[key]["ns"]:
+                best[key] = res
+    return best
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--quick", action="store_true", help="fewer sizes and steps (CI smoke)")
+    p.add_argument("--repeat", type=int, default=2)
+    p.add_argument("--out", default=os.path.join(REPO, "renders", "bench", "LAYER.md"))
+    p.add_argument("--worker", default=None, help=argparse.SUPPRESS)
+    args = p.parse_args(argv)
+    if args.worker:
+        print(json.dumps(worker(json.loads(args.worker))))
+        return 0
+    budget = 2e5 if args.quick else 2e6
+    sizes = [100, 1000] if args.quick else [100, 300, 1000, 3000, 10000]
+    small_sizes = [10, 20] if args.quick else [10, 20, 40, 64]
+    have_lammps = shutil.which("lmp") or shutil.which("lmp_serial")
+    t0 = time.time()
+    jobs = []
+    for n in sizes:
+        for threads in (1, 2):
+            jobs.append(((n, "layer", threads), dict(engine="layer", n=n, threads=threads, budget=budget)))
+        if have_lammps:
+            jobs.append(((n, "lammps", 1), dict(engine="lammps", n=n, threads=1, budget=budget)))
+    scaling = interleaved(jobs, args.repeat)
+    cjobs = []
+    for n in small_sizes:
+        for engine in ("small", "layer"):
+            for threads in (1, 2):
+                cjobs.append(((n, engine, threads), dict(engine=engine, n=n, threads=threads, budget=budget / 4)))
+    cross = interleaved(cjobs, args.repeat)
+    ljobs = []
+    for n in ([100, 1000] if args.quick else [100, 1000, 10000]):
+        for spl in (1, 4, 16):
+            ljobs.append(((n, spl), dict(engine="layer", n=n, threads=2, budget=budget / 2, spl=spl)))
+    launch = interleaved(ljobs, args.repeat)
+    lines = ["# Many-disc engine: ns per particle-step", "",
+             f"Machine: {platform.processor() or platform.machine()}, {os.cpu_count()} CPU threads, shared with "
+             f"other agents' jobs (load average {os.getloadavg()[0]:.1f} at the end): absolute numbers are slow "
+             "and noisy; compare only the ratios, each table measured side by side (interleaved, best of "
+             f"{args.repeat}) in one run. Scene: N discs, L = N/4, h = 5, v = 0.05, r1 = 0.425, dt = {DT}, "
+             f"skin {SKIN} r1, same jittered-lattice packing and velocities for every engine. "
+             f"Total time {time.time() - t0:.0f} s. `python3.11 -m benchmarks.layer`.", "",
+             "## Cost against N (many-disc engine) and LAMMPS", "",
+             "| N | 1 thread | 2 threads | speed-up | LAMMPS 1 rank | LAMMPS / ours (1 thread) | LAMMPS / ours (2 threads) |",
+             "| --- | --- | --- | --- | --- | --- | --- |"]
+    for n in sizes:
+        a, b = scaling.get((n, "layer", 1), {}), scaling.get((n, "layer", 2), {})
+        c = scaling.get((n, "lammps", 1), {"error": "LAMMPS not installed (apt-get install lammps)"})
+        fa, fb = a.get("ns", float("nan")), b.get("ns", float("nan"))
+        fc = c.get("ns", float("nan"))
+        lam = f"{fc:.0f}" if "ns" in c else c.get("error", "")[:60]
+        lines.append(f"| {n} | {fa:.0f} | {fb:.0f} | {fa / fb:.2f} | {lam} | {fc / fa:.2f} | {fc / fb:.2f} |")
+    lines += ["", "## Crossover: small-N engine (replicas in parallel, O(N²) pairs) against the many-disc engine, one replica, Verlet", "",
+              "| N | small, 1 thread | layer, 1 thread | small, 2 threads | layer, 2 threads | small / layer (2 threads) |",
+              "| --- | --- | --- | --- | --- | --- |"]
+    for n in small_sizes:
+        g = lambda e, t: cross.get((n, e, t), {}).get("ns", float("nan"))
+        lines.append(f"| {n} | {g('small', 1):.0f} | {g('layer', 1):.0f} | {g('small', 2):.0f} | {g('layer', 2):.0f} | "
+                     f"{g('small', 2) / g('layer', 2):.2f} |")
+    lines += ["", "## Launch structure: steps per kernel launch (2 threads)", "",
+              "| N | 1 step | 4 steps | 16 steps |", "| --- | --- | --- | --- |"]
+    for n in sorted({k[0] for k in launch}):
+        lines.append("| " + " | ".join([str(n)] + [f"{launch.get((n, s), {}).get('ns', float('nan')):.0f}"
+                                                  for s in (1, 4, 16)]) + " |")
+    errors = [r for tab in (scaling, cross, launch) for r in tab.values() if "error" in r]
+    if errors:
+        lines += ["", "Errors: " + "; ".join(f"{e['engine']} N={e['n']}: {e['error']}" for e in errors[:5])]
+    os.makedirs(os.path.dirname(args.out), exist_ok=True)
+    with open(args.out, "w") as f:
+        f.write("\n".join(lines) + "\n")
+    print("\n".join(lines))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
