@@ -230,12 +230,16 @@ def build(features: LayerFeatures):
                     centre_y = wall[r, W_H]
                     wall_velocity = vec2(wall[r, W_VP], wall[r, W_HVP])
                 u = pos_i.x - BOX_ORIGIN - shift
+                # a disc farther than r_i + r_w from the wall's centre line touches none of it
+                count = 0
+                first = 0
                 period = wall[r, P_PERIOD0 + 3 * w]
                 radius_w = wall[r, P_RADIUS0 + 3 * w]
                 reach = wall[r, P_REACH0 + 3 * w]
-                # the same floor() rule as the small-N engine's regular walls
-                first = ti.cast(ti.ceil((u - reach) / period), ti.i32)
-                count = ti.cast(ti.floor((u + reach) / period), ti.i32) - first + 1
+                if ti.abs(pos_i.y - centre_y) < radius_i + radius_w:
+                    # the same floor() rule as the small-N engine's regular walls
+                    first = ti.cast(ti.ceil((u - reach) / period), ti.i32)
+                    count = ti.cast(ti.floor((u + reach) / period), ti.i32) - first + 1
                 old_key = ti.Vector([0.0] * MW)
                 old_xi = ti.Vector([0.0] * MW)
                 old_slip = ti.Vector([0.0] * MW)
@@ -413,16 +417,24 @@ def build(features: LayerFeatures):
                 wall[r, W_H] += h * half
                 wall[r, W_HV] = half
                 wall[r, W_HVP] = half + 0.5 * h * wall[r, W_HA]
-        for c in ti.static([(PX, VX, VPX, AX), (PY, VY, VPY, AY)]):
-            half = ps[r, i, c[1]] + 0.5 * h * ps[r, i, c[3]]
-            ps[r, i, c[0]] += h * half
-            ps[r, i, c[1]] = half
-            ps[r, i, c[2]] = half + 0.5 * h * ps[r, i, c[3]]
+        # read the row first, then write it (fewer reloads of the array's address arithmetic)
+        x = vec2(ps[r, i, PX], ps[r, i, PY])
+        v = vec2(ps[r, i, VX], ps[r, i, VY])
+        a = vec2(ps[r, i, AX], ps[r, i, AY])
+        half = v + 0.5 * h * a
+        x += h * half
+        predicted = half + 0.5 * h * a
+        ps[r, i, PX] = x.x
+        ps[r, i, PY] = x.y
+        ps[r, i, VX] = half.x
+        ps[r, i, VY] = half.y
+        ps[r, i, VPX] = predicted.x
+        ps[r, i, VPY] = predicted.y
         if ti.static(ROT):
-            half = ps[r, i, OM] + 0.5 * h * ps[r, i, AL]
-            ps[r, i, TH] += h * half
-            ps[r, i, OM] = half
-            ps[r, i, OMP] = half + 0.5 * h * ps[r, i, AL]
+            half_spin = ps[r, i, OM] + 0.5 * h * ps[r, i, AL]
+            ps[r, i, TH] += h * half_spin
+            ps[r, i, OM] = half_spin
+            ps[r, i, OMP] = half_spin + 0.5 * h * ps[r, i, AL]
         if ctl[r, C_REBUILD] == 1:
             bin_disc(ps, nb, nx_, cells, ctl, r, i, box_length, cell_x, nx, cell_y, ny)
 
@@ -432,24 +444,38 @@ def build(features: LayerFeatures):
         """F: forces at the new position with the predicted velocities; second half-kick; guard
         flags; the displacement after the next drift, from the list's origin."""
         force, torque, upper, elastic, deepest = disc_forces(ps, nb, nx_, wx, wall, ctl, r, i, box_length, h, True)
-        store_forces(ps, wall, r, i, force, torque, upper, elastic, deepest)
-        ps[r, i, VX] += 0.5 * h * ps[r, i, AX]
-        ps[r, i, VY] += 0.5 * h * ps[r, i, AY]
+        # the same arithmetic as store_forces + v += h/2 a, from locals
+        acc = vec2(force.x / ps[r, i, MASS], force.y / ps[r, i, MASS])
+        v = vec2(ps[r, i, VX], ps[r, i, VY]) + 0.5 * h * acc
+        x = vec2(ps[r, i, PX], ps[r, i, PY])
+        base = vec2(ps[r, i, XB], ps[r, i, YB])
+        spin = ps[r, i, OM]
+        alpha = 0.0
         if ti.static(ROT):
-            ps[r, i, OM] += 0.5 * h * ps[r, i, AL]
+            alpha = torque / ps[r, i, INER]
+            spin += 0.5 * h * alpha
         bad = 0
-        for c in ti.static([PX, PY, VX, VY, OM]):
-            if not (ti.abs(ps[r, i, c]) <= finite_bound):
-                bad = STATUS_NONFINITE
+        if not (ti.abs(x.x) <= finite_bound and ti.abs(x.y) <= finite_bound and ti.abs(v.x) <= finite_bound
+                and ti.abs(v.y) <= finite_bound and ti.abs(spin) <= finite_bound):
+            bad = STATUS_NONFINITE
         if bad == 0 and deepest > overlap_limit:
             bad = STATUS_OVERLAP
-        if bad == 0 and (ps[r, i, PY] < 0.0 or ps[r, i, PY] > wall[r, W_H]):
+        if bad == 0 and (x.y < 0.0 or x.y > wall[r, W_H]):
             bad = STATUS_ESCAPED
         if bad != 0:
             ti.atomic_max(ctl[r, C_BAD], bad)
-        dx = h * (ps[r, i, VX] + 0.5 * h * ps[r, i, AX]) + ps[r, i, PX] - ps[r, i, XB]
-        dy = h * (ps[r, i, VY] + 0.5 * h * ps[r, i, AY]) + ps[r, i, PY] - ps[r, i, YB]
-        ps[r, i, D2] = dx * dx + dy * dy
+        moved = h * (v + 0.5 * h * acc) + x - base
+        ps[r, i, AX] = acc.x
+        ps[r, i, AY] = acc.y
+        ps[r, i, AL] = alpha
+        ps[r, i, VX] = v.x
+        ps[r, i, VY] = v.y
+        ps[r, i, OM] = spin
+        ps[r, i, FWX] = upper.x
+        ps[r, i, FWY] = upper.y
+        ps[r, i, EL] = elastic
+        ps[r, i, DEEP] = deepest
+        ps[r, i, D2] = moved.norm_sqr()
 
     @ti.func
     def close_step(ps: ti.template(), cells: ti.template(), wall: ti.template(), ctl: ti.template(), r, n, h,
