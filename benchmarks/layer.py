@@ -62,16 +62,16 @@ def worker(job: dict) -> dict:
         sim = Simulation(scene, protocol, integrator="verlet", dt=DT)
     else:
         from taifric.layer import LayerSimulation
-        sim = LayerSimulation(scene, protocol, dt=DT, steps_per_launch=job.get("spl", 4), skin=SKIN)
+        sim = LayerSimulation(scene, protocol, dt=DT, steps_per_launch=job.get("spl", 4), skin=SKIN,
+                              parallel=job.get("parallel"))
     sim.advance(100)  # compile and warm
     best = math.inf
     for k in range(3):
         t0 = time.perf_counter()
         sim.advance(100 + (k + 1) * steps)
         best = min(best, time.perf_counter() - t0)
-    rusage = os.times()
     return dict(job, steps=steps, seconds=best, ns=best / steps / n * 1e9,
-                cpu_over_wall=(rusage.user + rusage.system) / max(rusage.elapsed, 1e-9))
+                mode=getattr(sim, "parallel", "replicas"))
 
 
 LAMMPS_INPUT = """units lj
@@ -173,26 +173,30 @@ def main(argv=None):
         return 0
     budget = 2e5 if args.quick else 2e6
     sizes = [100, 1000] if args.quick else [100, 300, 1000, 3000, 10000]
-    small_sizes = [10, 20] if args.quick else [10, 20, 40, 64]
+    small_sizes = [10, 64] if args.quick else [2, 5, 10, 20, 64, 300, 1000, 3000, 10000]
     have_lammps = shutil.which("lmp") or shutil.which("lmp_serial")
     t0 = time.time()
     jobs = []
     for n in sizes:
         for threads in (1, 2):
-            jobs.append(((n, "layer", threads), dict(engine="layer", n=n, threads=threads, budget=budget)))
+            jobs.append(((n, "layer", threads), dict(engine="layer", n=n, threads=threads, budget=budget,
+                                                     parallel="discs" if threads == 2 else "replicas")))
         if have_lammps:
             jobs.append(((n, "lammps", 1), dict(engine="lammps", n=n, threads=1, budget=budget)))
     scaling = interleaved(jobs, args.repeat)
     cjobs = []
     for n in small_sizes:
-        for engine in ("small", "layer"):
-            for threads in (1, 2):
-                cjobs.append(((n, engine, threads), dict(engine=engine, n=n, threads=threads, budget=budget / 4)))
+        if n <= 64:
+            cjobs.append(((n, "small", 1), dict(engine="small", n=n, threads=1, budget=budget / 4)))
+        for parallel in ("replicas", "discs"):
+            cjobs.append(((n, parallel, 2), dict(engine="layer", n=n, threads=2, budget=budget / 4,
+                                                 parallel=parallel)))
     cross = interleaved(cjobs, args.repeat)
     ljobs = []
     for n in ([100, 1000] if args.quick else [100, 1000, 10000]):
         for spl in (1, 4, 16):
-            ljobs.append(((n, spl), dict(engine="layer", n=n, threads=2, budget=budget / 2, spl=spl)))
+            ljobs.append(((n, spl), dict(engine="layer", n=n, threads=2, budget=budget / 2, spl=spl,
+                                         parallel="discs")))
     launch = interleaved(ljobs, args.repeat)
     lines = ["# Many-disc engine: ns per particle-step", "",
              f"Machine: {platform.processor() or platform.machine()}, {os.cpu_count()} CPU threads, shared with "
@@ -211,13 +215,15 @@ def main(argv=None):
         fc = c.get("ns", float("nan"))
         lam = f"{fc:.0f}" if "ns" in c else c.get("error", "")[:60]
         lines.append(f"| {n} | {fa:.0f} | {fb:.0f} | {fa / fb:.2f} | {lam} | {fc / fa:.2f} | {fc / fb:.2f} |")
-    lines += ["", "## Crossover: small-N engine (replicas in parallel, O(N²) pairs) against the many-disc engine, one replica, Verlet", "",
-              "| N | small, 1 thread | layer, 1 thread | small, 2 threads | layer, 2 threads | small / layer (2 threads) |",
+    lines += ["", "## Crossover, one replica, Verlet: the small-N engine (O(N²) pairs, one task per replica) "
+              "against the many-disc engine with replicas in parallel (one task per replica, time loop inside) "
+              "and with discs in parallel (a launch per 4 steps, 2 threads)", "",
+              "| N | small-N engine | layer, replicas in parallel | layer, discs in parallel (2 threads) | small / layer-replicas | layer-replicas / layer-discs |",
               "| --- | --- | --- | --- | --- | --- |"]
     for n in small_sizes:
-        g = lambda e, t: cross.get((n, e, t), {}).get("ns", float("nan"))
-        lines.append(f"| {n} | {g('small', 1):.0f} | {g('layer', 1):.0f} | {g('small', 2):.0f} | {g('layer', 2):.0f} | "
-                     f"{g('small', 2) / g('layer', 2):.2f} |")
+        g = lambda e: cross.get((n, e, 1 if e == "small" else 2), {}).get("ns", float("nan"))
+        lines.append(f"| {n} | {g('small'):.0f} | {g('replicas'):.0f} | {g('discs'):.0f} | "
+                     f"{g('small') / g('replicas'):.2f} | {g('replicas') / g('discs'):.2f} |")
     lines += ["", "## Launch structure: steps per kernel launch (2 threads)", "",
               "| N | 1 step | 4 steps | 16 steps |", "| --- | --- | --- | --- |"]
     for n in sorted({k[0] for k in launch}):

@@ -134,6 +134,9 @@ class Result:
                 d["stop_time"] = float(self.stop_time[r])
             if self.run.get("collisions"):
                 d["collision_events"] = int(len(self.events[r]))
+            for q in ("coordination", "collision_rate", "final_height"):   # many-disc runs
+                if q in (getattr(self, "observables", None) or {}):
+                    d[q] = [_num(v) for v in np.ravel(self.observables[q][r])]
             reps.append(d)
         return dict(version=self.version, run=self.run, replicas=reps,
                     stopped=[dict(replica=r, time=t, cause=why) for r, t, why in self.stopped()])
@@ -153,6 +156,10 @@ class Result:
             arrays["series_" + q] = a
         for r, e in enumerate(self.events):
             arrays[f"events_{r}"] = e
+        observables = getattr(self, "observables", None) or {}  # many-disc runs (taifric.layer)
+        meta["observables"] = list(observables)
+        for q, a in observables.items():
+            arrays["observable_" + q] = np.asarray(a)
         arrays["meta"] = np.array(json.dumps(meta))
         write_npz_atomic(path, arrays)
 
@@ -168,13 +175,15 @@ class Result:
                 fields = {k: z[k] for k in cls._ARRAYS}
                 series = {q: z["series_" + q] for q in meta["series"]}
                 events = [z[f"events_{r}"] for r in range(len(meta["parameters"]))]
+                observables = {q: z["observable_" + q] for q in meta.get("observables", [])}
         except ParameterError:
             raise
         except (OSError, ValueError, KeyError, json.JSONDecodeError, EOFError) as exc:
             raise ParameterError("result file", f"cannot read {path}: {type(exc).__name__}",
                                  "a .npz written by taifric") from None
+        extra = dict(observables=observables) if observables else {}
         return cls(parameters=meta["parameters"], run=meta["run"], status=meta["status"],
-                   series=series, events=events, version=meta["version"], **fields)
+                   series=series, events=events, version=meta["version"], **extra, **fields)
 
 
 def _num(x):

@@ -174,3 +174,36 @@ def test_discs_in_parallel_and_replicas_in_parallel_give_the_same_numbers_bit_fo
     b = LayerSimulation(scene, protocol, parallel="replicas").run()
     assert np.array_equal(a.final_state, b.final_state)
     assert np.array_equal(a.F_mean, b.F_mean) and np.array_equal(a.N_mean, b.N_mean)
+
+
+def test_a_layer_result_with_observables_saves_loads_and_prints(tmp_path):
+    scene = tf.Scene(particles=30, box_length=12, height=4.0, velocity=0.2, normal_load=20.0)
+    res = LayerSimulation(scene, tf.Protocol(t_end=3.0), observe=("profiles", "coordination", "collisions"),
+                          record=("F", "height"), record_every=0.05).run()
+    obs = res.observables
+    assert obs["density_profile"].shape == (1, 1, 40)
+    # every disc centre is counted once per sample: ρ integrates to N / L over the layer
+    width = np.diff(obs["profile_y"])[0]
+    assert (obs["density_profile"][0, 0] * width).sum() == pytest.approx(30 / 12, rel=1e-9)
+    assert 0 < obs["coordination"][0, 0] < 6
+    res.save(tmp_path / "layer.npz")
+    back = tf.load(str(tmp_path / "layer.npz"))
+    assert np.array_equal(back.observables["density_profile"], obs["density_profile"])
+    assert np.array_equal(back.series["height"], res.series["height"])
+    d = res.to_dict()["replicas"][0]
+    assert d["coordination"] == [pytest.approx(obs["coordination"][0, 0])]
+
+
+def test_simulate_runs_a_many_disc_layer_from_the_command_line():
+    import json
+    import subprocess
+    import sys
+    out = subprocess.run([sys.executable, "-m", "taifric.cli", "simulate", "--particles", "400", "--box-length", "100",
+                          "--height", "5", "--t-end", "0.2", "--json"], capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    rep = json.loads(out.stdout)["replicas"][0]
+    assert rep["status"] == "ok" and rep["particles"] == 400 and len(rep["V"]) == 400
+    bad = subprocess.run([sys.executable, "-m", "taifric.cli", "simulate", "--particles", "4000", "--box-length",
+                          "100", "--height", "5", "--t-end", "0.2"], capture_output=True, text=True)
+    assert bad.returncode == 2 and len(bad.stderr.strip().splitlines()[-1]) > 0
+    assert "at most" in bad.stderr and "Traceback" not in bad.stderr

@@ -406,7 +406,7 @@ class LayerSimulation:
             if self.step == self.stage_steps[k, 1]:
                 self._window(k, True)
             self._observe()
-            target = min(self._next_event(), to_step)
+            target = int(min(self._next_event(), to_step))
             args = self._args() + (self.dt, limit, finite)
             while self.step < target and self.parallel == "replicas":
                 count = min(target - self.step, 1 << 30)
@@ -497,7 +497,7 @@ class LayerSimulation:
         status = [K.STATUS_NAMES[int(s)] for s in ctl[:, K.C_STATUS]]
         return Result(
             parameters=[s.parameters() for s in self.scenes],
-            run=dict(dt=self.dt, integrator="verlet", engine="layer", n_steps=self.n_steps, steps_done=self.step,
+            run=dict(dt=float(self.dt), integrator="verlet", engine="layer", n_steps=int(self.n_steps), steps_done=int(self.step),
                      record=list(self.record_names), record_every=self.rec_every * self.dt, collisions=False,
                      overlap_limit=self.overlap_limit, skin=self.skin, steps_per_launch=self.steps_per_launch, parallel=self.parallel,
                      observe=list(self.observe), precision="f64" if self.fp is np.float64 else "f32"),
