@@ -41,6 +41,9 @@ class Result:
 
     def __init__(self, **fields):
         self.__dict__.update(fields)
+        if "stage_temperature" not in fields and "stage_F_mean" in fields:
+            # an engine (or a file) that does not measure it: NaN, never a missing field
+            self.stage_temperature = np.full(np.shape(fields["stage_F_mean"]), np.nan)
 
     # ------------------------------------------------------------------ construction
     @classmethod
