@@ -13,9 +13,11 @@ from ..errors import ParameterError
 from ..integrators import DEFAULT_INTEGRATOR
 from ..scene import Scene
 
-#: Measured (benchmarks/layer.py, one replica, Verlet, both engines side by side in one run):
-#: the many-disc engine is faster from this N on.
-CROSSOVER_PARTICLES = 48
+#: Measured (benchmarks/layer.py, renders/bench/LAYER.md, one replica, Verlet, side by side): the
+#: many-disc engine with replicas in parallel is 2.4-4.6x faster than the small-N engine already at
+#: N = 2-64. The small-N engine is kept below this N all the same: it has rk4-event, collision
+#: logs and checkpoints, which the many-disc engine has not (yet).
+CROSSOVER_PARTICLES = 65
 
 
 def uses_layer_engine(scenes, integrator=None) -> bool:

@@ -40,10 +40,12 @@ DEFAULT_STEPS_PER_LAUNCH = 4
 RECORDABLE = ("F", "N", "X", "wall_velocity", "pull", "energy", "position", "velocity", "angle", "spin",
               "height", "contacts")
 DEFAULT_OVERLAP_LIMIT = 0.9
-#: "discs" (parallel loops over discs, a launch per few steps) from this N on for one replica;
-#: below it, and for several replicas, "replicas" (one task per replica, the time loop inside).
-#: Measured: benchmarks/layer.py, renders/bench/LAYER.md.
-DISCS_PARALLEL_FROM = 1000
+#: "discs" (parallel loops over discs, a launch per few steps) from this N on for one replica on
+#: the CPU (always on CUDA); below it, and for several replicas, "replicas" (one task per replica,
+#: the time loop inside). Measured (benchmarks/layer.py, renders/bench/LAYER.md, 2 shared cores):
+#: discs in parallel on 2 threads never beat one replica task on 1 thread up to N = 10^4 (0.02x at
+#: N = 20, 0.55x at N = 3000): four parallel loops per step cost more than they split.
+DISCS_PARALLEL_FROM = 100_000
 PARALLEL = ("discs", "replicas")
 #: densest packing fraction of discs in the plane (hexagonal), for list and cell sizes
 _HEX = math.pi / (2 * math.sqrt(3))
@@ -172,7 +174,8 @@ class LayerSimulation:
         self.steps_per_launch = int(steps_per_launch)
         if parallel is None:
             few = len(scenes) < runtime.available_cores()
-            parallel = "discs" if few and self.n >= DISCS_PARALLEL_FROM else "replicas"
+            cuda = runtime.settings()["arch"] == "cuda"
+            parallel = "discs" if cuda or (few and self.n >= DISCS_PARALLEL_FROM) else "replicas"
         if parallel not in PARALLEL:
             raise ParameterError("parallel", f"unknown mode {parallel!r}", ", ".join(PARALLEL))
         self.parallel = parallel
