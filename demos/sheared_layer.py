@@ -26,7 +26,7 @@ os.makedirs(out, exist_ok=True)
 if args.smoke:
     L, heights, velocities, t_end, frames_every = 8.0, (3.0,), (0.03, 0.3), 4.0, 0.1
 else:
-    L, heights, velocities, t_end, frames_every = 40.0, (3.0, 4.5, 6.0), (0.003, 0.01, 0.03, 0.1, 0.3), 200.0, 1.0
+    L, heights, velocities, t_end, frames_every = 30.0, (3.0, 4.5, 6.0), (0.003, 0.01, 0.03, 0.1, 0.3), 100.0, 0.5
 PRESSURE = 2.0  # normal load per wall period
 
 curves, rows, last = {}, [], None
