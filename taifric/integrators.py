@@ -50,7 +50,7 @@ def default_dt(integrator: str, scenes) -> float:
         dt = min(dt, TANGENTIAL_DEFAULT_FRACTION * TANGENTIAL_STABILITY[integrator] / rate)
     return dt
 #: Refused above: factor × sqrt(m / (2 K)) (the pair contact, the stiffest). Measured limits
-#: (benchmarks/stability.py; a confined two-particle run at h = 1.46 binds first):
+#: (taifric/bench/stability.py; a confined two-particle run at h = 1.46 binds first):
 #: rk4-event 1.445, rk4 1.148, verlet 0.431 (dt 0.0134, 0.0106, 0.0040); refused at 3/4 of them.
 STABILITY_FACTOR = {"rk4-event": 1.08, "rk4": 0.86, "verlet": 0.32}
 #: Largest number of sub-steps per step for rk4-event (events beyond it are taken at the step end).

@@ -3,7 +3,7 @@ on 1 and 2 threads, the crossover with the small-N engine (one replica, Verlet),
 structure (steps per launch), and LAMMPS (``pair_style granular`` hooke + velocity damping, the
 same contact law, packing, dt, skin; one MPI rank) as an optional peer.
 
-    python3.11 -m benchmarks.layer [--quick] [--out renders/bench/LAYER.md]
+    python3.11 -m taifric.bench.layer [--quick] [--out renders/bench/LAYER.md]
 
 Every configuration runs in its own process (Taichi is initialised once per process, with
 its thread count); the configurations of one table are interleaved and the best of
@@ -139,7 +139,7 @@ def lammps_job(job: dict) -> dict:
 
 
 def run_job(job: dict) -> dict:
-    cmd = [sys.executable, "-m", "benchmarks.layer", "--worker", json.dumps(job)]
+    cmd = [sys.executable, "-m", "taifric.bench.layer", "--worker", json.dumps(job)]
     out = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True)
     if out.returncode != 0:
         return dict(job, error=out.stderr.strip().splitlines()[-1] if out.stderr.strip() else "failed")
@@ -204,7 +204,7 @@ def main(argv=None):
              "and noisy; compare only the ratios, each table measured side by side (interleaved, best of "
              f"{args.repeat}) in one run. Scene: N discs, L = N/4, h = 5, v = 0.05, r1 = 0.425, dt = {DT}, "
              f"skin {SKIN} r1, same jittered-lattice packing and velocities for every engine. "
-             f"Total time {time.time() - t0:.0f} s. `python3.11 -m benchmarks.layer`.", "",
+             f"Total time {time.time() - t0:.0f} s. `python3.11 -m taifric.bench.layer`.", "",
              "## Cost against N (many-disc engine) and LAMMPS", "",
              "| N | 1 thread | 2 threads | speed-up | LAMMPS 1 rank | LAMMPS / ours (1 thread) | LAMMPS / ours (2 threads) |",
              "| --- | --- | --- | --- | --- | --- | --- |"]

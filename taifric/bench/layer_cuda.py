@@ -1,8 +1,8 @@
 """Many-disc engine on CUDA: ns per particle-step for N = 10^3 … 10^5 (discs in parallel).
 
-    python3.11 -m benchmarks.layer_cuda [--sizes 1000,10000,100000] [--out renders/bench/LAYER-CUDA.md]
+    python3.11 -m taifric.bench.layer_cuda [--sizes 1000,10000,100000] [--out renders/bench/LAYER-CUDA.md]
 
-Without a CUDA device it refuses in one line (exit status 2). Same scene as benchmarks/layer.py
+Without a CUDA device it refuses in one line (exit status 2). Same scene as taifric/bench/layer.py
 (L = N/4, h = 5, v = 0.05, dt = 2.5e-4); float64.
 """
 from __future__ import annotations
@@ -22,16 +22,16 @@ def main(argv=None):
     args = p.parse_args(argv)
     import ctypes.util
     if ctypes.util.find_library("cuda") is None:
-        print("benchmarks.layer_cuda: no CUDA driver (libcuda) on this machine; run it where a GPU is",
+        print("taifric.bench.layer_cuda: no CUDA driver (libcuda) on this machine; run it where a GPU is",
               file=sys.stderr)
         return 2
     import taifric as tf
     try:
         tf.init(arch="cuda")
     except tf.ParameterError as exc:
-        print(f"benchmarks.layer_cuda: {exc}", file=sys.stderr)
+        print(f"taifric.bench.layer_cuda: {exc}", file=sys.stderr)
         return 2
-    from benchmarks.layer import DT, layer_scene
+    from taifric.bench.layer import DT, layer_scene
     from taifric.layer import LayerSimulation
     lines = ["# Many-disc engine on CUDA", "", "| N | steps per launch | ns per particle-step |", "| --- | --- | --- |"]
     for n in (int(v) for v in args.sizes.split(",")):
