@@ -158,6 +158,9 @@ class LayerSimulation:
         if not tables["regular"]:
             raise ParameterError("walls", "irregular walls", "evenly spaced equal semicircles (many-disc engine)")
         self.geom = tables["geom"]
+        if np.any(np.floor(2 * self.geom[:, 3] / self.geom[:, 0]) + 1 > K.WALL_SLOTS):
+            raise ParameterError("radii", f"r_max = {self.r_max:.4g} reaches more than {K.WALL_SLOTS} semicircles "
+                                 "of a wall", "smaller discs (r_max + r2 < 1.45 wall periods)")
         # lists and cells: sized from the densest packing of the smallest discs in reach
         reach = self.cutoff + self.r_min
         self.max_neighbours = int(math.ceil(_HEX * (reach / self.r_min) ** 2 * 1.15)) + 2
