@@ -37,6 +37,7 @@ import dataclasses
 import functools
 import hashlib
 import json
+import logging
 import os
 import signal
 import sys
@@ -611,6 +612,13 @@ def session(args, command: str):
         raise KeyboardInterrupt
 
     old = signal.signal(signal.SIGTERM, on_term) if threading.current_thread() is threading.main_thread() else None
+    # Dask logs its own tracebacks when the scheduler goes away (reconnect attempts, cancelled
+    # futures); the lines that say what happened and how to resume are taifric's
+    dask_logs = [logging.getLogger(name) for name in ["distributed"] + [
+        n for n in list(logging.root.manager.loggerDict) if n.startswith("distributed.")]]
+    dask_levels = [log.level for log in dask_logs]
+    for log in dask_logs:
+        log.setLevel(logging.CRITICAL)
     hint = (f"; continue with: taifric {command} --resume {args.checkpoint_dir}" if args.checkpoint_dir
             else " (use --checkpoint-dir DIR to keep finished tasks)")
     try:
@@ -633,6 +641,8 @@ def session(args, command: str):
             finally:
                 deactivate()
     finally:
+        for log, level in zip(dask_logs, dask_levels):
+            log.setLevel(level)
         if old is not None:
             signal.signal(signal.SIGTERM, old)
 
