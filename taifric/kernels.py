@@ -130,8 +130,7 @@ def _registers_for(features: Features):
 def _general(features: Features):
     """The former engine (N a runtime number) behind the same calls."""
     from . import kernels_v1
-    old = kernels_v1.build(kernels_v1.Features(**{k: v for k, v in dataclasses.asdict(features).items()
-                                                  if k != "particles"}))
+    old = kernels_v1.build(dataclasses.replace(features, particles=0))  # one kernel for any N
 
     def advance(state, step_begin, step_end, rec, rec_first):
         s = state

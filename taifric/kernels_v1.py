@@ -19,7 +19,6 @@ loops. The order of one step is in ARCHITECTURE.md ("One time step"). White nois
 (Features.noise) enters at one point, after the integrator's step: taifric.noise.
 """
 
-import dataclasses
 import functools
 
 import taichi as ti
@@ -32,32 +31,11 @@ from .geometry import BOX_ORIGIN, minimum_image, parity, wrap
 from .integrators import MAX_SUBSTEPS
 from .noise import accumulate_kinetic, apply_velocity_kick
 
-#: Iterations of the padded outer loop per replica. Taichi 1.7's CPU backend hands a
-#: range-for to its threads in blocks; with a loop of only R iterations all of them
-#: land in one block, on one thread. A loop of R * REPLICA_BLOCK iterations with
-#: block_dim = REPLICA_BLOCK makes each replica its own block, so even R = 2 uses two
-#: cores (measured: user/real 1.94 for R = 2, 2.0 for R = 8).
-REPLICA_BLOCK = 1024
+# the compile-time choices are kernels.Features (the same key for both engines); this
+# engine ignores ``particles`` (N is a runtime number here): kernels._general passes 0
+from .kernels import REPLICA_BLOCK, Features  # noqa: E402
 
 vec2 = ti.math.vec2
-
-
-@dataclasses.dataclass(frozen=True)
-class Features:
-    """Compile-time model choices. Two runs with equal features share compiled kernels."""
-
-    integrator: str = "rk4-event"
-    drive: str = "velocity"
-    pairs: bool = False             # N > 1: particle-particle contacts
-    tangential: bool = False        # any K_t or η_t nonzero
-    tangential_spring: bool = False # any K_t nonzero: per-contact history ξ
-    rotation: bool = False          # θ, ω evolve (else held at 0)
-    clamp: bool = False             # normal force clamped at 0
-    contact_lever: bool = False     # lever arm r - δ/2 instead of r
-    collisions: bool = False        # log particle-pair contact events
-    regular_walls: bool = True      # evenly spaced equal semicircles: lookup by floor()
-    noise: bool = False             # some replica has σ > 0: white-noise kicks (taifric.noise)
-    replica_block: int = REPLICA_BLOCK  # 1 on CUDA (a GPU thread per replica)
 
 
 @functools.lru_cache(maxsize=None)
