@@ -186,6 +186,15 @@ def _json(x):
 
 
 # ---------------------------------------------------------------------- figures
+def _save(fig, out, name, made):
+    """Write ``fig`` as out/name (110 dpi), close it, and add its path to ``made``."""
+    import matplotlib.pyplot as plt
+    path = os.path.join(out, name)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    made.append(path)
+
+
 def figures(out, points, f0):
     import matplotlib
     matplotlib.use("Agg")
@@ -223,10 +232,7 @@ def figures(out, points, f0):
         fig.legend(handles, classes, loc="lower center", ncol=min(len(classes), 6), fontsize=7)
         fig.suptitle(f"{b}: dominant locking class (colour) and ⟨F⟩ (numbers); x: h, y: v", fontsize=9)
         fig.tight_layout(rect=(0, 0.08, 1, 0.95))
-        path = os.path.join(out, f"phase_{b}.png")
-        fig.savefig(path, dpi=110)
-        plt.close(fig)
-        made.append(path)
+        _save(fig, out, f"phase_{b}.png", made)
         # occupation of collision classes and of the trap against σ, per h (smallest v)
         fig, axes = plt.subplots(1, len(variants), figsize=(4.5 * len(variants), 3.2), squeeze=False)
         for i, var in enumerate(variants):
@@ -246,10 +252,7 @@ def figures(out, points, f0):
             ax.set_title(f"{b} {var}, v = {vs[0]}: collision classes (o), trap 0|1 (x)", fontsize=8)
             ax.legend(fontsize=6)
         fig.tight_layout()
-        path = os.path.join(out, f"occupation_{b}.png")
-        fig.savefig(path, dpi=110)
-        plt.close(fig)
-        made.append(path)
+        _save(fig, out, f"occupation_{b}.png", made)
         # survival curves of the collision classes (pooled), per σ, per h at the smallest v
         fig, axes = plt.subplots(1, len(variants), figsize=(4.5 * len(variants), 3.2), squeeze=False)
         for i, var in enumerate(variants):
@@ -269,10 +272,7 @@ def figures(out, points, f0):
             ax.set_title(f"{b} {var}, v = {vs[0]}: collision classes", fontsize=8)
             ax.legend(fontsize=5)
         fig.tight_layout()
-        path = os.path.join(out, f"survival_{b}.png")
-        fig.savefig(path, dpi=110)
-        plt.close(fig)
-        made.append(path)
+        _save(fig, out, f"survival_{b}.png", made)
         # ⟨F⟩(v) of all windows per h, σ = 0 (dashed) against the noisy runs (solid)
         fig, axes = plt.subplots(1, len(variants), figsize=(4.5 * len(variants), 3.2), squeeze=False)
         for i, var in enumerate(variants):
@@ -292,8 +292,5 @@ def figures(out, points, f0):
             ax.set_title(f"{b} {var}: dashed σ = 0, solid σ > 0", fontsize=8)
             ax.legend(fontsize=6)
         fig.tight_layout()
-        path = os.path.join(out, f"friction_{b}.png")
-        fig.savefig(path, dpi=110)
-        plt.close(fig)
-        made.append(path)
+        _save(fig, out, f"friction_{b}.png", made)
     return made

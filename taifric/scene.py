@@ -313,6 +313,20 @@ class Scene:
         return d
 
 
+def scene_list(scenes) -> list:
+    """A Scene or a list of them as a non-empty list of Scenes (what both engines take),
+    or a one-line error."""
+    if isinstance(scenes, Scene):
+        scenes = [scenes]
+    scenes = list(scenes)
+    if not scenes:
+        raise ParameterError("replicas", "no scene given", ">= 1")
+    for s in scenes:
+        if not isinstance(s, Scene):
+            raise ParameterError("scenes", f"expected Scene, got {type(s).__name__}", "Scene objects")
+    return scenes
+
+
 def sweep(base: Scene, **values) -> list:
     """Outer product of the listed values, one scene each (the CLI's ``--sweep``).
 

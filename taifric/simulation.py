@@ -30,7 +30,7 @@ from .geometry import build_wall_tables
 from .integrators import (INTEGRATORS, STABILITY_FACTOR, TANGENTIAL_STABILITY, check_integrator,
                           default_dt, tangential_rate)
 from .kernels import Features, build
-from .scene import Scene
+from .scene import Scene, scene_list
 from .state import EngineState
 
 #: Default guard: a replica stops when an overlap exceeds this fraction of r1. Deep
@@ -194,14 +194,7 @@ class Simulation:
                  overlap_limit: float = DEFAULT_OVERLAP_LIMIT, event_tolerance: Optional[float] = None,
                  max_events: int = DEFAULT_MAX_EVENTS, chunk_steps: int = DEFAULT_CHUNK_STEPS):
         runtime.ensure_init()
-        if isinstance(scenes, Scene):
-            scenes = [scenes]
-        scenes = list(scenes)
-        if not scenes:
-            raise ParameterError("replicas", "no scene given", ">= 1")
-        for s in scenes:
-            if not isinstance(s, Scene):
-                raise ParameterError("scenes", f"expected Scene, got {type(s).__name__}", "Scene objects")
+        scenes = scene_list(scenes)
         self.scenes = scenes
         self.integrator = check_integrator(integrator)
         default = default_dt(integrator, scenes)

@@ -28,7 +28,7 @@ from .. import runtime
 from ..errors import ParameterError, check_positive
 from ..geometry import build_wall_tables
 from ..integrators import DEFAULT_DT_WITH_PAIRS, STABILITY_FACTOR, TANGENTIAL_STABILITY, TANGENTIAL_DEFAULT_FRACTION
-from ..scene import Scene
+from ..scene import Scene, scene_list
 from . import kernels as K
 from .observables import DEFAULT_BINS, Sampler, check_observables
 
@@ -100,14 +100,7 @@ class LayerSimulation:
                  overlap_limit: float = DEFAULT_OVERLAP_LIMIT, collisions: bool = False,
                  parallel: Optional[str] = None):
         runtime.ensure_init()
-        if isinstance(scenes, Scene):
-            scenes = [scenes]
-        scenes = list(scenes)
-        if not scenes:
-            raise ParameterError("replicas", "no scene given", ">= 1")
-        for s in scenes:
-            if not isinstance(s, Scene):
-                raise ParameterError("scenes", f"expected Scene, got {type(s).__name__}", "Scene objects")
+        scenes = scene_list(scenes)
         if collisions:
             raise ParameterError("collisions", "the pair event log is not kept for many discs",
                                  "observe=('collisions',) for the collision rate")
