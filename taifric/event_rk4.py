@@ -18,7 +18,7 @@ import taichi as ti
 from . import layout as Lo
 from .flags import record_event, set_flag, sync_flags
 from .integrators import MAX_SUBSTEPS
-from .scan import overlap_of, pair_separation, scan_contacts, wall_keys, wall_overlap_of
+from .scan import Visitor, overlap_of, pair_separation, scan_contacts, wall_keys, wall_overlap_of
 from .steppers import copy_xi, rk4
 
 
@@ -30,7 +30,7 @@ class _CrossingEnv(NamedTuple):
     radius: object
 
 
-class _Crossing:
+class _Crossing(Visitor):
     """Visitor over the end state: the contact whose δ changed sign first (linear estimate)."""
 
     @staticmethod
@@ -40,11 +40,6 @@ class _Crossing:
         if (1 if end > 0.0 else 0) != env.rep.active[env.rep.r, key]:
             start = wall_overlap_of(env.m, env.geo, env.start, i, w, key)
             _consider(best, key, start, end)
-
-    @staticmethod
-    @ti.func
-    def after_walls(best: ti.template(), env: ti.template(), i: ti.template()):
-        pass
 
     @staticmethod
     @ti.func
@@ -107,7 +102,7 @@ def rk4_event(m: ti.template(), geo: ti.template(), rep: ti.template(), log: ti.
     trial = remaining
     while remaining > 0.0:
         if need_sync:
-            sync_flags(m, geo, rep, log, y, Lo.S_STATE, t + elapsed, tolerance)
+            sync_flags(m, geo, rep, log, y, t + elapsed, tolerance)
             need_sync = False
         y_end, F1, N1, d1, e1 = rk4(m, geo, rep, y, trial, v_now, eta_t_now)
         if first:
@@ -129,7 +124,7 @@ def rk4_event(m: ti.template(), geo: ti.template(), rep: ti.template(), log: ti.
             elif (1 if ga > 0.0 else 0) != rep.active[rep.r, key]:
                 # δ was already across 0 (inside the tolerance band) at the sub-step start:
                 # flip the flag there and redo the sub-step
-                set_flag(m, rep, key, 1 - rep.active[rep.r, key], Lo.S_STATE)
+                set_flag(m, rep, key, 1 - rep.active[rep.r, key], first_pair)
                 if key >= first_pair:
                     record_event(log, t + elapsed, key - first_pair, 2 * rep.active[rep.r, key] - 1)
                 sub += 1
@@ -174,7 +169,7 @@ def rk4_event(m: ti.template(), geo: ti.template(), rep: ti.template(), log: ti.
             y = y_end
             copy_xi(m, rep, Lo.S_STATE, Lo.S_END)
             if toggle:
-                set_flag(m, rep, key, new_flag, Lo.S_STATE)
+                set_flag(m, rep, key, new_flag, first_pair)
                 if key >= first_pair:
                     record_event(log, t + elapsed + trial, key - first_pair, 2 * new_flag - 1)
                 remaining -= trial

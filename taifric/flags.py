@@ -9,8 +9,9 @@ from typing import NamedTuple
 
 import taichi as ti
 
+from . import history
 from . import layout as Lo
-from .scan import scan_contacts, wall_keys
+from .scan import Visitor, scan_contacts, wall_keys
 
 
 class Log(NamedTuple):
@@ -45,11 +46,12 @@ def flag_for(overlap, flag, band):
 
 
 @ti.func
-def set_flag(m: ti.template(), rep: ti.template(), key, flag, xi_slot):
-    """Flag ``key`` to ``flag``; a contact that begins or ends restarts its history ξ at 0."""
+def set_flag(m: ti.template(), rep: ti.template(), key, flag, first_pair):
+    """Flag ``key`` to ``flag``; a contact that begins or ends restarts its history ξ at 0
+    (tangential springs: without them ξ is never read). first_pair: the first pair key."""
     rep.active[rep.r, key] = flag
-    if ti.static(m.tangential):
-        rep.xi[rep.r, xi_slot, key] = 0.0
+    if ti.static(m.tangential_spring):
+        history.reset(m, rep, key, first_pair)
 
 
 class _SyncEnv(NamedTuple):
@@ -57,13 +59,12 @@ class _SyncEnv(NamedTuple):
     rep: object
     log: object
     radius: object
-    xi_slot: object
     t: object
     band: object
     first_pair: object
 
 
-class _Sync:
+class _Sync(Visitor):
     """Visitor: each flag to δ > 0 (kept within the band); pairs that change are logged."""
 
     @staticmethod
@@ -72,12 +73,7 @@ class _Sync:
         flag = env.rep.active[env.rep.r, key]
         now = flag_for(env.radius[i] + radius_j - sep.norm(), flag, env.band)
         if now != flag:
-            set_flag(env.m, env.rep, key, now, env.xi_slot)
-
-    @staticmethod
-    @ti.func
-    def after_walls(ctx: ti.template(), env: ti.template(), i: ti.template()):
-        pass
+            set_flag(env.m, env.rep, key, now, env.first_pair)
 
     @staticmethod
     @ti.func
@@ -85,21 +81,21 @@ class _Sync:
         flag = env.rep.active[env.rep.r, key]
         now = flag_for(env.radius[i] + env.radius[j] - sep.norm(), flag, env.band)
         if now != flag:
-            set_flag(env.m, env.rep, key, now, env.xi_slot)
+            set_flag(env.m, env.rep, key, now, env.first_pair)
             record_event(env.log, env.t, key - env.first_pair, 2 * now - 1)
 
 
 @ti.func
 def sync_flags(m: ti.template(), geo: ti.template(), rep: ti.template(), log: ti.template(), y: ti.template(),
-               xi_slot, t, band):
+               t, band):
     """Set each contact flag to δ > 0 at y (flags with |δ| <= band are kept: rk4-event accepts a
     located event on either side of δ = 0 within its tolerance); ξ = 0 where a flag changes."""
     unused = 0
-    env = ti.static(_SyncEnv(m, rep, log, geo.radius, xi_slot, t, band, wall_keys(m, geo)))
+    env = ti.static(_SyncEnv(m, rep, log, geo.radius, t, band, wall_keys(m, geo)))
     scan_contacts(m, geo, y, _Sync, unused, env)
 
 
-class _Init:
+class _Init(Visitor):
     """Visitor: flag every contact with δ > 0 (the start of a run)."""
 
     @staticmethod
@@ -107,11 +103,6 @@ class _Init:
     def wall(ctx: ti.template(), env: ti.template(), key, i: ti.template(), w: ti.template(), sep, radius_j):
         if env.radius[i] + radius_j - sep.norm() > 0.0:
             env.rep.active[env.rep.r, key] = 1
-
-    @staticmethod
-    @ti.func
-    def after_walls(ctx: ti.template(), env: ti.template(), i: ti.template()):
-        pass
 
     @staticmethod
     @ti.func
@@ -126,5 +117,5 @@ def init_flags(m: ti.template(), geo: ti.template(), rep: ti.template(), y: ti.t
     for c in range(rep.active.shape[1]):
         rep.active[rep.r, c] = 0
     unused = 0
-    env = ti.static(_SyncEnv(m, rep, None, geo.radius, 0, 0.0, 0.0, 0))
+    env = ti.static(_SyncEnv(m, rep, None, geo.radius, 0.0, 0.0, 0))
     scan_contacts(m, geo, y, _Init, unused, env)

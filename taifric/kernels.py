@@ -21,12 +21,13 @@ import functools
 import numpy as np
 import taichi as ti
 
+from . import history
 from . import layout as Lo
 from .event_rk4 import rk4_event
 from .flags import Log, init_flags, sync_flags
 from .noise import kick_registers
 from .rhs import Replica, _visitor, derivative
-from .scan import Geometry, pair_separation, wall_table
+from .scan import Geometry, pair_separation, wall_keys, wall_table
 from .steppers import copy_xi, rk4, verlet
 
 #: Iterations of the padded outer loop per replica. Taichi 1.7's CPU backend hands a
@@ -40,6 +41,11 @@ REPLICA_BLOCK = 1024
 #: "State in registers": compile time grows steeply with the unrolled particle loops, most
 #: for rk4-event); more particles run on the general engine (kernels_v1), with the same bits.
 MAX_COMPILED_PARTICLES = {"rk4-event": 2, "rk4": 4, "verlet": 4}
+
+#: Most tangential-history entries per (disc, wall) kept in registers (taifric.history): the
+#: candidates of one wall lookup, 3 for the default discs; wider lookups (discs of several
+#: wall periods) run on the general engine, with the same bits.
+MAX_HISTORY_SLOTS = 8
 
 vec2 = ti.math.vec2
 
@@ -64,9 +70,10 @@ class Features:
 
 
 class Model:
-    """What the ``ti.func``s read at compile time: the features, N, and the local types."""
+    """What the ``ti.func``s read at compile time: the features, N, the history entries per
+    (disc, wall) (``history_slots``, tangential springs only) and the local types."""
 
-    def __init__(self, f: Features):
+    def __init__(self, f: Features, history_slots: int = 0):
         self.features = f
         self.n = int(f.particles)
         self.pairs = bool(f.pairs) and self.n > 1
@@ -92,6 +99,11 @@ class Model:
         self.Overlap = ti.types.struct(key=ti.i32, overlap=float)
         self.Crossing = ti.types.struct(key=ti.i32, frac=float, start=float, end=float)
         self.force_visitor = _visitor(self)
+        # tangential history in registers (taifric.history): cap entries per (disc, wall), then pairs
+        self.cap = int(history_slots) if f.tangential_spring else 0
+        self.history_walls = 2 * self.n * self.cap
+        self.history_entries = max(1, self.history_walls + (Lo.n_pairs(self.n) if self.pairs else 0))
+        self.History = history.history_type(self)
 
 
 @functools.lru_cache(maxsize=None)
@@ -113,20 +125,41 @@ def _scalarized() -> bool:
 
 @functools.lru_cache(maxsize=None)
 def _registers_for(features: Features):
-    """The register engine for ``features`` whatever N (build() applies MAX_COMPILED_PARTICLES)."""
-    kernels = _build_registers(Model(features), features.replica_block)
+    """The register engine for ``features`` whatever N (build() applies MAX_COMPILED_PARTICLES).
+    With tangential springs the kernel is compiled for the history entries the state's walls
+    need (taifric.history.history_slots); above MAX_HISTORY_SLOTS the general engine serves."""
+
+    def kernel_for(state):
+        slots = 0
+        if features.tangential_spring:
+            slots = history.history_slots(state.tab_geom, state.tab_cells, features.regular_walls)
+            if slots > MAX_HISTORY_SLOTS:
+                return None
+        return _register_kernel(features, slots)
 
     def advance(state, step_begin, step_end, rec, rec_first):
-        kernels["advance"](*state.arrays(), rec, np.zeros((1, 4), state.y.dtype), *state.numbers(),
-                           int(step_begin), int(step_end), int(rec_first), 0)
+        kernel = kernel_for(state)
+        if kernel is None:
+            return _general(features)["advance"](state, step_begin, step_end, rec, rec_first)
+        kernel(*state.arrays(), rec, np.zeros((1, 4), state.y.dtype), *state.numbers(),
+               int(step_begin), int(step_end), int(rec_first), 0)
 
     def probe(state, out):
+        kernel = kernel_for(state)
+        if kernel is None:
+            return _general(features)["probe"](state, out)
         # the same kernel in its probe mode: one kernel to compile or load at start-up
-        kernels["advance"](*state.arrays(), np.zeros((1, 1, 1), state.y.dtype), out, *state.numbers(), 0, 0, 0, 1)
+        kernel(*state.arrays(), np.zeros((1, 1, 1), state.y.dtype), out, *state.numbers(), 0, 0, 0, 1)
 
     return {"advance": advance, "probe": probe}
 
 
+@functools.lru_cache(maxsize=None)
+def _register_kernel(features: Features, history_slots: int):
+    return _build_registers(Model(features, history_slots), features.replica_block)["advance"]
+
+
+@functools.lru_cache(maxsize=None)
 def _general(features: Features):
     """The former engine (N a runtime number) behind the same calls."""
     from . import kernels_v1
@@ -188,6 +221,24 @@ def kinetic_sums(m: ti.template(), rep: ti.template(), y: ti.template()):
         kx += rep.mass[i] * y[b + Lo.PVX] ** 2
         ky += rep.mass[i] * y[b + Lo.PVY] ** 2
     return kx, ky
+
+
+@ti.func
+def load_stage(stage_steps: ti.template(), sched: ti.template(), acc: ti.template(), r, stage):
+    """What a replica reads at the start of a call and at each stage change: the stage's first,
+    first averaged and end steps, its v and η_t, and its running extremes and kinetic integrals."""
+    return (stage_steps[stage, Lo.ST_START], stage_steps[stage, Lo.ST_WINDOW], stage_steps[stage, Lo.ST_END],
+            sched[r, stage, Lo.SCH_V], sched[r, stage, Lo.SCH_ETA_T], acc[r, stage, Lo.A_FMAX],
+            acc[r, stage, Lo.A_FMIN], acc[r, stage, Lo.A_KX], acc[r, stage, Lo.A_KY])
+
+
+@ti.func
+def store_extremes(acc: ti.template(), r, stage, f_max, f_min, kinetic_x, kinetic_y):
+    """The running extremes and kinetic integrals of a stage back to acc (its end or the call's)."""
+    acc[r, stage, Lo.A_FMAX] = f_max
+    acc[r, stage, Lo.A_FMIN] = f_min
+    acc[r, stage, Lo.A_KX] = kinetic_x
+    acc[r, stage, Lo.A_KY] = kinetic_y
 
 
 # ---------------------------------------------------------------------------- guard and records
@@ -289,11 +340,16 @@ def _build_registers(m: Model, block: int):
                 spring = params[r, Lo.P_SPRING]
                 geo = ti.static(Geometry(tab_wall, tab_cells, tab_count, tab_geom, box_length, cell_width,
                                          height, offset, radius, walls))
+                # the tangential history entries of the call (taifric.history; springs only)
+                hist = history.empty(m) if ti.static(m.tangential_spring) else 0
                 rep = ti.static(Replica(r, stiffness, damping, stiffness_t, external_force, wall_mass, spring,
-                                        mass, inertia, xi, active))
+                                        mass, inertia, xi, active, hist))
                 log = ti.static(Log(events, ist, r))
+                first_pair = wall_keys(m, geo)
                 if probe_only != 0:
                     y = load_replica(m, y_arr, Lo.S_STATE, r)
+                    if ti.static(m.tangential_spring):
+                        history.preload(m, geo, rep, y, first_pair)
                     init_flags(m, geo, rep, y)
                     _, F, N, deep, el = derivative(m, geo, rep, y, Lo.S_STATE, Lo.S_AUX, sched[r, 0, Lo.SCH_V],
                                                    sched[r, 0, Lo.SCH_ETA_T])
@@ -313,41 +369,28 @@ def _build_registers(m: Model, block: int):
                     stage = ist[r, Lo.I_STAGE]
                     while stage < n_stages - 1 and step_begin >= stage_steps[stage, Lo.ST_END]:
                         stage += 1
-                    stage_start = stage_steps[stage, Lo.ST_START]
-                    stage_window = stage_steps[stage, Lo.ST_WINDOW]
-                    stage_end = stage_steps[stage, Lo.ST_END]
-                    v_now = sched[r, stage, Lo.SCH_V]
-                    eta_t_now = sched[r, stage, Lo.SCH_ETA_T]
-                    f_max = acc[r, stage, Lo.A_FMAX]
-                    f_min = acc[r, stage, Lo.A_FMIN]
-                    kinetic_x = acc[r, stage, Lo.A_KX]
-                    kinetic_y = acc[r, stage, Lo.A_KY]
+                    stage_start, stage_window, stage_end, v_now, eta_t_now, f_max, f_min, kinetic_x, kinetic_y = \
+                        load_stage(stage_steps, sched, acc, r, stage)
                     noise_sigma = params[r, Lo.P_NOISE]
                     noise_sigma_spin = params[r, Lo.P_NOISE_SPIN]
                     next_record = ti.i64(-1)
                     if rec_every > 0:
                         next_record = (step_begin + rec_every - 1) // rec_every * rec_every
+                    if ti.static(m.tangential_spring):
+                        history.preload(m, geo, rep, y, first_pair)
                     if ti.static(m.track):
-                        sync_flags(m, geo, rep, log, y, Lo.S_STATE, step_begin * dt, tolerance)
+                        sync_flags(m, geo, rep, log, y, step_begin * dt, tolerance)
                     synced = True
                     refresh = step_begin == 0
                     s = step_begin
                     while s < step_end:
                         while stage < n_stages - 1 and s >= stage_end:
-                            acc[r, stage, Lo.A_FMAX] = f_max
-                            acc[r, stage, Lo.A_FMIN] = f_min
-                            acc[r, stage, Lo.A_KX] = kinetic_x
-                            acc[r, stage, Lo.A_KY] = kinetic_y
+                            store_extremes(acc, r, stage, f_max, f_min, kinetic_x, kinetic_y)
                             stage += 1
-                            stage_start = stage_steps[stage, Lo.ST_START]
-                            stage_window = stage_steps[stage, Lo.ST_WINDOW]
-                            stage_end = stage_steps[stage, Lo.ST_END]
-                            v_now = sched[r, stage, Lo.SCH_V]
-                            eta_t_now = sched[r, stage, Lo.SCH_ETA_T]
-                            f_max = acc[r, stage, Lo.A_FMAX]
-                            f_min = acc[r, stage, Lo.A_FMIN]
-                            kinetic_x = acc[r, stage, Lo.A_KX]
-                            kinetic_y = acc[r, stage, Lo.A_KY]
+                            stage_start, stage_window, stage_end, v_now, eta_t_now, f_max, f_min, kinetic_x, \
+                                kinetic_y = load_stage(stage_steps, sched, acc, r, stage)
+                        if ti.static(m.tangential_spring):
+                            history.retire_idle(m, rep)
                         t = s * dt
                         if s == stage_start:
                             if ti.static(not m.dynamic_wall):
@@ -377,7 +420,7 @@ def _build_registers(m: Model, block: int):
                                 refresh = False
                             F, _, deep, _ = verlet(m, geo, rep, y, dydt, dt, v_now, eta_t_now)
                             if ti.static(m.track):
-                                sync_flags(m, geo, rep, log, y, Lo.S_STATE, t + dt, 0.0)
+                                sync_flags(m, geo, rep, log, y, t + dt, 0.0)
                         else:
                             y_end, F_start, _, deep_step, _ = rk4(m, geo, rep, y, dt, v_now, eta_t_now)
                             F = F_start
@@ -385,7 +428,7 @@ def _build_registers(m: Model, block: int):
                             y = y_end
                             copy_xi(m, rep, Lo.S_STATE, Lo.S_END)
                             if ti.static(m.track):
-                                sync_flags(m, geo, rep, log, y, Lo.S_STATE, t + dt, 0.0)
+                                sync_flags(m, geo, rep, log, y, t + dt, 0.0)
                         if ti.static(m.noise):
                             # white noise: an impulse after the full step (taifric.noise)
                             kicked = kick_registers(m, y, noise_sigma, noise_sigma_spin, noise_key[r], s, dt)
@@ -402,6 +445,8 @@ def _build_registers(m: Model, block: int):
                         deepest = ti.max(deepest, deep)
                         # guard: a replica that blows up stops alone, with time and cause
                         bad = guard(m, geo, y, deep, overlap_limit, finite_bound)
+                        if ti.static(m.tangential_spring):
+                            bad = ti.select((bad == 0) & (rep.hist.overflow != 0), Lo.STATUS_HISTORY, bad)
                         if bad != 0:
                             ist[r, Lo.I_STATUS] = bad
                             ist[r, Lo.I_STOP_STEP] = ti.cast(s + 1, ti.i32)
@@ -415,10 +460,9 @@ def _build_registers(m: Model, block: int):
                                 acc[r, stage, Lo.ACC_FIXED + m.n + i] = (
                                     y[Lo.PARTICLE_STRIDE * i + Lo.PX] - acc[r, stage, Lo.ACC_FIXED + i]) / window
                         s += 1
-                    acc[r, stage, Lo.A_FMAX] = f_max
-                    acc[r, stage, Lo.A_FMIN] = f_min
-                    acc[r, stage, Lo.A_KX] = kinetic_x
-                    acc[r, stage, Lo.A_KY] = kinetic_y
+                    store_extremes(acc, r, stage, f_max, f_min, kinetic_x, kinetic_y)
+                    if ti.static(m.tangential_spring):
+                        history.store(m, rep, first_pair)
                     fst[r, Lo.F_DEEPEST] = deepest
                     ist[r, Lo.I_STAGE] = stage
                     store_replica(m, y_arr, Lo.S_STATE, r, y)

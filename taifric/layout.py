@@ -42,10 +42,13 @@ I_STATUS, I_EVENTS, I_STAGE, I_EVENTS_TOTAL, I_STOP_STEP = range(5)
 NIST = 5
 #: steps are counted in int32 in ist (the kernels' step counters are int64)
 MAX_STEPS = 2 ** 31 - 1
-STATUS_OK, STATUS_NONFINITE, STATUS_OVERLAP, STATUS_ESCAPED = 0, 1, 2, 3
+# STATUS_HISTORY: the register engine ran out of tangential-history entries for one disc and
+# wall (taifric.history: sized so that it cannot happen while the lookup reach's margin holds)
+STATUS_OK, STATUS_NONFINITE, STATUS_OVERLAP, STATUS_ESCAPED, STATUS_HISTORY = 0, 1, 2, 3, 4
 STATUS_NAMES = {STATUS_OK: "ok", STATUS_NONFINITE: "non-finite state (NaN or Inf)",
                 STATUS_OVERLAP: "overlap deeper than the limit",
-                STATUS_ESCAPED: "a particle left the channel (y < 0 or y > h: tunnelled through a wall)"}
+                STATUS_ESCAPED: "a particle left the channel (y < 0 or y > h: tunnelled through a wall)",
+                STATUS_HISTORY: "more wall contacts of one disc at once than its tangential-history entries"}
 # float status fst[r, :]: the guard's stop value, the deepest overlap seen in the run
 F_STOP_VALUE, F_DEEPEST = range(2)
 NFST = 2

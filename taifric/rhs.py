@@ -3,9 +3,9 @@
 ``derivative(m, geo, rep, y, xi_src, xi_dst, v_now, eta_t_now)`` takes the state y (a local
 vector in the layout of :mod:`taifric.layout`) and returns (dy/dt, F, N, deepest overlap,
 elastic energy); F and N are the resistance and the normal force on the upper wall
-(MODEL.md, Observables). With tangential springs it writes dξ/dt of every contact into
-``rep.xi[r, xi_dst, :]`` (ξ itself is read from slot ``xi_src``): the history stays in the
-ndarray, touched only where a contact is (ARCHITECTURE.md, "State in registers").
+(MODEL.md, Observables). With tangential springs it writes dξ/dt of every contact into slot
+``xi_dst`` of the history entries ``rep.hist`` (ξ itself is read from slot ``xi_src``), kept
+in local variables for the whole call (:mod:`taifric.history`).
 
 Which contacts act: δ > 0 at y, or, for rk4-event, the frozen contact flags.
 """
@@ -16,6 +16,7 @@ import taichi as ti
 from . import layout as Lo
 from .contact import lever_arm, normal_force, slip_velocity, spring_energy, tangential_force
 from .drives import wall_acceleration
+from . import history
 from .scan import scan_contacts
 
 vec2 = ti.math.vec2
@@ -33,8 +34,9 @@ class Replica(NamedTuple):
     spring: object
     mass: object         # local vector [N]
     inertia: object      # local vector [N]
-    xi: object           # ndarray [R, NSLOT, C]: tangential displacement ξ and its rates
+    xi: object           # ndarray [R, NSLOT, C]: tangential displacement ξ and its rates (between calls)
     active: object       # ndarray [R, C]: contact flags
+    hist: object         # local struct: the history entries of the call (taifric.history)
 
 
 class _Env(NamedTuple):
@@ -77,14 +79,6 @@ def _touching(m: ti.template(), env: ti.template(), key, overlap):
     return touching
 
 
-@ti.func
-def _displacement(m: ti.template(), env: ti.template(), key):
-    xi = 0.0
-    if ti.static(m.tangential_spring):
-        xi = env.rep.xi[env.rep.r, env.xi_src, key]
-    return xi
-
-
 def _visitor(m):
     """The force visitor of the contact scan (one per compiled model: it reads m's flags)."""
 
@@ -101,14 +95,18 @@ def _visitor(m):
                 spin_i = 0.0
                 if ti.static(m.rotation):
                     spin_i = env.y[b + Lo.POM]
+                entry = -1
+                xi = 0.0
+                if ti.static(m.tangential_spring):
+                    entry = history.wall_entry(m, env.rep, i, w, key)
+                    xi = history.wall_get(m, env.rep, i, w, entry, env.xi_src)
                 f, slip, ft, energy = contact_force(
                     m, sep / dist, overlap, vec2(env.wall_velocity * w, 0.0) - vel_i, radius_i, spin_i,
-                    radius_j, 0.0, _displacement(m, env, key), env.rep.stiffness, env.rep.damping,
-                    env.rep.stiffness_t, env.damping_t)
+                    radius_j, 0.0, xi, env.rep.stiffness, env.rep.damping, env.rep.stiffness_t, env.damping_t)
                 acc.elastic += energy
                 acc.deepest = ti.max(acc.deepest, overlap)
                 if ti.static(m.tangential_spring):
-                    env.rep.xi[env.rep.r, env.xi_dst, key] = slip
+                    history.wall_put(m, env.rep, i, w, entry, env.xi_dst, slip)
                 if ti.static(m.tangential and m.rotation):
                     acc.torque += lever_arm(radius_i, overlap, m.contact_lever) * ft
                 acc.force += f
@@ -143,14 +141,16 @@ def _visitor(m):
                     spin_j = env.y[bj + Lo.POM]
                 vel_i = vec2(env.y[b + Lo.PVX], env.y[b + Lo.PVY])
                 vel_j = vec2(env.y[bj + Lo.PVX], env.y[bj + Lo.PVY])
+                xi = 0.0
+                if ti.static(m.tangential_spring):
+                    xi = env.rep.hist.val[env.xi_src, history.pair_entry(m, i, j)]
                 f, slip, ft, energy = contact_force(
-                    m, sep / dist, overlap, vel_j - vel_i, radius_i, spin_i, radius_j, spin_j,
-                    _displacement(m, env, key), env.rep.stiffness, env.rep.damping, env.rep.stiffness_t,
-                    env.damping_t)
+                    m, sep / dist, overlap, vel_j - vel_i, radius_i, spin_i, radius_j, spin_j, xi,
+                    env.rep.stiffness, env.rep.damping, env.rep.stiffness_t, env.damping_t)
                 acc.elastic += energy
                 acc.deepest = ti.max(acc.deepest, overlap)
                 if ti.static(m.tangential_spring):
-                    env.rep.xi[env.rep.r, env.xi_dst, key] = slip
+                    env.rep.hist.val[env.xi_dst, history.pair_entry(m, i, j)] = slip
                 if ti.static(m.tangential and m.rotation):
                     acc.dydt[b + Lo.POM] += lever_arm(radius_i, overlap, m.contact_lever) * ft
                     acc.dydt[bj + Lo.POM] += lever_arm(radius_j, overlap, m.contact_lever) * ft
@@ -163,9 +163,10 @@ def _visitor(m):
 
 
 @ti.func
-def derivative(m: ti.template(), geo: ti.template(), rep: ti.template(), y: ti.template(), xi_src, xi_dst,
-               v_now, eta_t_now):
-    """dy/dt at y (and dξ/dt into rep.xi[r, xi_dst]); returns (dy/dt, F, N, δmax, E_el)."""
+def derivative(m: ti.template(), geo: ti.template(), rep: ti.template(), y: ti.template(), xi_src: ti.template(),
+               xi_dst: ti.template(), v_now, eta_t_now):
+    """dy/dt at y (and dξ/dt into slot xi_dst of rep.hist, ξ read from slot xi_src: layout's slot
+    numbers, compile time); returns (dy/dt, F, N, δmax, E_el)."""
     acc = m.ForceSum(dydt=m.state_vector(0.0), force=vec2(0.0, 0.0), torque=0.0, resistance=0.0,
                      normal=0.0, deepest=0.0, elastic=0.0)
     wall_velocity = y[m.wb + Lo.WV]
@@ -176,8 +177,7 @@ def derivative(m: ti.template(), geo: ti.template(), rep: ti.template(), y: ti.t
         if ti.static(m.rotation):
             acc.dydt[b + Lo.PTH] = y[b + Lo.POM]
     if ti.static(m.tangential_spring):
-        for c in range(rep.xi.shape[2]):
-            rep.xi[rep.r, xi_dst, c] = 0.0
+        history.clear(m, rep, xi_dst)
     env = ti.static(_Env(rep, y, geo.radius, xi_src, xi_dst, eta_t_now, wall_velocity))
     scan_contacts(m, geo, y, m.force_visitor, acc, env)
     for i in ti.static(range(m.n)):

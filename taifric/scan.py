@@ -171,8 +171,28 @@ def scan_contacts(m: ti.template(), geo: ti.template(), y: ti.template(), visito
                 visitor.pair(ctx, env, pair_key(m, geo, i, j), i, j, pair_separation(m, geo, y, i, j))
 
 
+class Visitor:
+    """Base of the scan's visitors: every callback does nothing; a visitor overrides the ones
+    it needs (signatures as in the module docstring)."""
+
+    @staticmethod
+    @ti.func
+    def wall(ctx: ti.template(), env: ti.template(), key, i: ti.template(), w: ti.template(), sep, radius_j):
+        pass
+
+    @staticmethod
+    @ti.func
+    def after_walls(ctx: ti.template(), env: ti.template(), i: ti.template()):
+        pass
+
+    @staticmethod
+    @ti.func
+    def pair(ctx: ti.template(), env: ti.template(), key, i: ti.template(), j: ti.template(), sep):
+        pass
+
+
 # ---------------------------------------------------------------------------- overlap probe
-class _OverlapOf:
+class _OverlapOf(Visitor):
     """Visitor: δ of the one contact ``ctx.key`` (left at -1 if it is out of reach)."""
 
     @staticmethod
@@ -180,11 +200,6 @@ class _OverlapOf:
     def wall(ctx: ti.template(), env: ti.template(), key, i: ti.template(), w: ti.template(), sep, radius_j):
         if key == ctx.key:
             ctx.overlap = env.radius[i] + radius_j - sep.norm()
-
-    @staticmethod
-    @ti.func
-    def after_walls(ctx: ti.template(), env: ti.template(), i: ti.template()):
-        pass
 
     @staticmethod
     @ti.func

@@ -5,29 +5,29 @@ take the state y as a local vector (registers) and call :func:`taifric.rhs.deriv
 the event-located RK4 is :mod:`taifric.event_rk4`. Names, defaults and the dt policy are
 in :mod:`taifric.integrators`.
 
-The tangential history ξ (tangential springs only) is integrated alongside, in the
-slots ``rep.xi[r, slot, :]``: S_STATE holds ξ, S_TMP a stage's ξ, S_K1..S_K4 the rates,
-S_END the end of an RK4 step.
+The tangential history ξ (tangential springs only) is integrated alongside, in the slots
+of the local history entries ``rep.hist`` (:mod:`taifric.history`): S_STATE holds ξ, S_TMP a
+stage's ξ, S_K1..S_K4 the rates, S_END the end of an RK4 step.
 """
 import taichi as ti
 
+from . import history
 from . import layout as Lo
 from .rhs import derivative
 
 
 @ti.func
-def combine_xi(m: ti.template(), rep: ti.template(), dst, base, coeff, k):
+def combine_xi(m: ti.template(), rep: ti.template(), dst: ti.template(), base: ti.template(), coeff,
+               k: ti.template()):
     """ξ[dst] = ξ[base] + coeff ξ[k] (tangential springs only)."""
     if ti.static(m.tangential_spring):
-        for c in range(rep.xi.shape[2]):
-            rep.xi[rep.r, dst, c] = rep.xi[rep.r, base, c] + coeff * rep.xi[rep.r, k, c]
+        history.combine(m, rep, dst, base, coeff, k)
 
 
 @ti.func
-def copy_xi(m: ti.template(), rep: ti.template(), dst, src):
+def copy_xi(m: ti.template(), rep: ti.template(), dst: ti.template(), src: ti.template()):
     if ti.static(m.tangential_spring):
-        for c in range(rep.xi.shape[2]):
-            rep.xi[rep.r, dst, c] = rep.xi[rep.r, src, c]
+        history.copy(m, rep, dst, src)
 
 
 @ti.func
@@ -62,10 +62,7 @@ def rk4(m: ti.template(), geo: ti.template(), rep: ti.template(), y: ti.template
             combine_xi(m, rep, Lo.S_TMP, Lo.S_STATE, coeff, Lo.S_K1 + stage)
     sixth = h / 6.0
     if ti.static(m.tangential_spring):
-        for c in range(rep.xi.shape[2]):
-            rep.xi[rep.r, Lo.S_END, c] = rep.xi[rep.r, Lo.S_STATE, c] + sixth * (
-                rep.xi[rep.r, Lo.S_K1, c] + 2.0 * rep.xi[rep.r, Lo.S_K2, c] + 2.0 * rep.xi[rep.r, Lo.S_K3, c]
-                + rep.xi[rep.r, Lo.S_K4, c])
+        history.rk4_end(m, rep, sixth)
     return y + sixth * weighted, F, N, deep, el
 
 

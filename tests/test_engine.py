@@ -70,13 +70,29 @@ def test_register_engine_gives_the_former_engines_bits(n, integrator):
     assert np.all(np.isfinite(res.F_mean))
 
 
-@pytest.mark.parametrize("integrator", ["rk4-event", "rk4", "verlet"])
-def test_tangential_history_rotation_clamp_and_lever_give_the_same_bits(integrator):
-    scenes = [_scene(2, kt=42.0, eta_t=8.0, rotation=True, clamp=True, lever="contact"),
-              _scene(2, kt=20.0, eta_t=4.0, rotation=True, clamp=True, lever="contact", height=1.6)]
-    a, b = _pair(scenes, tf.Protocol(t_end=10.0), integrator=integrator, collisions=True)
+@pytest.mark.parametrize("n, integrator, lever", [(1, "rk4-event", "radius"), (2, "rk4-event", "contact"),
+                                                 (1, "rk4", "contact"), (2, "rk4", "radius"),
+                                                 (1, "verlet", "radius"), (2, "verlet", "contact")])
+def test_tangential_history_rotation_clamp_and_lever_give_the_same_bits(n, integrator, lever):
+    """K_t > 0 with rotation: ξ in the register engine's local history entries (taifric.history)
+    against the former engine's ndarray slots, every integrator, both levers (a Latin square),
+    N = 1 and 2. The wall slides 3 periods, so entries are retired and taken in again."""
+    scenes = [_scene(n, kt=42.0, eta_t=8.0, rotation=True, clamp=True, lever=lever, velocity=0.3),
+              _scene(n, kt=20.0, eta_t=4.0, rotation=True, clamp=True, lever=lever, height=1.6)]
+    a, b = _pair(scenes, tf.Protocol(t_end=10.0), integrator=integrator, collisions=n > 1)
     res = _assert_same_bits(a, b)
-    assert any(len(e) for e in res.events)  # the pair met: the collision log was exercised
+    assert np.any(a.xi[:, Lo.S_STATE] != 0.0)  # the history was exercised
+    if n > 1:
+        assert any(len(e) for e in res.events)  # the pair met: the collision log was exercised
+
+
+def test_history_entries_per_disc_and_wall():
+    """One wall lookup lists floor(2 reach / period) + 1 semicircles: 2 for the default discs
+    (reach 0.425 + 0.05 + 0.5 of a period), the cell table's width for irregular walls."""
+    from taifric.history import history_slots
+    sim = tf.Simulation(_scene(1, kt=42.0), tf.Protocol(t_end=1.0))
+    assert history_slots(sim.tables["geom"], sim.tables["cells"], True) == 2
+    assert history_slots(sim.tables["geom"], sim.tables["cells"], False) == sim.tables["cells"].shape[2]
 
 
 def test_schedules_and_the_cell_table_give_the_same_bits():
@@ -89,11 +105,13 @@ def test_schedules_and_the_cell_table_give_the_same_bits():
     _assert_same_bits(a, b)
 
 
-def test_chunks_do_not_change_the_register_engines_bits():
+@pytest.mark.parametrize("integrator", ["rk4-event", "verlet"])
+def test_chunks_do_not_change_the_register_engines_bits(integrator):
     """State written back at the end of a call: chunk boundaries (and so resume) change nothing."""
     scene = _scene(2, kt=42.0, eta_t=8.0, rotation=True, clamp=True, lever="contact")  # kernels shared above
-    whole = tf.Simulation(scene, tf.Protocol(t_end=6.0), integrator="verlet", record=ALL_RECORDS, collisions=True)
-    pieces = tf.Simulation(scene, tf.Protocol(t_end=6.0), integrator="verlet", record=ALL_RECORDS,
+    whole = tf.Simulation(scene, tf.Protocol(t_end=6.0), integrator=integrator, record=ALL_RECORDS,
+                          collisions=True)
+    pieces = tf.Simulation(scene, tf.Protocol(t_end=6.0), integrator=integrator, record=ALL_RECORDS,
                            collisions=True)
     whole.run()
     for k in range(1, 8):
@@ -101,6 +119,8 @@ def test_chunks_do_not_change_the_register_engines_bits():
     pieces.advance(pieces.n_steps)
     assert np.array_equal(whole.y[:, Lo.S_STATE], pieces.y[:, Lo.S_STATE])
     assert np.array_equal(whole.y[:, Lo.S_K1], pieces.y[:, Lo.S_K1])  # Verlet's stored dy/dt
+    assert np.array_equal(whole.xi[:, Lo.S_STATE], pieces.xi[:, Lo.S_STATE])  # ξ written back per call
+    assert np.array_equal(whole.xi[:, Lo.S_K1], pieces.xi[:, Lo.S_K1])  # and Verlet's stored dξ/dt
     assert np.array_equal(whole.acc, pieces.acc)
 
 

@@ -86,15 +86,16 @@ def _worker(threads: int, budget: float, repeat: int, ns=ROWS_N):
 
 
 def _features_worker(budget: float, repeat: int):
-    """N = 2, one thread, R = 8: the price of the ndarray-kept parts (flags, ξ) in both engines."""
+    """N = 2, one thread, R = 8: the price of the contact flags and the tangential history ξ
+    (ndarray slots in the former engine, local entries in the register engine) in both engines."""
     import taifric as tf
     from taifric.bench import common
     from taifric import kernels
     tf.init(threads=1)
     variants = {"normal forces only": {}, "η_t (flags tracked)": dict(eta_t=8.0),
-                "K_t, η_t, rotation (ξ in ndarray slots)": dict(kt=42.0, eta_t=8.0, rotation=True)}
+                "K_t, η_t, rotation (ξ history)": dict(kt=42.0, eta_t=8.0, rotation=True)}
     out = []
-    for integ in ("rk4-event", "verlet"):
+    for integ in INTEGRATORS:
         for label, kw in variants.items():
             scene = tf.Scene(**dict(common.SCENES[2], **kw))
             dt = tf.integrators.default_dt(integ, [scene])

@@ -1,0 +1,227 @@
+"""The tangential history ξ of the register engine, kept in local variables for a whole call.
+
+With tangential springs (K_t > 0) every contact carries a displacement ξ (MODEL.md, eq. 3)
+that persists while the contact lasts; the ndarray ``xi[r, slot, key]`` holds it between
+calls, one entry per contact key (4 N S wall keys and N(N-1)/2 pairs, :mod:`taifric.scan`).
+Inside ``advance`` the few contacts a replica can touch live in ``rep.hist``, a local struct:
+
+- ``val[slot, e]``: ξ of entry e in every integrator slot of :mod:`taifric.layout`
+  (S_STATE ξ, S_K1..S_K4 the rates, S_TMP a stage's ξ, S_END the end of an RK4 step): the
+  steppers combine these exactly as they would the ndarray slots, entry by entry;
+- wall entries: ``cap`` per (particle i, wall w), ``key[e]`` the contact key held (-1: free),
+  ``used[e]`` whether a right-hand side touched it in the current step;
+- pair entries: one per pair, always held (after the wall entries).
+
+A contact key lives either in an entry (the entry is the truth) or only in the ndarray.
+``preload`` takes every candidate contact of the start state into entries (so Verlet's
+stored rate, nonzero only at contacts touching at that state, is never left behind);
+a touching contact not yet held is taken in on first touch (``wall_entry``), with the
+values of an idle contact (rates 0, stage and end ξ equal to ξ): a contact that was not
+touching had rate 0 in every earlier stage of the step, so this gives the same bits as the
+ndarray slots. At each step start an entry that no right-hand side touched in the step
+before goes back to the ndarray (``retire_idle``); ``store`` writes every entry back at the
+end of the call. Only S_STATE (and Verlet's S_K1, carried between steps) go back: the other
+slots are rebuilt from S_STATE in every step.
+
+``cap`` is the most semicircles of one wall a disc's lookup can list (the reach over the
+period, or the cell table's width, :func:`history_slots`). The entries held in one step are
+contacts touching within two steps of the current position, all in today's candidate list
+(the reach has a margin), so ``cap`` entries suffice; were they to run out, the replica
+stops with ``STATUS_HISTORY`` (the guard), never with wrong bits.
+"""
+import math
+from typing import NamedTuple
+
+import numpy as np
+import taichi as ti
+
+from . import layout as Lo
+from .scan import Visitor, scan_contacts
+
+
+def history_slots(tab_geom: np.ndarray, tab_cells: np.ndarray, regular: bool) -> int:
+    """Entries per (disc, wall): the most candidates one lookup of a wall can list."""
+    if not regular:
+        return int(tab_cells.shape[2])
+    reach, period = tab_geom[:, Lo.G_REACH], tab_geom[:, Lo.G_PERIOD]
+    return int(max(math.floor(2.0 * reach[w] / period[w]) + 1 for w in range(2)))
+
+
+def history_type(m):
+    """The local struct of the history entries of model m (m.cap, m.history_walls, ...)."""
+    walls = max(1, m.history_walls)
+    return ti.types.struct(key=ti.types.vector(walls, ti.i32), used=ti.types.vector(walls, ti.i32),
+                           val=ti.types.matrix(Lo.NSLOT, m.history_entries, float), overflow=ti.i32)
+
+
+@ti.func
+def empty(m: ti.template()):
+    """No entry held."""
+    h = m.History(key=ti.Vector([-1] * max(1, m.history_walls), ti.i32), used=ti.Vector([0] * max(1, m.history_walls),
+                                                                                          ti.i32),
+                  val=ti.Matrix.zero(float, Lo.NSLOT, m.history_entries), overflow=0)
+    return h
+
+
+@ti.func
+def _take(m: ti.template(), rep: ti.template(), e: ti.template(), key):
+    """Entry e takes contact ``key`` from the ndarray, as an idle contact: ξ (and Verlet's
+    carried rate) loaded, the other rates 0, stage and end ξ equal to ξ."""
+    xi = rep.xi[rep.r, Lo.S_STATE, key]
+    for slot in ti.static(range(Lo.NSLOT)):
+        rep.hist.val[slot, e] = 0.0
+    for slot in ti.static((Lo.S_STATE, Lo.S_TMP, Lo.S_END)):
+        rep.hist.val[slot, e] = xi
+    if ti.static(m.verlet):
+        rep.hist.val[Lo.S_K1, e] = rep.xi[rep.r, Lo.S_K1, key]
+
+
+@ti.func
+def _give_back(m: ti.template(), rep: ti.template(), e: ti.template(), key):
+    rep.xi[rep.r, Lo.S_STATE, key] = rep.hist.val[Lo.S_STATE, e]
+    if ti.static(m.verlet):
+        rep.xi[rep.r, Lo.S_K1, key] = rep.hist.val[Lo.S_K1, e]
+
+
+@ti.func
+def wall_entry(m: ti.template(), rep: ti.template(), i: ti.template(), w: ti.template(), key):
+    """Which of (i, w)'s entries holds ``key`` (0 .. cap - 1), taking it in if none does;
+    -1 (and the overflow flag) if every entry is held by another contact."""
+    base = ti.static((i * 2 + w) * m.cap)
+    found = -1
+    free = -1
+    for q in ti.static(range(m.cap)):
+        if rep.hist.key[base + q] == key:
+            found = q
+        if rep.hist.key[base + q] < 0:
+            free = q
+    if found < 0:
+        if free < 0:
+            rep.hist.overflow = 1
+        else:
+            found = free
+            for q in ti.static(range(m.cap)):
+                if q == free:
+                    rep.hist.key[base + q] = key
+                    _take(m, rep, base + q, key)
+    return found
+
+
+@ti.func
+def wall_get(m: ti.template(), rep: ti.template(), i: ti.template(), w: ti.template(), q, slot: ti.template()):
+    """val[slot] of (i, w)'s entry q (0 for q = -1); marks it touched in this step."""
+    base = ti.static((i * 2 + w) * m.cap)
+    value = 0.0
+    for qq in ti.static(range(m.cap)):
+        if qq == q:
+            value = rep.hist.val[slot, base + qq]
+            rep.hist.used[base + qq] = 1
+    return value
+
+
+@ti.func
+def wall_put(m: ti.template(), rep: ti.template(), i: ti.template(), w: ti.template(), q, slot: ti.template(),
+             value):
+    base = ti.static((i * 2 + w) * m.cap)
+    for qq in ti.static(range(m.cap)):
+        if qq == q:
+            rep.hist.val[slot, base + qq] = value
+
+
+def pair_entry(m, i: int, j: int) -> int:
+    """Entry of the pair i < j (after the wall entries; compile time, in pair-key order)."""
+    return m.history_walls + i * m.n - i * (i + 1) // 2 + (j - i - 1)
+
+
+@ti.func
+def reset(m: ti.template(), rep: ti.template(), key, first_pair):
+    """ξ = 0 for contact ``key`` (a contact begins or ends), in its entry or in the ndarray."""
+    held = False
+    for e in ti.static(range(m.history_walls)):
+        if rep.hist.key[e] == key:
+            rep.hist.val[Lo.S_STATE, e] = 0.0
+            held = True
+    if ti.static(m.pairs):
+        for i in ti.static(range(m.n)):
+            for j in ti.static(range(i + 1, m.n)):
+                if key == first_pair + (pair_entry(m, i, j) - m.history_walls):
+                    rep.hist.val[Lo.S_STATE, pair_entry(m, i, j)] = 0.0
+                    held = True
+    if not held:
+        rep.xi[rep.r, Lo.S_STATE, key] = 0.0
+
+
+@ti.func
+def retire_idle(m: ti.template(), rep: ti.template()):
+    """Step start: entries no right-hand side touched in the step before go back to the ndarray."""
+    for e in ti.static(range(m.history_walls)):
+        if rep.hist.key[e] >= 0 and rep.hist.used[e] == 0:
+            _give_back(m, rep, e, rep.hist.key[e])
+            rep.hist.key[e] = -1
+        rep.hist.used[e] = 0
+
+
+@ti.func
+def store(m: ti.template(), rep: ti.template(), first_pair):
+    """End of the call: every entry back to the ndarray."""
+    for e in ti.static(range(m.history_walls)):
+        if rep.hist.key[e] >= 0:
+            _give_back(m, rep, e, rep.hist.key[e])
+    if ti.static(m.pairs):
+        for p in ti.static(range(m.history_entries - m.history_walls)):
+            _give_back(m, rep, m.history_walls + p, first_pair + p)
+
+
+@ti.func
+def combine(m: ti.template(), rep: ti.template(), dst: ti.template(), base: ti.template(), coeff,
+            k: ti.template()):
+    """ξ[dst] = ξ[base] + coeff ξ[k] in every entry."""
+    for e in ti.static(range(m.history_entries)):
+        rep.hist.val[dst, e] = rep.hist.val[base, e] + coeff * rep.hist.val[k, e]
+
+
+@ti.func
+def copy(m: ti.template(), rep: ti.template(), dst: ti.template(), src: ti.template()):
+    for e in ti.static(range(m.history_entries)):
+        rep.hist.val[dst, e] = rep.hist.val[src, e]
+
+
+@ti.func
+def clear(m: ti.template(), rep: ti.template(), dst: ti.template()):
+    for e in ti.static(range(m.history_entries)):
+        rep.hist.val[dst, e] = 0.0
+
+
+@ti.func
+def rk4_end(m: ti.template(), rep: ti.template(), sixth):
+    """ξ[S_END] = ξ + h/6 (k1 + 2 k2 + 2 k3 + k4), summed left to right."""
+    for e in ti.static(range(m.history_entries)):
+        rep.hist.val[Lo.S_END, e] = rep.hist.val[Lo.S_STATE, e] + sixth * (
+            rep.hist.val[Lo.S_K1, e] + 2.0 * rep.hist.val[Lo.S_K2, e] + 2.0 * rep.hist.val[Lo.S_K3, e]
+            + rep.hist.val[Lo.S_K4, e])
+
+
+class _PreloadEnv(NamedTuple):
+    m: object
+    rep: object
+
+
+class _Preload(Visitor):
+    """Visitor: every candidate wall contact of the state taken into an entry."""
+
+    @staticmethod
+    @ti.func
+    def wall(ctx: ti.template(), env: ti.template(), key, i: ti.template(), w: ti.template(), sep, radius_j):
+        entry = wall_entry(env.m, env.rep, i, w, key)
+        wall_get(env.m, env.rep, i, w, entry, Lo.S_STATE)  # marked touched: kept through the first step
+
+
+@ti.func
+def preload(m: ti.template(), geo: ti.template(), rep: ti.template(), y: ti.template(), first_pair):
+    """Start of a call: the pairs and every candidate wall contact of y into entries."""
+    if ti.static(m.pairs):
+        for p in ti.static(range(m.history_entries - m.history_walls)):
+            _take(m, rep, m.history_walls + p, first_pair + p)
+    unused = 0
+    env = ti.static(_PreloadEnv(m, rep))
+    scan_contacts(m, geo, y, _Preload, unused, env)
