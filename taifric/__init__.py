@@ -20,8 +20,9 @@ from .results import Result
 from .runtime import init
 from .scene import InitialState, Scene, replicate, sweep
 from .simulation import Protocol, Simulation
+from . import triggers, writers  # noqa: E402  (tf.triggers.Periodic, tf.writers.ProgressBar)
 
 load = Result.load
 
 __all__ = ["init", "Scene", "InitialState", "Simulation", "Protocol", "Result", "load", "sweep",
-           "replicate", "critical_height", "trough_height", "ParameterError", "__version__"]
+           "replicate", "critical_height", "trough_height", "ParameterError", "triggers", "writers", "__version__"]

@@ -1,7 +1,7 @@
 """Checkpoints: write the whole run state atomically, resume it bitwise.
 
 A checkpoint holds the scenes' parameters, the protocol, the run settings, and
-``Simulation.snapshot()`` (state in every slot, contact flags and tangential history,
+``Simulation.snapshot()`` (a ``Snapshot``: state in every slot, contact flags and tangential history,
 accumulators, schedule position, records and collision events so far). Initial
 perturbations are drawn once from (seed, stream) when the run is built; the kernels use
 no random numbers, so there is no RNG counter to save. Chunk boundaries do not change
@@ -19,6 +19,8 @@ import numpy as np
 
 from .errors import ParameterError
 from .results import write_npz_atomic
+from .triggers import Trigger
+from .writers import CustomWriter, Writer
 
 FORMAT = "taifric-checkpoint-2"  # 2: acc keeps x̃ at the window start beside V
 
@@ -28,18 +30,17 @@ def save_checkpoint(sim, path: str, extra: dict | None = None):
     snap = sim.snapshot()
     meta = dict(format=FORMAT, scenes=[s.parameters() for s in sim.scenes],
                 protocol=dataclasses.asdict(sim.protocol), settings=sim.settings,
-                step=int(snap["step"]), time=sim.time, stage_steps=sim.stage_steps.tolist(), n_records=[len(r[0]) if len(r) else 0 for r in snap["records"]],
-                n_events=[[len(e) for e in log] for log in snap["event_log"]])
+                step=int(snap.step), time=sim.time, stage_steps=sim.stage_steps.tolist(),
+                n_records=[len(snap.record_steps)] if len(snap.record_steps) else [],
+                n_events=[[len(e)] if len(e) else [] for e in snap.events])
     from . import __version__
     meta["version"] = __version__
     meta.update(extra or {})
-    arrays = {k: snap[k] for k in sim._STATE_ARRAYS}
-    arrays["records"] = (np.concatenate(snap["records"], axis=1) if snap["records"]
-                         else np.zeros((len(sim.scenes), 0, sim.n_rec_cols)))
-    arrays["record_steps"] = (np.concatenate(snap["record_steps"]) if snap["record_steps"]
-                              else np.zeros(0, np.int64))
-    for r, log in enumerate(snap["event_log"]):
-        arrays[f"events_{r}"] = np.concatenate(log) if log else np.zeros((0, 3))
+    arrays = dict(snap.arrays)
+    arrays["records"] = snap.records
+    arrays["record_steps"] = snap.record_steps
+    for r, events in enumerate(snap.events):
+        arrays[f"events_{r}"] = events
     arrays["meta"] = np.array(json.dumps(meta))
     write_npz_atomic(path, arrays)
 
@@ -53,7 +54,7 @@ def load_checkpoint(path: str, t_end: float | None = None, average_from: float |
     cannot be right (what it needs was never integrated) and is refused in one line.
     Returns (simulation, meta)."""
     from .scene import Scene
-    from .simulation import Protocol, Simulation
+    from .simulation import Protocol, Simulation, Snapshot
 
     try:
         with np.load(path, allow_pickle=False) as z:
@@ -87,15 +88,9 @@ def load_checkpoint(path: str, t_end: float | None = None, average_from: float |
         raise ParameterError("--t-end", "ends before the checkpoint", f">= {meta['time']}")
     _check_windows(sim, np.asarray(meta["stage_steps"], np.int64), int(meta["step"]),
                    "--average-from" if average_from is not None else "--t-end")
-    rec = arrays["records"]
-    steps = arrays["record_steps"]
-    snap = {k: arrays[k] for k in sim._STATE_ARRAYS}
-    snap["step"] = meta["step"]
-    snap["records"] = [rec] if rec.shape[1] else []
-    snap["record_steps"] = [steps] if len(steps) else []
-    snap["event_log"] = [[arrays[f"events_{r}"]] if len(arrays[f"events_{r}"]) else []
-                         for r in range(len(scenes))]
-    sim.restore(snap)
+    sim.restore(Snapshot(step=int(meta["step"]), arrays={k: arrays[k] for k in sim.STATE_ARRAYS},
+                         record_steps=arrays["record_steps"], records=arrays["records"],
+                         events=[arrays[f"events_{r}"] for r in range(len(scenes))]))
     return sim, meta
 
 
@@ -112,55 +107,71 @@ def _check_windows(sim, old_steps, step, name):
                 f"--average-from {old[1] * dt:.6g}, or a window starting at t >= {step * dt:.6g}")
 
 
-class Checkpointer:
-    """Writes a checkpoint every ``every`` time units (at chunk ends aligned to it)."""
+class Checkpointer(Writer):
+    """A writer: a checkpoint at ``path`` at every step of ``trigger`` and at the end of the
+    protocol (trigger None: at the end only).
 
-    def __init__(self, sim, path: str, every: float, argv=None):
-        if every is None or not every > 0:
-            raise ParameterError("--checkpoint-every", f"got {every!r}", "(0, inf) time units")
-        self.sim = sim
+        sim.writers.append(Checkpointer("ck.npz", trigger=Periodic(steps)))
+
+    extra: more JSON metadata in every file (the CLI's cadence and command line, a cluster
+    task's key). A write that fails (a full disk) names the file on stderr and keeps the
+    previous checkpoint (writes are atomic); the run goes on."""
+
+    def __init__(self, path: str, trigger: Trigger | None = None, extra: dict | None = None):
         self.path = path
-        self.every_steps = max(1, int(round(every / sim.dt)))
-        self.every = every
-        self.argv = list(argv or [])
+        self.trigger = trigger
+        self.extra = dict(extra or {})
         self.failed = None
+        self.written_step = None
 
-    def maybe_write(self, sim):
-        if sim.step % self.every_steps == 0 or sim.step >= sim.n_steps:
-            self.write()
-
-    def write(self):
-        """Write the checkpoint. A write that fails (a full disk) names the file and keeps the
-        previous checkpoint (writes are atomic); the run goes on."""
+    def write(self, sim):
         try:
-            save_checkpoint(self.sim, self.path, dict(checkpoint=self.path, checkpoint_every=self.every,
-                                                      argv=self.argv))
+            save_checkpoint(sim, self.path, self.extra)
             self.failed = None
+            self.written_step = sim.step
         except OSError as exc:
             self.failed = exc.strerror or str(exc)
-            print(f"taifric: warning: cannot write the checkpoint {self.path!r} at t = {self.sim.time:.6g} "
+            print(f"taifric: warning: cannot write the checkpoint {self.path!r} at t = {sim.time:.6g} "
                   f"({self.failed}); the previous checkpoint there is kept", file=sys.stderr)
+
+    def finish(self, sim):
+        if sim.step >= sim.n_steps and self.written_step != sim.step:
+            self.write(sim)  # finished: a resumed run (or a recomputed cluster task) starts at the end
+
+
+def every_steps(sim, every: float, option: str = "--checkpoint-every") -> int:
+    """``every`` time units as a whole number of ``sim``'s steps (at least one)."""
+    if every is None or not every > 0:
+        raise ParameterError(option, f"got {every!r}", "(0, inf) time units")
+    return max(1, int(round(every / sim.dt)))
 
 
 @contextlib.contextmanager
 def graceful_stop(sim, path: str | None):
-    """SIGINT/SIGTERM: finish the chunk in flight, write a checkpoint, exit cleanly."""
+    """SIGINT/SIGTERM: finish the chunk in flight, write a checkpoint, exit cleanly (a writer
+    on every chunk end asks the run to stop once a signal came)."""
     received = []
 
     def handler(signum, frame):
         received.append(signum)
-        sim.stop_requested = True
 
+    stop = CustomWriter(lambda s: bool(received))
+    sim.writers.append(stop)
     old = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
         yield
     finally:
         for s, h in old.items():
             signal.signal(s, h)
+        sim.writers.remove(stop)
     if received:
-        target = path or "taifric-interrupted.npz"
-        save_checkpoint(sim, target)
         name = signal.Signals(received[0]).name
-        print(f"taifric simulate: {name} at t = {sim.time:.6g}: checkpoint written to {target}; "
-              f"continue with: taifric simulate --resume {target}", file=sys.stderr)
+        if not hasattr(sim, "snapshot"):  # the many-disc engine keeps no checkpoints yet
+            print(f"taifric simulate: {name} at t = {sim.time:.6g}: stopped (the many-disc engine writes "
+                  "no checkpoint)", file=sys.stderr)
+        else:
+            target = path or "taifric-interrupted.npz"
+            save_checkpoint(sim, target)
+            print(f"taifric simulate: {name} at t = {sim.time:.6g}: checkpoint written to {target}; "
+                  f"continue with: taifric simulate --resume {target}", file=sys.stderr)
         raise SystemExit(130 if received[0] == signal.SIGINT else 143)

@@ -167,7 +167,6 @@ def scenes_from_args(args, protocol=None):
 def _check_memory(points, args, protocol):
     from .integrators import DEFAULT_INTEGRATOR, check_integrator, default_dt
     from .layer import uses_layer_engine
-    from .layer.simulation import layer_memory_estimate
     from .simulation import check_memory, memory_estimate
 
     if args.integrator is not None:
@@ -175,6 +174,7 @@ def _check_memory(points, args, protocol):
     n_schedule = max(max(len(s.velocity), len(s.eta_t)) for s in points)
     stages = protocol.stages(n_schedule)
     if uses_layer_engine(points, args.integrator):
+        from .layer.simulation import layer_memory_estimate
         need = len(points) * layer_memory_estimate(points[0], args.replicas)
     else:
         integrator = args.integrator or DEFAULT_INTEGRATOR
@@ -226,12 +226,13 @@ def run_command(args) -> int:
         from .simulation import Simulation
         if path and not isinstance(sim, Simulation):
             raise ParameterError("--checkpoint", "not kept by the many-disc engine yet", "no --checkpoint")
-    writer = checkpoint.Checkpointer(sim, path, every, argv=sys.argv[1:]) if path and every else None
+    if path and every:
+        from .triggers import Periodic
+        sim.writers.append(checkpoint.Checkpointer(
+            path, trigger=Periodic(checkpoint.every_steps(sim, every)),
+            extra=dict(checkpoint=path, checkpoint_every=every, argv=sys.argv[1:])))
     with checkpoint.graceful_stop(sim, path):
-        result = sim.run(progress=args.progress, on_chunk=writer.maybe_write if writer else None,
-                         every_steps=writer.every_steps if writer else None)
-    if writer:
-        writer.write()
+        result = sim.run(progress=args.progress)
     return report(args, result)
 
 

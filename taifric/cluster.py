@@ -166,6 +166,8 @@ def run_task(task: Task, scenes, protocol, settings: dict, features):
     ``task.checkpoint`` when it exists. Returns (Result, the worker's process id)."""
     from . import checkpoint, runtime
     from .simulation import Simulation
+    from .triggers import Periodic
+    from .writers import CustomWriter
 
     runtime.ensure_init()  # normally done: the plugin started Taichi on this thread
     sim = None
@@ -178,20 +180,12 @@ def run_task(task: Task, scenes, protocol, settings: dict, features):
         sim = Simulation(scenes, protocol, **settings)
     sim.use_features(features)
     _emit(task.topic, ("start", task.index, sim.step, os.getpid()))
-    extra = dict(task_key=task.key)
-    every_steps = None
-    if task.checkpoint and task.checkpoint_every:
-        every_steps = max(1, int(round(task.checkpoint_every / sim.dt)))
-
-    def on_chunk(s):
-        if every_steps and s.step % every_steps == 0 and s.step < s.n_steps:
-            checkpoint.save_checkpoint(s, task.checkpoint, extra)
-        _emit(task.topic, ("progress", task.index, s.step, os.getpid()))
-
-    result = sim.run_in_process(on_chunk=on_chunk, every_steps=every_steps)
-    if task.checkpoint and not sim.stop_requested:
-        checkpoint.save_checkpoint(sim, task.checkpoint, extra)  # finished: never recomputed
-    return result, os.getpid()
+    if task.checkpoint:  # every checkpoint_every time units, and at the end (finished: never recomputed)
+        every = task.checkpoint_every
+        trigger = Periodic(checkpoint.every_steps(sim, every)) if every else None
+        sim.writers.append(checkpoint.Checkpointer(task.checkpoint, trigger, extra=dict(task_key=task.key)))
+    sim.writers.append(CustomWriter(lambda s: _emit(task.topic, ("progress", task.index, s.step, os.getpid()))))
+    return sim.run_in_process(), os.getpid()
 
 
 # ---------------------------------------------------------------------- task size
@@ -239,13 +233,30 @@ def task_key(sim, first: int, stop: int) -> str:
 
 # ---------------------------------------------------------------------- client side
 class ClusterProgress:
-    """What ``on_chunk`` receives in a cluster run: ``step`` is the replica-average number of
-    steps done (so ``step × replicas`` are the replica-steps done), ``n_steps`` the total."""
+    """What a run's writers read in a cluster run (taifric.writers): ``step`` is the
+    replica-average number of steps done (so ``step × replicas`` are the replica-steps
+    done), ``n_steps`` the total, ``time`` = step × dt."""
 
-    def __init__(self, n_steps: int, replicas: int):
+    def __init__(self, n_steps: int, replicas: int, dt: float):
         self.n_steps = n_steps
         self.replicas = replicas
+        self.dt = dt
         self.step = 0
+
+    @property
+    def time(self) -> float:
+        return self.step * self.dt
+
+
+def _progress_writers(sim):
+    """``sim``'s writers, which a cluster run calls with a ClusterProgress; refuses those that
+    read the state (it stays on the workers)."""
+    for w in sim.writers:
+        if w.needs_state:
+            raise ParameterError("writers", f"{type(w).__name__} reads the state, which stays on the workers "
+                                 "of a cluster run", "writers of the progress only (ProgressBar, CustomWriter); "
+                                 "checkpoints: checkpoint_dir")
+    return list(sim.writers)
 
 
 def _stderr(msg):
@@ -257,13 +268,14 @@ def workers_of(client) -> dict:
     return {a: w["nthreads"] for a, w in client.scheduler_info()["workers"].items()}
 
 
-def run_simulation(sim, client, progress: bool = False, on_chunk=None, checkpoint_dir: str | None = None,
+def run_simulation(sim, client, progress: bool = False, checkpoint_dir: str | None = None,
                    checkpoint_every: float | None = None, task_replicas: int | None = None, log=_stderr):
     """Run ``sim``'s replicas as tasks on ``client``'s workers; the same Result as
     ``sim.run()`` in one process, bitwise. ``sim`` itself is not advanced.
 
-    progress: one bar over all replica-steps. on_chunk(ClusterProgress) after each
-    progress report. checkpoint_dir: every task checkpoints there (every
+    progress: one bar over all replica-steps. ``sim.writers`` act with a ClusterProgress at
+    every progress report, whatever their trigger (a request to stop is not honoured: the
+    tasks run to their end); writers that need the state are refused. checkpoint_dir: every task checkpoints there (every
     ``checkpoint_every`` time units and at its end) and resumes from it. log(line): where
     recomputed tasks are reported (stderr).
     """
@@ -276,6 +288,7 @@ def run_simulation(sim, client, progress: bool = False, on_chunk=None, checkpoin
         raise ParameterError("--checkpoint-every", "needs --checkpoint-dir DIR with a cluster", "")
     if sim.step:
         raise ParameterError("client", "the simulation has already advanced", "a fresh Simulation")
+    writers = _progress_writers(sim)
     prepare(client)
     workers = workers_of(client)
     if not workers:
@@ -314,7 +327,7 @@ def run_simulation(sim, client, progress: bool = False, on_chunk=None, checkpoin
     client.subscribe_topic(topic, on_event)
     scenes, settings, features = sim.scenes, sim.settings, sim.features
     total = len(sim.scenes) * sim.n_steps
-    report = ClusterProgress(sim.n_steps, len(sim.scenes))
+    report = ClusterProgress(sim.n_steps, len(sim.scenes), sim.dt)
     bar = None
     if progress:
         from tqdm import tqdm
@@ -322,7 +335,11 @@ def run_simulation(sim, client, progress: bool = False, on_chunk=None, checkpoin
     futures = {}
     results = [None] * len(tasks)
     pids = [None] * len(tasks)
+    started = []
     try:
+        for w in writers:
+            w.start(report)
+            started.append(w)
         import dask
         with dask.annotate(executor=EXECUTOR):
             for t in tasks:
@@ -354,9 +371,10 @@ def run_simulation(sim, client, progress: bool = False, on_chunk=None, checkpoin
                 log(line)
             if bar is not None:
                 bar.update(done_steps - bar.n)
-            if on_chunk is not None and done_steps // len(sim.scenes) != report.step:
+            if writers and done_steps // len(sim.scenes) != report.step:
                 report.step = done_steps // len(sim.scenes)
-                on_chunk(report)
+                for w in writers:
+                    w.write(report)
         _finish_lines(state, lock, tasks, pids, log)
     except BaseException:
         with contextlib.suppress(Exception):
@@ -366,6 +384,8 @@ def run_simulation(sim, client, progress: bool = False, on_chunk=None, checkpoin
         client.unsubscribe_topic(topic)
         if bar is not None:
             bar.close()
+        for w in started:
+            w.finish(report)
     return Result.concatenate(results)
 
 
@@ -397,11 +417,11 @@ def run_ensemble(client, scenes, protocol, progress: bool = False, checkpoint_di
                           checkpoint_every=checkpoint_every, task_replicas=task_replicas)
 
 
-def run_active(sim, progress=False, on_chunk=None):
+def run_active(sim, progress=False):
     """``Simulation.run`` with the client of :func:`activate`. Every ensemble of a command
     (the paper's figures run many) shares the checkpoint directory: task files are named
     by their content key, so no two different tasks meet."""
-    return run_simulation(sim, _ACTIVE["client"], progress=progress, on_chunk=on_chunk, **_ACTIVE["options"])
+    return run_simulation(sim, _ACTIVE["client"], progress=progress, **_ACTIVE["options"])
 
 
 # ---------------------------------------------------------------------- connecting

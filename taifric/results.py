@@ -72,14 +72,13 @@ class Result:
                        - (mass * V ** 2).sum(axis=2)) / (2 * n) * nan
         series = {}
         times = np.zeros(0)
-        if sim._records:
-            rec = np.concatenate(sim._records, axis=1).astype(np.float64, copy=False)
-            times = np.concatenate(sim._record_steps) * sim.dt
+        record_steps, rows = sim.records()
+        if len(record_steps):
+            rec = rows.astype(np.float64, copy=False)
+            times = record_steps * sim.dt
             for q, (c, k) in sim.rec_layout.items():
                 series[q] = rec[:, :, c:c + k]
-        events = []
-        for log in sim._event_log:
-            events.append(np.concatenate(log).astype(np.float64) if log else np.zeros((0, 3)))
+        events = [e.astype(np.float64) for e in sim.collision_events()]
         status = [Lo.STATUS_NAMES[int(s)] for s in sim.ist[:, Lo.I_STATUS]]
         return cls(
             parameters=[s.parameters() for s in sim.scenes],

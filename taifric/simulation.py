@@ -1,15 +1,19 @@
 """Simulation: an ensemble of scenes, a protocol, an integrator; runs the kernels in chunks.
 
     sim = Simulation(scenes, Protocol(t_end=2500, average_from=500), dt=2e-3)
+    sim.writers.append(Checkpointer("ck.npz", trigger=Periodic(100_000)))  # optional
     result = sim.run()
 
-``Simulation.run`` in pseudocode (the order of one step is in ARCHITECTURE.md):
+The split follows HOOMD-blue: the Simulation holds the state (``state``: the arrays the
+kernels advance, ``snapshot``/``restore``, ``records``, ``collision_events``) and runs the one
+operation that changes it (the compiled ``advance``); writers (taifric.writers:
+checkpoints, the progress bar, a paper run's progress, a cluster task's reports) read it at
+the steps of their triggers (taifric.triggers) and may ask the run to stop.
 
     pack scenes -> per-replica arrays (params, schedules, state, contact flags)
     check the initial overlap (probe kernel) and dt against the stability limit
-    while step < n_steps:                        # Python: one iteration per chunk
-        advance(step, step + chunk)              # kernel: all replicas, thousands of steps
-        copy out this chunk's records and collision events; progress bar; checkpoint
+    run(): chunks of thousands of steps, each one kernel call; writers at chunk ends
+           (the loop in pseudocode: ``Simulation.run``; one step: ARCHITECTURE.md)
     collect stage averages -> Result
 """
 from __future__ import annotations
@@ -235,7 +239,7 @@ class Simulation:
         self.event_tolerance = event_tolerance
         self.chunk_steps = int(chunk_steps)
         self.target_chunk_seconds = 1.0
-        self.stop_requested = False
+        self.writers = []  # taifric.writers: what acts at chunk ends (Simulation.run)
         self._pack(record_every)
         self._check_start()
 
@@ -329,10 +333,9 @@ class Simulation:
             col += k
         self.n_rec_cols = max(col, 1)
         self.rec_every = rec_steps
-        self._records = []
-        self._record_steps = []
+        self._record_chunks = []  # (steps [T_k], rows [R, T_k, columns]) per chunk: records()
         self.events = np.zeros((R, self.max_events, 3), fp)
-        self._event_log = [[] for _ in range(R)]
+        self._event_chunks = [[] for _ in range(R)]  # per replica, per chunk: collision_events()
         self.events_lost = np.zeros(R, np.int64)
         self.state = EngineState(
             y=self.y, xi=self.xi, active=self.active, params=self.params, sched=self.sched,
@@ -376,14 +379,13 @@ class Simulation:
         self.ist[:, Lo.I_EVENTS] = 0
         self._advance(self.state, self.step, to_step, rec, first)
         if rows > 0:
-            self._records.append(rec[:, :rows].copy())
-            self._record_steps.append(np.arange(first, first + rows) * self.rec_every)
+            self._record_chunks.append((np.arange(first, first + rows) * self.rec_every, rec[:, :rows].copy()))
         if self.collisions:
             for r in range(len(self.scenes)):
                 k = int(self.ist[r, Lo.I_EVENTS])
                 kept = min(k, self.max_events)
                 if kept:
-                    self._event_log[r].append(self.events[r, :kept].copy())
+                    self._event_chunks[r].append(self.events[r, :kept].copy())
                 self.events_lost[r] += k - kept
         self.step = to_step
 
@@ -394,14 +396,30 @@ class Simulation:
         kernels = build(features)
         self._advance, self._probe = kernels["advance"], kernels["probe"]
 
-    def run(self, progress: bool = False, on_chunk=None, every_steps: Optional[int] = None, client=None):
+    def run(self, progress: bool = False, client=None):
         """Run to the end of the protocol and return the :class:`~taifric.results.Result`.
 
-        client: a ``dask.distributed.Client``: the replicas run as tasks on its workers
+        Here, in pseudocode (one step of the kernel: ARCHITECTURE.md, "One time step"):
+
+            for each writer in self.writers: writer.start(self)
+            while step < n_steps and no writer asked to stop:
+                end = min(step + chunk, n_steps, the next step of every writer's trigger)
+                advance(end)          # one kernel call, all replicas; this chunk's records
+                                      # and collision events copied out
+                chunk = the length that takes about target_chunk_seconds of wall time
+                for each writer whose trigger accepts step: writer.write(self)  # True: stop
+            for each writer: writer.finish(self)     # also when stopped or on an error
+            return Result(self)
+
+        Writers act after a chunk, never at the step a run starts from; where chunks end
+        changes no bit. A stopped run returns its Result as it stands (``step < n_steps``).
+
+        progress: add a :class:`~taifric.writers.ProgressBar` for this run. client: a
+        ``dask.distributed.Client``: the replicas run as tasks on its workers
         (``taifric.cluster.run_simulation``; the same Result, bitwise; ``self`` is not
-        advanced; on_chunk then gets a ``ClusterProgress``). Default: the client that
+        advanced; the writers get a ``ClusterProgress``). Default: the client that
         ``taifric.cluster.activate`` set (the CLI's ``--workers``/``--scheduler``), else none:
-        this process runs it, as below.
+        this process runs it.
         """
         if client is None:
             cluster = sys.modules.get("taifric.cluster")
@@ -409,44 +427,28 @@ class Simulation:
         if client is not None:
             from . import cluster
             if cluster.active_client() is client:
-                return cluster.run_active(self, progress=progress, on_chunk=on_chunk)
-            return cluster.run_simulation(self, client, progress=progress, on_chunk=on_chunk)
-        return self.run_in_process(progress, on_chunk, every_steps)
+                return cluster.run_active(self, progress=progress)
+            return cluster.run_simulation(self, client, progress=progress)
+        if not progress:
+            return self.run_in_process()
+        from .writers import ProgressBar
+        bar = ProgressBar()
+        self.writers.append(bar)
+        try:
+            return self.run_in_process()
+        finally:
+            self.writers.remove(bar)
 
-    def run_in_process(self, progress: bool = False, on_chunk=None, every_steps: Optional[int] = None):
-        """Run here, to the end of the protocol; return the :class:`~taifric.results.Result`.
+    def run_in_process(self):
+        """:meth:`run` in this process even when a cluster client is active (a cluster task)."""
+        from .writers import run_chunks
 
-        progress: show a progress bar. on_chunk(sim): called after every chunk.
-        every_steps: chunks also end at multiples of this step count (checkpoints).
-        Chunks adapt to about ``target_chunk_seconds`` of wall time each; where they end
-        does not change any result (bitwise). Stops early, consistently, when
-        ``stop_requested`` is set (signal handlers of the CLI).
-        """
-        import time as _time
+        def adapt(chunk, done, seconds):
+            if done and seconds > 0:
+                return int(min(max(done * self.target_chunk_seconds / seconds, 1000), 50 * self.chunk_steps))
+            return chunk
 
-        bar = None
-        if progress:
-            from tqdm import tqdm
-            bar = tqdm(total=self.n_steps, initial=self.step, unit="step", unit_scale=True,
-                       desc="simulate", leave=False)
-        chunk = min(self.chunk_steps, 2000)
-        while self.step < self.n_steps and not self.stop_requested:
-            before = self.step
-            target = self.step + chunk
-            if every_steps:
-                target = min(target, (self.step // every_steps + 1) * every_steps)
-            t0 = _time.perf_counter()
-            self.advance(target)
-            elapsed = _time.perf_counter() - t0
-            done = self.step - before
-            if done and elapsed > 0:
-                chunk = int(min(max(done * self.target_chunk_seconds / elapsed, 1000), 50 * self.chunk_steps))
-            if bar is not None:
-                bar.update(done)
-            if on_chunk is not None:
-                on_chunk(self)
-        if bar is not None:
-            bar.close()
+        run_chunks(self, min(self.chunk_steps, 2000), adapt)
         return self.result()
 
     @property
@@ -457,27 +459,49 @@ class Simulation:
         from .results import Result
         return Result.from_simulation(self)
 
-    # ------------------------------------------------------------------ snapshots
-    _STATE_ARRAYS = ("y", "xi", "active", "acc", "ist", "fst", "events_lost")
+    # ------------------------------------------------------------------ public state
+    def records(self):
+        """(steps [T] int64, rows [R, T, columns]) of every record taken so far; the columns
+        of each quantity: ``rec_layout[name] = (first column, count)``. Empty: T = 0."""
+        if not self._record_chunks:
+            return np.zeros(0, np.int64), np.zeros((len(self.scenes), 0, self.n_rec_cols))
+        return (np.concatenate([steps for steps, _ in self._record_chunks]),
+                np.concatenate([rows for _, rows in self._record_chunks], axis=1))
 
-    def snapshot(self) -> dict:
-        """Everything needed to continue bitwise: state, accumulators, step, records so far."""
-        snap = {k: getattr(self, k).copy() for k in self._STATE_ARRAYS}
-        snap["step"] = self.step
-        snap["records"] = [r.copy() for r in self._records]
-        snap["record_steps"] = [s.copy() for s in self._record_steps]
-        snap["event_log"] = [[e.copy() for e in log] for log in self._event_log]
-        return snap
+    def collision_events(self) -> list:
+        """Collision events so far, one [E, 3] array per replica: (t, pair index, +1 begin / -1 end)."""
+        return [np.concatenate(log) if log else np.zeros((0, 3)) for log in self._event_chunks]
 
-    def restore(self, snap: dict):
-        for k in self._STATE_ARRAYS:
+    #: the arrays of the run's state that a snapshot holds (the rest is rebuilt from the scenes)
+    STATE_ARRAYS = ("y", "xi", "active", "acc", "ist", "fst", "events_lost")
+
+    def snapshot(self) -> "Snapshot":
+        """Everything needed to continue bitwise: state, accumulators, step, records and events so far."""
+        steps, rows = self.records()
+        return Snapshot(step=self.step, arrays={k: getattr(self, k).copy() for k in self.STATE_ARRAYS},
+                        record_steps=steps, records=rows, events=self.collision_events())
+
+    def restore(self, snap: "Snapshot"):
+        """Continue from ``snap`` (of a Simulation of the same scenes, protocol and settings)."""
+        for k in self.STATE_ARRAYS:
             cur = getattr(self, k)
-            val = np.asarray(snap[k])
+            val = np.asarray(snap.arrays[k])
             if val.shape != cur.shape:
                 raise ParameterError("checkpoint", f"array {k} has shape {val.shape}, expected {cur.shape}",
                                      "a checkpoint of the same scenes")
             cur[...] = val
-        self.step = int(snap["step"])
-        self._records = [np.asarray(r) for r in snap["records"]]
-        self._record_steps = [np.asarray(s) for s in snap["record_steps"]]
-        self._event_log = [[np.asarray(e) for e in log] for log in snap["event_log"]]
+        self.step = int(snap.step)
+        steps = np.asarray(snap.record_steps)
+        self._record_chunks = [(steps, np.asarray(snap.records))] if len(steps) else []
+        self._event_chunks = [[np.asarray(e)] if len(e) else [] for e in snap.events]
+
+
+@dataclasses.dataclass
+class Snapshot:
+    """A run's state at one step (:meth:`Simulation.snapshot`): what a checkpoint holds."""
+
+    step: int
+    arrays: dict               # Simulation.STATE_ARRAYS: name -> array
+    record_steps: np.ndarray   # [T] int64 steps of the records so far
+    records: np.ndarray        # [R, T, columns] (Simulation.rec_layout)
+    events: list               # [E, 3] collision events so far, per replica

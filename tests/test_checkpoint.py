@@ -94,21 +94,23 @@ def test_result_files_round_trip_and_reject_foreign_files(tmp_path):
 
 def test_a_failing_checkpoint_write_names_the_file_and_keeps_the_previous_one(tmp_path, monkeypatch, capsys):
     from taifric import results
-    from taifric.checkpoint import Checkpointer
+    from taifric.checkpoint import Checkpointer, every_steps
+    from taifric.triggers import Periodic
 
     sim = tf.Simulation(tf.Scene(), tf.Protocol(t_end=30.0))
     path = str(tmp_path / "ck.npz")
-    writer = Checkpointer(sim, path, every=10.0)
-    sim.advance(writer.every_steps)
-    writer.write()
+    writer = Checkpointer(path, trigger=Periodic(every_steps(sim, 10.0)))
+    sim.writers.append(writer)
+    sim.advance(writer.trigger.period)
+    writer.write(sim)
     good = np.load(path)["y"].copy()
 
     def full_disk(*a, **k):
         raise OSError(28, "No space left on device")
 
     monkeypatch.setattr(results.np, "savez", full_disk)
-    sim.run(on_chunk=writer.maybe_write, every_steps=writer.every_steps)
-    writer.write()
+    sim.run()
+    assert writer.failed and sim.step == sim.n_steps  # the run went on
     err = capsys.readouterr().err
     assert path in err and "No space left" in err and "previous checkpoint" in err
     monkeypatch.undo()

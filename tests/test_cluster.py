@@ -20,6 +20,7 @@ pytest.importorskip("distributed")
 from taifric import cluster  # noqa: E402
 from taifric.cli import build_parser  # noqa: E402
 from taifric.cli_simulate import simulation_from_args  # noqa: E402
+from taifric.writers import CustomWriter  # noqa: E402
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 ENV = dict(os.environ, PYTHONPATH=ROOT)  # dask workers started by hand import this taifric
@@ -136,12 +137,12 @@ def test_a_worker_killed_mid_run_is_recomputed_from_its_checkpoint_with_the_same
     proto = tf.Protocol(t_end=6000.0)  # ~1-3 s per replica on this machine
     lines, out, started = [], {}, threading.Event()
     sim = tf.Simulation(scenes, proto)  # here: Taichi compiles on the thread of ti.init only
+    sim.writers.append(CustomWriter(lambda p: started.set()))
 
     def go():
         try:
             out["result"] = cluster.run_simulation(sim, client, task_replicas=1, checkpoint_dir=str(tmp_path),
-                                                   checkpoint_every=500.0, on_chunk=lambda p: started.set(),
-                                                   log=lines.append)
+                                                   checkpoint_every=500.0, log=lines.append)
         except BaseException as exc:  # pragma: no cover - reported below
             out["error"] = exc
 

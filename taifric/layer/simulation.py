@@ -17,7 +17,6 @@
 from __future__ import annotations
 
 import math
-import time
 from typing import Optional, Sequence
 
 import numpy as np
@@ -260,6 +259,7 @@ class LayerSimulation:
             self.a_nx.fill(0)
         self.body = body
         self.step = 0
+        self.writers = []  # taifric.writers: what acts at chunk ends (run)
         self.stage = 0
         self.acc = np.full((R, S, 4 + 2 * n), np.nan)
         self.x_window = np.zeros((R, n))
@@ -423,27 +423,23 @@ class LayerSimulation:
         if self.step == self.n_steps:
             self._observe()
 
-    def run(self, progress: bool = False, on_chunk=None, every_steps=None):
-        """Run to the end of the protocol and return the :class:`~taifric.results.Result`."""
-        bar = None
-        if progress:
-            from tqdm import tqdm
-            bar = tqdm(total=self.n_steps, initial=self.step, unit="step", unit_scale=True, desc="simulate",
-                       leave=False)
-        chunk = max(1, min(self.n_steps, 2000))
-        while self.step < self.n_steps:
-            before = self.step
-            t0 = time.perf_counter()
-            self.advance(self.step + chunk)
-            elapsed = time.perf_counter() - t0
-            if elapsed > 0:
-                chunk = int(max(100, min(chunk * 1.0 / elapsed, 10 ** 7)))
-            if bar is not None:
-                bar.update(self.step - before)
-            if on_chunk is not None:
-                on_chunk(self)
+    def run(self, progress: bool = False):
+        """Run to the end of the protocol and return the :class:`~taifric.results.Result`:
+        chunks of about a second each, ``self.writers`` (taifric.writers) at their ends, as
+        ``taifric.Simulation.run`` does (progress: a ProgressBar for this run)."""
+        from ..writers import ProgressBar, run_chunks
+
+        def adapt(chunk, done, seconds):
+            return int(max(100, min(chunk * 1.0 / seconds, 10 ** 7))) if seconds > 0 else chunk
+
+        bar = ProgressBar() if progress else None
         if bar is not None:
-            bar.close()
+            self.writers.append(bar)
+        try:
+            run_chunks(self, max(1, min(self.n_steps, 2000)), adapt)
+        finally:
+            if bar is not None:
+                self.writers.remove(bar)
         return self.result()
 
     @property

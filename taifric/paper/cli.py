@@ -42,14 +42,16 @@ class Runner:
         # per-step cost scales with 1/dt: the estimate assumed the default dt
         last = [0]
 
-        def on_chunk(s):
+        def count(s):  # s: the Simulation, or a ClusterProgress on a cluster (taifric.writers)
             d = (s.step - last[0]) * w
             last[0] = s.step
             self.done += d
             if self.bar is not None:
                 self.bar.update(d / 1e6)
 
-        res = sim.run(on_chunk=on_chunk)
+        from ..writers import CustomWriter
+        sim.writers.append(CustomWriter(count))
+        res = sim.run()
         self.ensembles += 1
         return res
 
