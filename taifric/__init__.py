@@ -13,8 +13,16 @@ import os as _os
 
 # Taichi prints a banner on stdout at import; stdout belongs to results (--json).
 _os.environ.setdefault("ENABLE_TAICHI_HEADER_PRINT", "0")
+# ti.init starts a thread that posts the Taichi version and a machine id to
+# metadata.taichi.graphics (once a day; on every run where that fails, as offline): a
+# simulation library makes no network call, and the thread competes with start-up.
+_os.environ.setdefault("TI_SKIP_VERSION_CHECK", "ON")
 
-from .errors import ParameterError
+from . import taichi_patches as _taichi_patches  # noqa: E402
+
+_taichi_patches.apply()  # before the modules below define their ti.funcs (start-up; no result changes)
+
+from .errors import ParameterError  # noqa: E402
 from .geometry import critical_height, trough_height
 from .results import Result
 from .runtime import init

@@ -18,9 +18,9 @@ import sys
 
 from .errors import ParameterError
 
-#: modules that register a subcommand (each has add_parser(subparsers))
-SUBCOMMANDS = ("taifric.cli_simulate", "taifric.paper.cli", "taifric.render.cli", "taifric.bench_cli",
-               "taifric.atlas")
+#: subcommand -> the module that registers it (each has add_parser(subparsers))
+SUBCOMMANDS = {"simulate": "taifric.cli_simulate", "paper": "taifric.paper.cli", "animate": "taifric.render.cli",
+               "bench": "taifric.bench_cli", "atlas": "taifric.atlas"}
 
 EXIT_OK, EXIT_BAD_INPUT, EXIT_REPLICA_STOPPED, EXIT_OUTPUT_MOVED = 0, 2, 3, 4
 
@@ -46,12 +46,15 @@ class OneLineParser(argparse.ArgumentParser):
         sys.exit(EXIT_BAD_INPUT)
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(argv=None) -> argparse.ArgumentParser:
+    """The parser of every subcommand; with ``argv`` naming one, of that one only (the others'
+    modules are not imported: start-up of a short ``taifric simulate``)."""
     parser = OneLineParser(prog="taifric", description=__doc__.splitlines()[0])
     from . import __version__
     parser.add_argument("--version", action="version", version=f"taifric {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=OneLineParser)
-    for name in SUBCOMMANDS:
+    command = next((a for a in (argv or ()) if not a.startswith("-")), None)
+    for name in [SUBCOMMANDS[command]] if command in SUBCOMMANDS else SUBCOMMANDS.values():
         try:
             module = importlib.import_module(name)
         except ModuleNotFoundError as exc:
@@ -63,9 +66,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    args.argv = list(sys.argv[1:] if argv is None else argv)  # what --resume DIR re-runs
+    argv = list(sys.argv[1:] if argv is None else argv)
+    args = build_parser(argv).parse_args(argv)
+    args.argv = argv  # what --resume DIR re-runs
     try:
         return int(args.func(args) or 0)
     except ParameterError as exc:

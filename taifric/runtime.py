@@ -5,54 +5,12 @@ import os
 
 import taichi as ti
 
+from . import taichi_patches
 from .errors import ParameterError
 
 ARCHS = ("cpu", "cuda")
 PRECISIONS = ("f64", "f32")
 _state = {"initialised": False, "arch": None, "precision": None, "threads": None}
-
-
-def _short_source_positions():
-    """Taichi 1.7 formats a source excerpt (textwrap, a caret line) for every AST node of a
-    kernel it builds, for its error messages only: half the time of loading a kernel from the
-    offline cache (measured: ARCHITECTURE.md, "Start-up"). Keep file, line and function.
-    TAIFRIC_TAICHI_EXCERPTS=1 keeps Taichi's full excerpts (when debugging a kernel)."""
-    if os.environ.get("TAIFRIC_TAICHI_EXCERPTS", "0") == "1":
-        return
-    try:
-        from taichi.lang.ast.ast_transformer_utils import ASTTransformerContext
-    except ImportError:  # another Taichi: leave it as it is
-        return
-    if not hasattr(ASTTransformerContext, "get_pos_info"):
-        return
-
-    def get_pos_info(self, node):
-        return f'File "{self.file}", line {node.lineno + self.lineno_offset}, in {self.func.func.__name__}:\n'
-
-    ASTTransformerContext.get_pos_info = get_pos_info
-
-
-def _remember_sources():
-    """Taichi 1.7 reads and tokenizes a ti.func's source again at every call site it inlines
-    (inspect.getsourcelines), also on an offline-cache hit; the register engine inlines its
-    small functions at hundreds of sites. Read each function's source once per process."""
-    try:
-        from taichi.lang import kernel_impl
-    except ImportError:
-        return
-    read = getattr(kernel_impl, "getsourcelines", None)
-    if read is None or getattr(read, "_taifric_memo", False):
-        return
-    seen = {}
-
-    def getsourcelines(func):
-        if func not in seen:
-            seen[func] = read(func)
-        lines, start = seen[func]
-        return list(lines), start
-
-    getsourcelines._taifric_memo = True
-    kernel_impl.getsourcelines = getsourcelines
 
 
 def init(arch: str = "cpu", precision: str = "f64", threads: int | None = None, quiet: bool = True):
@@ -91,8 +49,8 @@ def init(arch: str = "cpu", precision: str = "f64", threads: int | None = None, 
     import contextlib
     import sys
 
-    _short_source_positions()
-    _remember_sources()
+    taichi_patches.apply()  # (done at import already; idempotent)
+    taichi_patches.short_source_positions()
 
     # ti.init prints "[Taichi] Starting on arch=..." on stdout: send it to stderr
     with contextlib.redirect_stdout(sys.stderr):

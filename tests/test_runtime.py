@@ -36,3 +36,67 @@ def test_init_twice_with_other_settings_is_refused():
         tf.init(precision="f32")
     with pytest.raises(tf.ParameterError, match="arch"):
         tf.init(arch="metal")
+
+
+# ---------------------------------------------------------------------- Taichi patches (start-up)
+def _taichi(name):
+    from taichi.lang import kernel_impl
+    from taifric.taichi_patches import ORIGINALS
+    return ORIGINALS[(kernel_impl, name)], getattr(kernel_impl, name)
+
+
+def _class_lines(f):
+    """f(1) asked from the places Taichi meets: a plain line, a one-line class body, a class body."""
+    plain = f(1)
+    class OneLine: r = f(1)  # noqa: E701  (the class statement on the line Taichi reads)
+
+    class Body:
+        r = f(1)
+    return plain, OneLine.r, Body.r
+
+
+def test_the_decorator_line_patch_answers_as_taichi_does():
+    original, patched = _taichi("_inside_class")
+    assert patched is not original and getattr(patched, "_taifric", False)
+    assert _class_lines(patched) == _class_lines(original)
+    assert _class_lines(patched)[1] is True  # the patterns do match where they should
+
+
+def test_a_data_oriented_kernel_method_still_compiles_and_runs():
+    import taichi as ti
+
+    @ti.data_oriented
+    class Doubler:
+        @ti.kernel
+        def double(self, a: ti.types.ndarray()):
+            for i in range(a.shape[0]):
+                a[i] = 2 * a[i]
+
+    a = np.arange(4.0)
+    Doubler().double(a)
+    assert np.array_equal(a, [0.0, 2.0, 4.0, 6.0])
+
+
+def test_the_remembered_sources_give_taichi_the_same_tree():
+    """_get_tree_and_ctx of taifric's own ti.funcs: the same AST, source and line numbers with
+    Taichi's readers as with the remembering ones."""
+    import ast
+    from taichi.lang import kernel_impl
+    from taifric import rhs, scan
+    from taifric.taichi_patches import ORIGINALS
+
+    def build(func):
+        tree, ctx = kernel_impl._get_tree_and_ctx(func.func, is_kernel=False)
+        return ast.dump(tree, include_attributes=True), ctx.src, ctx.lineno_offset, ctx.file
+
+    funcs = [scan.scan_contacts, rhs.derivative]
+    patched = [build(f) for f in funcs] + [build(f) for f in funcs]  # the second time from memory
+    saved = {name: getattr(kernel_impl, name) for name in ("getsourcelines", "getsourcefile", "textwrap")}
+    try:
+        for name in saved:
+            setattr(kernel_impl, name, ORIGINALS[(kernel_impl, name)])
+        plain = [build(f) for f in funcs]
+    finally:
+        for name, value in saved.items():
+            setattr(kernel_impl, name, value)
+    assert patched == plain + plain

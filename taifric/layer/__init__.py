@@ -7,7 +7,15 @@
   fit the paper's one row);
 - :mod:`.observables`: profiles, coordination number, collision rate, h(t).
 """
-from .simulation import LayerSimulation
 from .dispatch import CROSSOVER_PARTICLES, make_simulation, uses_layer_engine
 
 __all__ = ["LayerSimulation", "make_simulation", "uses_layer_engine", "CROSSOVER_PARTICLES"]
+
+
+def __getattr__(name):
+    # imported when first used: a run of the small-N engine (taifric simulate's default)
+    # does not pay for the many-disc kernels' definitions at start-up
+    if name == "LayerSimulation":
+        from .simulation import LayerSimulation
+        return LayerSimulation
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
