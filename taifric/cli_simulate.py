@@ -102,6 +102,9 @@ def add_parser(sub):
     n.add_argument("--integrator", default=None,
                    help="rk4-event | rk4 | verlet (default: rk4-event; verlet for many discs)")
     n.add_argument("--threads", type=_integer, default=None, help="CPU threads (default: all)")
+    n.add_argument("--lanes", default="auto",
+                   help="auto | on | off: W replicas per thread in SIMD lanes, the same bits (default auto: "
+                        "where measured faster)")
     n.add_argument("--arch", default="cpu", help="cpu | cuda")
     n.add_argument("--precision", default="f64", help="f64 | f32")
     n.add_argument("--json", action="store_true", help="print one JSON object")
@@ -194,6 +197,8 @@ _NEW_RUN_ONLY = ("particles", "height", "velocity", "box_length", "kt", "eta_t",
 
 def _check_options(args, parser_defaults):
     """Range checks that need no scene: checkpoint cadence, and options unused with --resume."""
+    from .lanes import check_mode
+    check_mode(args.lanes, "--lanes")
     if args.checkpoint_every is not None and not args.checkpoint_every > 0:
         raise ParameterError("--checkpoint-every", f"got {args.checkpoint_every!r}", "(0, inf) time units")
     if args.resume:
@@ -249,7 +254,8 @@ def simulation_from_args(args):
                         stage_discard=args.stage_discard, average_from=args.average_from)
     from .layer import make_simulation  # the many-disc engine when the scenes need it
     return make_simulation(scenes_from_args(args, protocol), protocol, integrator=args.integrator, dt=args.dt,
-                           record=args.record, record_every=args.record_every, collisions=args.collisions)
+                           record=args.record, record_every=args.record_every, collisions=args.collisions,
+                           lanes=args.lanes)
 
 
 def report(args, result) -> int:

@@ -19,10 +19,12 @@ DEFAULT_SPRING = 5.0
 @ti.func
 def wall_acceleration(kind: ti.template(), resistance_force, external_force, wall_mass,
                       spring_constant, pull_position, wall_position):
-    """Ẍ of the upper wall for the drive ``kind`` (0 for the velocity drive, whose X' = v)."""
-    acc = 0.0
+    """Ẍ of the upper wall for the drive ``kind`` (0 for the velocity drive, whose X' = v).
+
+    Generic over its argument types: scalars (one replica) or W-vectors (taifric.lanes)."""
     if ti.static(kind == "force"):
-        acc = (external_force - resistance_force) / wall_mass
+        return (external_force - resistance_force) / wall_mass
     elif ti.static(kind == "spring"):
-        acc = (-resistance_force + spring_constant * (pull_position - wall_position)) / wall_mass
-    return acc
+        return (-resistance_force + spring_constant * (pull_position - wall_position)) / wall_mass
+    else:
+        return 0.0

@@ -22,6 +22,7 @@ from typing import Optional, Sequence
 
 import numpy as np
 
+from . import lanes as lane_engine
 from . import layout as Lo
 from . import noise
 from . import runtime
@@ -29,7 +30,7 @@ from .errors import ParameterError, check_positive
 from .geometry import build_wall_tables
 from .integrators import (INTEGRATORS, STABILITY_FACTOR, TANGENTIAL_STABILITY, check_integrator,
                           default_dt, tangential_rate)
-from .kernels import Features, build
+from .kernels import Features
 from .scene import Scene, scene_list
 from .state import EngineState
 
@@ -186,13 +187,18 @@ class Simulation:
     default). integrator: "rk4-event" (default), "rk4", "verlet". record: names from
     ``layout.RECORDABLE`` to record every ``record_every`` time units. collisions:
     record particle-pair contact events. overlap_limit: guard, fraction of r1.
+    lanes: "auto" (default), "on" or "off": advance W replicas per thread in SIMD lanes
+    (taifric.lanes; the same bits) where the benchmark shows it faster / wherever lanes serve
+    the run / never.
     """
 
     def __init__(self, scenes, protocol: Protocol, dt: Optional[float] = None,
                  integrator: str = "rk4-event", record: Sequence[str] = (),
                  record_every: Optional[float] = None, collisions: bool = False,
                  overlap_limit: float = DEFAULT_OVERLAP_LIMIT, event_tolerance: Optional[float] = None,
-                 max_events: int = DEFAULT_MAX_EVENTS, chunk_steps: int = DEFAULT_CHUNK_STEPS):
+                 max_events: int = DEFAULT_MAX_EVENTS, chunk_steps: int = DEFAULT_CHUNK_STEPS,
+                 lanes: str = "auto"):
+        self.lanes = lane_engine.check_mode(lanes)
         runtime.ensure_init()
         scenes = scene_list(scenes)
         self.scenes = scenes
@@ -217,14 +223,14 @@ class Simulation:
         self.settings = dict(dt=self.dt, integrator=integrator, record=list(record),
                              record_every=record_every, collisions=bool(collisions),
                              overlap_limit=overlap_limit, event_tolerance=event_tolerance,
-                             max_events=int(max_events), chunk_steps=int(chunk_steps))
+                             max_events=int(max_events), chunk_steps=int(chunk_steps), lanes=self.lanes)
         lower, upper = scenes[0].walls()
         self.tables = build_wall_tables(lower, upper, scenes[0].length,
                                         reach=scenes[0].particle_radius + 0.05)
         self.features = dataclasses.replace(_features(scenes, integrator, collisions),
                                             regular_walls=self.tables["regular"])
-        self._advance = build(self.features)["advance"]
-        self._probe = build(self.features)["probe"]
+        kernels = lane_engine.build(self.features, self.lanes)  # the lanes where they serve, else build()
+        self._advance, self._probe = kernels["advance"], kernels["probe"]
         self.record_names = tuple(record)
         for q in self.record_names:
             if q not in Lo.RECORDABLE:
@@ -391,7 +397,7 @@ class Simulation:
         """Run with the compiled kernel of ``features``: a cluster task (a slice of an
         ensemble) uses its whole ensemble's, so every replica gives the same bits."""
         self.features = features
-        kernels = build(features)
+        kernels = lane_engine.build(features, self.lanes)
         self._advance, self._probe = kernels["advance"], kernels["probe"]
 
     def run(self, progress: bool = False, on_chunk=None, every_steps: Optional[int] = None, client=None):

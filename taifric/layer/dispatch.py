@@ -38,6 +38,7 @@ def make_simulation(scenes, protocol, integrator=None, **options):
             raise ParameterError("integrator", f"{integrator!r} for a many-disc scene (N > 64, per-disc radii "
                                  "or a normal load): event location with 10^4 discs is not practical", "verlet")
         from .simulation import LayerSimulation
+        options.pop("lanes", None)  # replicas in SIMD lanes are the small-N engine's (taifric.lanes)
         return LayerSimulation(scenes, protocol, **options)
     from ..simulation import Simulation
     return Simulation(scenes, protocol, integrator=integrator or DEFAULT_INTEGRATOR, **options)

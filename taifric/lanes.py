@@ -1,0 +1,596 @@
+"""Replicas in SIMD lanes: W replicas advance together in one thread (ARCHITECTURE.md, "Replicas in lanes").
+
+The register engine (:mod:`taifric.kernels`) gives each replica one thread and keeps its
+state in scalars; a step is one long chain of dependent floating-point operations, so a core
+waits on its latencies. Here a thread takes a *lane group* of W replicas: every state
+component is a W-vector (the state a local matrix [D, W], row q holding component q of the W
+replicas), and the W independent chains run interleaved (LLVM schedules them together and
+may vectorise them). A lane cannot branch on its own, so contacts are *masked*: every
+candidate semicircle of the floor() lookup is evaluated in every lane, and a contact that
+does not act contributes ``ti.select(touching, force, 0)``. The operations of a lane are
+those of the scalar engine, in the same order (a contact that does not act adds +0.0, which
+changes no sum: sums start at +0.0 and never become -0.0), so a lane gives the scalar
+engine's bits (tests/test_lanes.py).
+
+What lanes serve (``unsupported`` says why not otherwise): rk4 and verlet, N <= 2
+(MAX_LANE_PARTICLES), regular walls, the three drives and their stage schedules, averaging
+windows and accumulators, pair contacts, the clamp, rotation without tangential forces,
+white noise, the guard. The scalar register engine serves everything else (rk4-event,
+tangential forces, the collision log, cell-table walls, larger N, CUDA) and every chunk
+that writes records; both engines keep the same EngineState, so a run may switch between
+them at any chunk boundary without changing a bit.
+
+Shared with the scalar engine: the contact laws (:mod:`taifric.contact`), the drive
+(:mod:`taifric.drives`), the noise draws (:mod:`taifric.noise`), the geometry helpers and
+the layout. Written here in lane form: the masked force loop and the rk4 and verlet steps
+(the same operations as :mod:`taifric.rhs` and :mod:`taifric.steppers`, checked bitwise).
+"""
+import functools
+import math
+from typing import NamedTuple, Optional
+
+import numpy as np
+import taichi as ti
+
+from . import kernels
+from . import layout as Lo
+from .contact import normal_force, spring_energy
+from .drives import wall_acceleration
+from .errors import ParameterError
+from .geometry import BOX_ORIGIN, minimum_image
+from .noise import particle_kick
+from .scan import wall_table
+
+#: Lane widths compiled (replicas per lane group); which one a run gets: ``width_for``.
+WIDTHS = (4, 8)
+#: Fewest replicas for which "auto" takes the lanes (renders/bench/LANES.md).
+MIN_REPLICAS = 4
+#: Largest N the lanes serve, per integrator (renders/bench/LANES.md: N = 10 goes to the
+#: scalar engine).
+MAX_LANE_PARTICLES = {"rk4": 2, "verlet": 2}
+#: Simulation(lanes=...) / --lanes: "auto" uses lanes where the benchmark shows them faster
+#: (``pays``), "on" wherever they can serve, "off" never.
+MODES = ("auto", "on", "off")
+
+
+def check_mode(mode: str, name: str = "lanes") -> str:
+    """``mode`` if it is one of MODES, else a one-line ParameterError naming ``name``."""
+    if mode not in MODES:
+        raise ParameterError(name, f"got {mode!r}", " | ".join(MODES))
+    return mode
+
+
+def unsupported(features: kernels.Features) -> Optional[str]:
+    """Why the lanes cannot serve ``features`` (None when they can)."""
+    f = features
+    if f.integrator not in MAX_LANE_PARTICLES:
+        return f"integrator {f.integrator} (event location branches per replica)"
+    if f.particles > MAX_LANE_PARTICLES[f.integrator]:
+        return f"N = {f.particles} > {MAX_LANE_PARTICLES[f.integrator]}"
+    if f.tangential:
+        return "tangential forces (per-contact history and flags)"
+    if f.collisions:
+        return "the collision log"
+    if not f.regular_walls:
+        return "cell-table walls"
+    if f.replica_block == 1:
+        return "CUDA (a GPU thread per replica)"
+    return None
+
+
+def pays(features: kernels.Features, replicas: int) -> bool:
+    """Whether lanes are faster than the scalar engine for this run (the "auto" rule, from
+    renders/bench/LANES.md): they serve it, and there are at least as many replicas as the
+    narrowest lane group has lanes (with fewer, the padding lanes cost more than the
+    interleaving gains)."""
+    return unsupported(features) is None and replicas >= MIN_REPLICAS
+
+
+def candidates(tab_geom: np.ndarray) -> tuple:
+    """Largest number of semicircles of each wall a particle can touch through the floor()
+    lookup (scan.candidate_range): floor(2 reach / period) + 1; compiled into the lanes."""
+    out = []
+    for w in range(2):
+        span = 2.0 * float(tab_geom[w, Lo.G_REACH]) / float(tab_geom[w, Lo.G_PERIOD])
+        out.append(int(math.floor(span * (1.0 + 1e-12))) + 1)
+    return tuple(out)
+
+
+def width_for(replicas: int, threads: int) -> int:
+    """The lane width of a run: the widest whose groups still give every thread one
+    (renders/bench/LANES.md: W = 8 is the fastest per core, but R = 8 on 2 threads is one
+    group of 8 on one core, slower than two groups of 4)."""
+    for width in sorted(WIDTHS, reverse=True):
+        if replicas >= width * threads:
+            return width
+    return min(WIDTHS)
+
+
+def build(features: kernels.Features, mode: str = "auto", width: Optional[int] = None):
+    """The kernels a Simulation runs for ``features``: {"advance", "probe"}, as
+    :func:`taifric.kernels.build`; ``advance`` sends a chunk to the lanes (``width``
+    replicas per group, default ``width_for`` the run) where ``mode`` and the run allow, else
+    to the scalar engine. ``probe`` is always the scalar engine's (once per run)."""
+    check_mode(mode)
+    if width is not None and width not in WIDTHS:
+        raise ParameterError("lane width", f"got {width!r}", ", ".join(map(str, WIDTHS)))
+    scalar = kernels.build(features)
+    if mode == "off" or unsupported(features) is not None:
+        return scalar
+
+    def advance(state, step_begin, step_end, rec, rec_first):
+        R = state.y.shape[0]
+        if state.rec_every > 0 or (mode == "auto" and not pays(features, R)):
+            return scalar["advance"](state, step_begin, step_end, rec, rec_first)
+        w = width if width is not None else width_for(R, _threads())
+        kernel = lanes_kernel(features, w, candidates(state.tab_geom))
+        with _light_optimisation():
+            kernel(*state.arrays(), *state.numbers(), int(step_begin), int(step_end))
+
+    return {"advance": advance, "probe": scalar["probe"]}
+
+
+def _threads() -> int:
+    from taichi.lang import impl
+    return max(1, int(getattr(impl.current_cfg(), "cpu_max_num_threads", 1)))
+
+
+class _light_optimisation:
+    """Compile a lanes kernel without Taichi's own IR optimisation passes (LLVM's stay on).
+    Measured on the W-wide scalarised code: cold compile 34 s -> 5 s (W = 4, verlet, N = 1),
+    W = 8 did not finish in 4 min; the same bits and speed. Only the first launch compiles;
+    the setting is restored at once, so no other kernel sees it."""
+
+    def __enter__(self):
+        from taichi.lang import impl
+        self.cfg = impl.current_cfg()
+        self.saved = self.cfg.advanced_optimization
+        self.cfg.advanced_optimization = False
+
+    def __exit__(self, *exc):
+        self.cfg.advanced_optimization = self.saved
+
+
+# ---------------------------------------------------------------------------- compile-time model
+class LanesModel:
+    """What the lane ``ti.func``s read at compile time (the lane twin of kernels.Model)."""
+
+    def __init__(self, f: kernels.Features, width: int, candidates: tuple):
+        self.features = f
+        self.n = int(f.particles)
+        self.pairs = bool(f.pairs) and self.n > 1
+        self.rotation = f.rotation
+        self.clamp = f.clamp
+        self.drive = f.drive
+        self.dynamic_wall = f.drive != "velocity"
+        self.verlet = f.integrator == "verlet"
+        self.noise = f.noise
+        self.width = int(width)
+        self.candidates = tuple(candidates)
+        self.wb = Lo.PARTICLE_STRIDE * self.n
+        self.size = Lo.state_size(self.n)
+        self.lane = ti.types.vector(self.width, float)
+        self.lane_int = ti.types.vector(self.width, ti.i32)
+        self.state = ti.types.matrix(self.size, self.width, float)
+
+
+class LaneGroup(NamedTuple):
+    """Per-lane numbers of a group, as the kernel loaded them (W-vectors unless said; read-only)."""
+
+    height: object
+    offset: object
+    stiffness: object
+    damping: object
+    external_force: object
+    wall_mass: object
+    spring: object
+    radius: object       # local vector [N] (the body, shared by the lanes)
+    mass: object         # local vector [N]
+    inertia: object      # local vector [N]
+    walls: object        # local matrix [2, 5] (scan.wall_table)
+    box_length: object
+
+
+# ---------------------------------------------------------------------------- the masked right-hand side
+@ti.func
+def masked_contact(m: ti.template(), g: ti.template(), sx, sy, radius_sum, rvx, rvy, reachable):
+    """Force on i from one candidate contact in every lane, 0 where it does not act.
+
+    (sx, sy): vector from j to i; radius_sum = r_i + r_j; (rvx, rvy) = v_j - v_i. Paper eq. 1
+    through :func:`taifric.contact.normal_force` (the composition of rhs.contact_force without
+    tangential forces). Returns (touching, f_x, f_y, δ, elastic energy).
+    """
+    dist = ti.sqrt(sx * sx + sy * sy + 0.0)   # Matrix.norm(): sqrt(x² + y² + eps), eps = 0
+    overlap = radius_sum - dist
+    touching = (overlap > 0.0) & reachable
+    nx = sx / dist
+    ny = sy / dist
+    fn = normal_force(overlap, rvx * nx + rvy * ny, g.stiffness, g.damping, m.clamp)
+    zero = m.lane(0.0)
+    return (touching, ti.select(touching, fn * nx, zero), ti.select(touching, fn * ny, zero), overlap,
+            ti.select(touching, spring_energy(overlap, g.stiffness), zero))
+
+
+@ti.func
+def derivative(m: ti.template(), g: ti.template(), Y: ti.template(), v_now):
+    """dY/dt of the W replicas at Y; returns (dY/dt, F, N, δmax, E_el), each per lane.
+
+    Lane form of :func:`taifric.rhs.derivative` (same contacts, same order: walls of particle
+    0, its pairs, walls of particle 1, ...; candidates of a wall in the order of the floor()
+    lookup, the ones beyond its count masked off).
+    """
+    dY = m.state(0.0)
+    zero = m.lane(0.0)
+    wall_velocity = Y[m.wb + Lo.WV, :]
+    for i in ti.static(range(m.n)):
+        b = Lo.PARTICLE_STRIDE * i
+        dY[b + Lo.PX, :] = Y[b + Lo.PVX, :]
+        dY[b + Lo.PY, :] = Y[b + Lo.PVY, :]
+        if ti.static(m.rotation):
+            dY[b + Lo.PTH, :] = Y[b + Lo.POM, :]
+    resistance = zero
+    normal = zero
+    deepest = zero
+    elastic = zero
+    for i in ti.static(range(m.n)):
+        b = Lo.PARTICLE_STRIDE * i
+        vx = Y[b + Lo.PVX, :]
+        vy = Y[b + Lo.PVY, :]
+        fx = zero
+        fy = zero
+        for w in ti.static(range(2)):
+            # scan.wall_frame and scan.candidate_range / wall_candidate, regular walls
+            u = Y[b + Lo.PX, :] - BOX_ORIGIN - 0.0
+            cy = 0.0 * zero
+            if ti.static(w == 1):
+                u = Y[b + Lo.PX, :] - BOX_ORIGIN - (g.offset + Y[m.wb + Lo.WX, :])
+                cy = 0.0 + g.height
+            yy = Y[b + Lo.PY, :]
+            inverse_period = g.walls[w, 4]
+            reach = g.walls[w, Lo.G_REACH]
+            first = ti.ceil((u - reach) * inverse_period)
+            last = ti.floor((u + reach) * inverse_period)
+            for q in ti.static(range(m.candidates[w])):
+                j = first + q
+                touching, cfx, cfy, overlap, energy = masked_contact(
+                    m, g, u - j * g.walls[w, Lo.G_PERIOD], yy - cy, g.radius[i] + g.walls[w, Lo.G_RADIUS],
+                    wall_velocity * w - vx, 0.0 - vy, j <= last)
+                elastic += energy
+                deepest = ti.select(touching, ti.max(deepest, overlap), deepest)
+                fx += cfx
+                fy += cfy
+                if ti.static(w == 1):
+                    resistance += cfx
+                    normal -= cfy
+        dY[b + Lo.PVX, :] = dY[b + Lo.PVX, :] + fx
+        dY[b + Lo.PVY, :] = dY[b + Lo.PVY, :] + fy
+        dY[b + Lo.POM, :] = dY[b + Lo.POM, :] + 0.0
+        if ti.static(m.pairs):
+            for k in ti.static(range(i + 1, m.n)):
+                bk = Lo.PARTICLE_STRIDE * k
+                dx = minimum_image(Y[b + Lo.PX, :] - Y[bk + Lo.PX, :], g.box_length)
+                touching, cfx, cfy, overlap, energy = masked_contact(
+                    m, g, dx, Y[b + Lo.PY, :] - Y[bk + Lo.PY, :], g.radius[i] + g.radius[k],
+                    Y[bk + Lo.PVX, :] - vx, Y[bk + Lo.PVY, :] - vy, zero == zero)
+                elastic += energy
+                deepest = ti.select(touching, ti.max(deepest, overlap), deepest)
+                dY[b + Lo.PVX, :] = dY[b + Lo.PVX, :] + cfx
+                dY[b + Lo.PVY, :] = dY[b + Lo.PVY, :] + cfy
+                dY[bk + Lo.PVX, :] = dY[bk + Lo.PVX, :] - cfx
+                dY[bk + Lo.PVY, :] = dY[bk + Lo.PVY, :] - cfy
+    for i in ti.static(range(m.n)):
+        b = Lo.PARTICLE_STRIDE * i
+        dY[b + Lo.PVX, :] = dY[b + Lo.PVX, :] / g.mass[i]
+        dY[b + Lo.PVY, :] = dY[b + Lo.PVY, :] / g.mass[i]
+        if ti.static(m.rotation):
+            dY[b + Lo.POM, :] = dY[b + Lo.POM, :] / g.inertia[i]
+        else:
+            dY[b + Lo.POM, :] = zero
+    dY[m.wb + Lo.WX, :] = wall_velocity
+    if ti.static(m.dynamic_wall):
+        dY[m.wb + Lo.WV, :] = wall_acceleration(m.drive, resistance, g.external_force, g.wall_mass, g.spring,
+                                                Y[m.wb + Lo.WP, :], Y[m.wb + Lo.WX, :])
+    else:
+        dY[m.wb + Lo.WV, :] = zero
+    dY[m.wb + Lo.WP, :] = v_now
+    dY[m.wb + Lo.WIF, :] = resistance
+    dY[m.wb + Lo.WIN, :] = normal
+    return dY, resistance, normal, deepest, elastic
+
+
+# ---------------------------------------------------------------------------- the steps
+@ti.func
+def rk4(m: ti.template(), g: ti.template(), Y: ti.template(), h, v_now):
+    """Lane form of :func:`taifric.steppers.rk4`: (Y at the end, F at the start, δmax)."""
+    F = m.lane(0.0)
+    deep = m.lane(0.0)
+    stage_state = Y
+    weighted = m.state(0.0)
+    for stage in ti.static(range(4)):
+        k, F_s, _, deep_s, _ = derivative(m, g, stage_state, v_now)
+        if ti.static(stage == 0):
+            F = F_s
+            weighted = k
+        elif ti.static(stage < 3):
+            weighted = weighted + 2.0 * k
+        else:
+            weighted = weighted + k
+        deep = ti.max(deep, deep_s)
+        if ti.static(stage < 3):
+            coeff = (0.5 if stage < 2 else 1.0) * h
+            stage_state = Y + coeff * k
+    sixth = h / 6.0
+    return Y + sixth * weighted, F, deep
+
+
+@ti.func
+def verlet(m: ti.template(), g: ti.template(), Y: ti.template(), dY: ti.template(), h, v_now):
+    """Lane form of :func:`taifric.steppers.verlet`, in place on Y and dY; returns (F at the
+    start, δmax at the end)."""
+    F = dY[m.wb + Lo.WIF, :]
+    moved = Y
+    half = m.state(0.0)
+    for i in ti.static(range(m.n)):
+        b = Lo.PARTICLE_STRIDE * i
+        for c in ti.static([(Lo.PX, Lo.PVX), (Lo.PY, Lo.PVY), (Lo.PTH, Lo.POM)]):
+            half[b + c[1], :] = Y[b + c[1], :] + 0.5 * h * dY[b + c[1], :]
+            moved[b + c[0], :] = Y[b + c[0], :] + h * half[b + c[1], :]
+            moved[b + c[1], :] = half[b + c[1], :] + 0.5 * h * dY[b + c[1], :]
+    half_wall = Y[m.wb + Lo.WV, :] + 0.5 * h * dY[m.wb + Lo.WV, :]
+    moved[m.wb + Lo.WX, :] = Y[m.wb + Lo.WX, :] + h * half_wall
+    moved[m.wb + Lo.WV, :] = half_wall + 0.5 * h * dY[m.wb + Lo.WV, :]
+    moved[m.wb + Lo.WP, :] = Y[m.wb + Lo.WP, :] + h * v_now
+    k2, _, _, deep, _ = derivative(m, g, moved, v_now)
+    for i in ti.static(range(m.n)):
+        b = Lo.PARTICLE_STRIDE * i
+        for c in ti.static([Lo.PVX, Lo.PVY, Lo.POM]):
+            moved[b + c, :] = half[b + c, :] + 0.5 * h * k2[b + c, :]
+    moved[m.wb + Lo.WV, :] = half_wall + 0.5 * h * k2[m.wb + Lo.WV, :]
+    for c in ti.static([Lo.WIF, Lo.WIN]):
+        moved[m.wb + c, :] = Y[m.wb + c, :] + 0.5 * h * (dY[m.wb + c, :] + k2[m.wb + c, :])
+    Y = moved
+    dY = k2
+    return F, deep
+
+
+@ti.func
+def guard(m: ti.template(), g: ti.template(), Y: ti.template(), deep, overlap_limit, finite_bound):
+    """Lane form of :func:`taifric.kernels.guard`: per lane 0, or the status that stops it."""
+    finite = m.lane_int(1)
+    for q in ti.static(range(m.wb + 2)):
+        finite = finite & (ti.abs(Y[q, :]) <= finite_bound)
+    escaped = m.lane_int(0)
+    for i in ti.static(range(m.n)):
+        height_i = Y[Lo.PARTICLE_STRIDE * i + Lo.PY, :]
+        escaped = escaped | (height_i < 0.0) | (height_i > g.height)
+    zero = m.lane_int(0)
+    return ti.select(finite == 0, zero + Lo.STATUS_NONFINITE,
+                     ti.select(deep > overlap_limit, zero + Lo.STATUS_OVERLAP,
+                               ti.select(escaped != 0, zero + Lo.STATUS_ESCAPED, zero)))
+
+
+@ti.func
+def kick(m: ti.template(), Y: ti.template(), sigma, sigma_spin, noise_key: ti.template(), rows: ti.template(),
+         step, dt):
+    """:func:`taifric.noise.kick_registers` lane by lane (the same draws, in the same order);
+    returns per lane whether it kicked."""
+    kicked = m.lane_int(0)
+    for l in ti.static(range(m.width)):
+        if sigma[l] > 0.0 or sigma_spin[l] > 0.0:
+            kicked[l] = 1
+            for i in ti.static(range(m.n)):
+                b = Lo.PARTICLE_STRIDE * i
+                dvx, dvy, dw = particle_kick(noise_key[rows[l]], step, m.n, i, sigma[l], sigma_spin[l], dt)
+                if sigma[l] > 0.0:
+                    Y[b + Lo.PVX, l] += dvx
+                    Y[b + Lo.PVY, l] += dvy
+                if sigma_spin[l] > 0.0:
+                    Y[b + Lo.POM, l] += dw
+    return kicked
+
+
+# ---------------------------------------------------------------------------- the kernel
+@functools.lru_cache(maxsize=None)
+def lanes_kernel(features: kernels.Features, width: int, candidates: tuple):
+    """The lanes ``advance`` kernel (arguments: EngineState.arrays(), .numbers(), step_begin,
+    step_end), compiled once per (features, W, candidates per wall)."""
+    m = LanesModel(features, width, candidates)
+    W = m.width
+    block = features.replica_block
+
+    @ti.func
+    def store_lane(y_arr: ti.template(), slot, r, Y: ti.template(), l: ti.template()):
+        for q in ti.static(range(m.size)):
+            y_arr[r, slot, q] = Y[q, l]
+
+    @ti.func
+    def store_stage_sums(acc: ti.template(), r, stage, f_max, f_min, kinetic_x, kinetic_y, l: ti.template()):
+        acc[r, stage, Lo.A_FMAX] = f_max[l]
+        acc[r, stage, Lo.A_FMIN] = f_min[l]
+        acc[r, stage, Lo.A_KX] = kinetic_x[l]
+        acc[r, stage, Lo.A_KY] = kinetic_y[l]
+
+    @ti.kernel
+    def advance(y_arr: ti.types.ndarray(), xi: ti.types.ndarray(), active: ti.types.ndarray(),
+                params: ti.types.ndarray(), sched: ti.types.ndarray(), stage_steps: ti.types.ndarray(),
+                body: ti.types.ndarray(), tab_wall: ti.types.ndarray(), tab_cells: ti.types.ndarray(),
+                tab_count: ti.types.ndarray(), tab_geom: ti.types.ndarray(), acc: ti.types.ndarray(),
+                ist: ti.types.ndarray(), fst: ti.types.ndarray(), rec_cols: ti.types.ndarray(),
+                events: ti.types.ndarray(), noise_key: ti.types.ndarray(),
+                box_length: float, cell_width: float, dt: float, rec_every: ti.i64,
+                overlap_limit: float, finite_bound: float, tolerance: float,
+                step_begin: ti.i64, step_end: ti.i64):
+        """Advance every running replica from step_begin to step_end, W per thread (no records)."""
+        n_stages = stage_steps.shape[0]
+        R = y_arr.shape[0]
+        walls = wall_table(tab_geom)
+        ti.loop_config(block_dim=block)
+        for it in range((R + W - 1) // W * block):
+            if it % block == 0:
+                g0 = it // block * W
+                rows = m.lane_int(0)
+                live = m.lane_int(0)
+                for l in ti.static(range(W)):
+                    rows[l] = ti.min(g0 + l, R - 1)  # padding lanes: copies of the last replica, never stored
+                    live[l] = ti.select(g0 + l < R and ist[rows[l], Lo.I_STATUS] == Lo.STATUS_OK, 1, 0)
+                first_live = -1  # the row of the group's first running replica
+                for l in ti.static(range(W)):
+                    if first_live < 0 and live[l] != 0:
+                        first_live = rows[l]
+                if first_live >= 0:
+                    Y = m.state(0.0)
+                    dY = m.state(0.0)
+                    height = m.lane(0.0)
+                    offset = m.lane(0.0)
+                    stiffness = m.lane(0.0)
+                    damping = m.lane(0.0)
+                    external_force = m.lane(0.0)
+                    wall_mass = m.lane(0.0)
+                    spring = m.lane(0.0)
+                    noise_sigma = m.lane(0.0)
+                    noise_sigma_spin = m.lane(0.0)
+                    deepest = m.lane(0.0)
+                    for l in ti.static(range(W)):
+                        r = rows[l]
+                        for q in ti.static(range(m.size)):
+                            Y[q, l] = y_arr[r, Lo.S_STATE, q]
+                            if ti.static(m.verlet):
+                                dY[q, l] = y_arr[r, Lo.S_K1, q]
+                        height[l] = params[r, Lo.P_HEIGHT]
+                        offset[l] = params[r, Lo.P_OFFSET]
+                        stiffness[l] = params[r, Lo.P_K]
+                        damping[l] = params[r, Lo.P_ETA]
+                        external_force[l] = params[r, Lo.P_FORCE]
+                        wall_mass[l] = params[r, Lo.P_WALL_MASS]
+                        spring[l] = params[r, Lo.P_SPRING]
+                        noise_sigma[l] = params[r, Lo.P_NOISE]
+                        noise_sigma_spin[l] = params[r, Lo.P_NOISE_SPIN]
+                        deepest[l] = fst[r, Lo.F_DEEPEST]
+                    radius = ti.Vector([body[i, 0] for i in ti.static(range(m.n))])
+                    mass = ti.Vector([body[i, 1] for i in ti.static(range(m.n))])
+                    inertia = ti.Vector([body[i, 2] for i in ti.static(range(m.n))])
+                    g = ti.static(LaneGroup(height, offset, stiffness, damping, external_force, wall_mass, spring,
+                                            radius, mass, inertia, walls, box_length))
+                    # stages are shared by all replicas: the group's stage is its first live lane's
+                    stage = ist[first_live, Lo.I_STAGE]
+                    while stage < n_stages - 1 and step_begin >= stage_steps[stage, Lo.ST_END]:
+                        stage += 1
+                    stage_start = stage_steps[stage, Lo.ST_START]
+                    stage_window = stage_steps[stage, Lo.ST_WINDOW]
+                    stage_end = stage_steps[stage, Lo.ST_END]
+                    v_now = m.lane(0.0)
+                    f_max = m.lane(0.0)
+                    f_min = m.lane(0.0)
+                    kinetic_x = m.lane(0.0)
+                    kinetic_y = m.lane(0.0)
+                    for l in ti.static(range(W)):
+                        v_now[l] = sched[rows[l], stage, Lo.SCH_V]
+                        f_max[l] = acc[rows[l], stage, Lo.A_FMAX]
+                        f_min[l] = acc[rows[l], stage, Lo.A_FMIN]
+                        kinetic_x[l] = acc[rows[l], stage, Lo.A_KX]
+                        kinetic_y[l] = acc[rows[l], stage, Lo.A_KY]
+                    refresh = step_begin == 0
+                    s = step_begin
+                    while s < step_end:
+                        while stage < n_stages - 1 and s >= stage_end:
+                            for l in ti.static(range(W)):
+                                if live[l] != 0:
+                                    store_stage_sums(acc, rows[l], stage, f_max, f_min, kinetic_x, kinetic_y, l)
+                            stage += 1
+                            stage_start = stage_steps[stage, Lo.ST_START]
+                            stage_window = stage_steps[stage, Lo.ST_WINDOW]
+                            stage_end = stage_steps[stage, Lo.ST_END]
+                            for l in ti.static(range(W)):
+                                v_now[l] = sched[rows[l], stage, Lo.SCH_V]
+                                f_max[l] = acc[rows[l], stage, Lo.A_FMAX]
+                                f_min[l] = acc[rows[l], stage, Lo.A_FMIN]
+                                kinetic_x[l] = acc[rows[l], stage, Lo.A_KX]
+                                kinetic_y[l] = acc[rows[l], stage, Lo.A_KY]
+                        if s == stage_start:
+                            if ti.static(not m.dynamic_wall):
+                                Y[m.wb + Lo.WV, :] = v_now
+                            refresh = True
+                        if s == stage_window:
+                            Y[m.wb + Lo.WIF, :] = m.lane(0.0)
+                            Y[m.wb + Lo.WIN, :] = m.lane(0.0)
+                            f_max = m.lane(-1e300)
+                            f_min = m.lane(1e300)
+                            kinetic_x = m.lane(0.0)
+                            kinetic_y = m.lane(0.0)
+                            for l in ti.static(range(W)):
+                                if live[l] != 0:
+                                    for i in ti.static(range(m.n)):
+                                        acc[rows[l], stage, Lo.ACC_FIXED + i] = Y[Lo.PARTICLE_STRIDE * i + Lo.PX, l]
+                        F = m.lane(0.0)
+                        deep = m.lane(0.0)
+                        if ti.static(m.verlet):
+                            if refresh:
+                                dY, _, _, _, _ = derivative(m, g, Y, v_now)
+                                refresh = False
+                            F, deep = verlet(m, g, Y, dY, dt, v_now)
+                        else:
+                            Y_end, F_start, deep_step = rk4(m, g, Y, dt, v_now)
+                            F = F_start
+                            deep = deep_step
+                            Y = Y_end
+                        if ti.static(m.noise):
+                            kicked = kick(m, Y, noise_sigma, noise_sigma_spin, noise_key, rows, s, dt)
+                            if ti.static(m.verlet):  # its stored dY/dt must see the kick
+                                if (kicked != 0).any():
+                                    fresh, _, _, _, _ = derivative(m, g, Y, v_now)
+                                    for q in ti.static(range(m.size)):
+                                        dY[q, :] = ti.select(kicked != 0, fresh[q, :], dY[q, :])
+                        if s >= stage_window:
+                            f_max = ti.max(f_max, F)
+                            f_min = ti.min(f_min, F)
+                            kx = m.lane(0.0)
+                            ky = m.lane(0.0)
+                            for i in ti.static(range(m.n)):
+                                b = Lo.PARTICLE_STRIDE * i
+                                kx += mass[i] * Y[b + Lo.PVX, :] ** 2
+                                ky += mass[i] * Y[b + Lo.PVY, :] ** 2
+                            kinetic_x += kx * dt
+                            kinetic_y += ky * dt
+                        deepest = ti.max(deepest, deep)
+                        # guard: a lane that blows up stops alone; its state is stored as the
+                        # scalar engine stores it when it breaks out of its loop
+                        bad = guard(m, g, Y, deep, overlap_limit, finite_bound)
+                        if ((bad != 0) & (live != 0)).any():
+                            for l in ti.static(range(W)):
+                                if live[l] != 0 and bad[l] != 0:
+                                    r = rows[l]
+                                    ist[r, Lo.I_STATUS] = bad[l]
+                                    ist[r, Lo.I_STOP_STEP] = ti.cast(s + 1, ti.i32)
+                                    fst[r, Lo.F_STOP_VALUE] = deep[l]
+                                    store_stage_sums(acc, r, stage, f_max, f_min, kinetic_x, kinetic_y, l)
+                                    fst[r, Lo.F_DEEPEST] = deepest[l]
+                                    ist[r, Lo.I_STAGE] = stage
+                                    store_lane(y_arr, Lo.S_STATE, r, Y, l)
+                                    if ti.static(m.verlet):
+                                        store_lane(y_arr, Lo.S_K1, r, dY, l)
+                                    live[l] = 0
+                            if (live == 0).all():
+                                break
+                        if s + 1 == stage_end:
+                            window = (stage_end - stage_window) * dt
+                            for l in ti.static(range(W)):
+                                if live[l] != 0:
+                                    r = rows[l]
+                                    acc[r, stage, Lo.A_F] = Y[m.wb + Lo.WIF, l] / window
+                                    acc[r, stage, Lo.A_N] = Y[m.wb + Lo.WIN, l] / window
+                                    for i in ti.static(range(m.n)):
+                                        acc[r, stage, Lo.ACC_FIXED + m.n + i] = (
+                                            Y[Lo.PARTICLE_STRIDE * i + Lo.PX, l] - acc[r, stage, Lo.ACC_FIXED + i]) \
+                                            / window
+                        s += 1
+                    for l in ti.static(range(W)):
+                        if live[l] != 0:
+                            r = rows[l]
+                            store_stage_sums(acc, r, stage, f_max, f_min, kinetic_x, kinetic_y, l)
+                            fst[r, Lo.F_DEEPEST] = deepest[l]
+                            ist[r, Lo.I_STAGE] = stage
+                            store_lane(y_arr, Lo.S_STATE, r, Y, l)
+                            if ti.static(m.verlet):
+                                store_lane(y_arr, Lo.S_K1, r, dY, l)
+
+    return advance
