@@ -45,6 +45,10 @@ from .scan import wall_table
 WIDTHS = (4, 8)
 #: Fewest replicas for which "auto" takes the lanes (renders/bench/LANES.md).
 MIN_REPLICAS = 4
+#: Fewest particle-steps left in a run for which "auto" takes the lanes: loading a lanes kernel
+#: costs about 1 s even from the offline cache (Taichi caches LLVM IR and generates machine code
+#: at load; renders/bench/LANES.md), which the lanes repay at ~50 ns saved per particle-step.
+MIN_PARTICLE_STEPS = 2e7
 #: Largest N the lanes serve, per integrator (renders/bench/LANES.md: N = 10 goes to the
 #: scalar engine).
 MAX_LANE_PARTICLES = {"rk4": 2, "verlet": 2}
@@ -78,12 +82,13 @@ def unsupported(features: kernels.Features) -> Optional[str]:
     return None
 
 
-def pays(features: kernels.Features, replicas: int) -> bool:
-    """Whether lanes are faster than the scalar engine for this run (the "auto" rule, from
-    renders/bench/LANES.md): they serve it, and there are at least as many replicas as the
+def pays(features: kernels.Features, replicas: int, steps_left: int) -> bool:
+    """Whether lanes are faster than the scalar engine for the rest of a run (the "auto" rule,
+    from renders/bench/LANES.md): they serve it, there are at least as many replicas as the
     narrowest lane group has lanes (with fewer, the padding lanes cost more than the
-    interleaving gains)."""
-    return unsupported(features) is None and replicas >= MIN_REPLICAS
+    interleaving gains), and enough work is left to repay loading the lanes kernel."""
+    return (unsupported(features) is None and replicas >= MIN_REPLICAS
+            and replicas * features.particles * steps_left >= MIN_PARTICLE_STEPS)
 
 
 def candidates(tab_geom: np.ndarray) -> tuple:
@@ -120,7 +125,8 @@ def build(features: kernels.Features, mode: str = "auto", width: Optional[int] =
 
     def advance(state, step_begin, step_end, rec, rec_first):
         R = state.y.shape[0]
-        if state.rec_every > 0 or (mode == "auto" and not pays(features, R)):
+        steps_left = int(state.stage_steps[-1, Lo.ST_END]) - int(step_begin)
+        if state.rec_every > 0 or (mode == "auto" and not pays(features, R, steps_left)):
             return scalar["advance"](state, step_begin, step_end, rec, rec_first)
         w = width if width is not None else width_for(R, _threads())
         kernel = lanes_kernel(features, w, candidates(state.tab_geom))

@@ -163,8 +163,10 @@ def test_runs_with_records_and_small_ensembles_in_auto_take_the_scalar_engine(mo
     scenes = _scenes(1, "velocity", 5)
     tf.Simulation(scenes, tf.Protocol(t_end=0.5), integrator="verlet", lanes="on", record=("F",)).run()
     tf.Simulation(scenes[:lanes.MIN_REPLICAS - 1], tf.Protocol(t_end=0.5), integrator="verlet").run()
+    tf.Simulation(scenes, tf.Protocol(t_end=0.5), integrator="verlet").run()  # auto: too short to pay
+    long_run = tf.Simulation(scenes, tf.Protocol(t_end=1e3), integrator="verlet")  # 4e6 steps x 5 replicas
     with pytest.raises(AssertionError):
-        tf.Simulation(scenes, tf.Protocol(t_end=0.5), integrator="verlet").run()  # auto, R = 5: lanes
+        long_run.advance(10)  # auto, R = 5, 2e7 particle-steps left: lanes
 
 
 def test_a_bad_lanes_option_is_a_one_line_error():
