@@ -222,6 +222,8 @@ def run_command(args) -> int:
     runtime.init(args.arch, args.precision, args.threads)
     if args.resume:
         sim, meta = checkpoint.load_checkpoint(args.resume, t_end=args.t_end, average_from=args.average_from)
+        sim.lanes = args.lanes  # like --threads, a choice of this process (the bits are the same)
+        sim.use_features(sim.features)
         path = args.checkpoint or meta.get("checkpoint") or args.resume
         every = args.checkpoint_every or meta.get("checkpoint_every")
         check_output_path(path, "--checkpoint")

@@ -43,8 +43,10 @@ from .scan import wall_table
 
 #: Lane widths compiled (replicas per lane group); which one a run gets: ``width_for``.
 WIDTHS = (4, 8)
-#: Fewest replicas for which "auto" takes the lanes (renders/bench/LANES.md).
-MIN_REPLICAS = 4
+#: Fewest replicas for which "auto" takes the lanes (renders/bench/LANES.md, small ensembles:
+#: one W = 4 group against the scalar engine, N = 1, one thread: R = 2 0.78-1.03x, R = 3
+#: 1.80-1.98x, R = 4 1.66-1.92x for verlet and rk4).
+MIN_REPLICAS = 3
 #: Fewest particle-steps left in a run for which "auto" takes the lanes: loading a lanes kernel
 #: costs about 1 s even from the offline cache (Taichi caches LLVM IR and generates machine code
 #: at load; renders/bench/LANES.md), which the lanes repay at ~50 ns saved per particle-step.

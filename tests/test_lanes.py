@@ -73,14 +73,16 @@ def test_lanes_give_the_scalar_engines_bits(n, integrator, drive):
     assert np.all(np.isfinite(a.acc[running, :, Lo.A_F]))
 
 
-def test_white_noise_gives_the_same_bits_in_lanes():
-    """σ > 0 in three of five replicas (the others draw nothing): verlet refreshes its stored
-    derivative only in the kicked lanes."""
-    scenes = [s.replace(noise=0.02 * (r % 2 == 0), stream=r) for r, s in enumerate(_scenes(1, "velocity", 5))]
+def test_white_noise_and_rotation_give_the_same_bits_in_lanes():
+    """σ > 0 in three of five replicas (the others draw nothing; with rotation σ_ω kicks ω, and θ
+    integrates it): verlet refreshes its stored derivative only in the kicked lanes."""
+    scenes = [s.replace(noise=0.02 * (r % 2 == 0), stream=r, rotation=True)
+              for r, s in enumerate(_scenes(1, "velocity", 5))]
     a = _run(scenes, tf.Protocol(t_end=6.0), "verlet", "off")
     b = _run(scenes, tf.Protocol(t_end=6.0), "verlet", "on")
     _assert_same_bits(a, b)
     assert not np.array_equal(a.y[0, 0], a.y[1, 0])
+    assert a.y[0, 0, Lo.PTH] != 0.0  # the kicked spin turned the disc
 
 
 def test_a_replica_gives_the_same_bits_alone_in_any_lane_and_in_a_permuted_ensemble():
@@ -164,9 +166,9 @@ def test_runs_with_records_and_small_ensembles_in_auto_take_the_scalar_engine(mo
     tf.Simulation(scenes, tf.Protocol(t_end=0.5), integrator="verlet", lanes="on", record=("F",)).run()
     tf.Simulation(scenes[:lanes.MIN_REPLICAS - 1], tf.Protocol(t_end=0.5), integrator="verlet").run()
     tf.Simulation(scenes, tf.Protocol(t_end=0.5), integrator="verlet").run()  # auto: too short to pay
-    long_run = tf.Simulation(scenes, tf.Protocol(t_end=1e3), integrator="verlet")  # 4e6 steps x 5 replicas
+    long_run = tf.Simulation(scenes, tf.Protocol(t_end=2e3), integrator="verlet")  # 8e6 steps x 5 replicas
     with pytest.raises(AssertionError):
-        long_run.advance(10)  # auto, R = 5, 2e7 particle-steps left: lanes
+        long_run.advance(10)  # auto, R = 5, 4e7 particle-steps left: lanes
 
 
 def test_a_bad_lanes_option_is_a_one_line_error():

@@ -102,6 +102,40 @@ def _worker(threads: int, budget: float, repeat: int, ns=ROWS_N):
     return out
 
 
+def _small_worker(budget: float, repeat: int):
+    """Small ensembles (the "auto" rule's MIN_REPLICAS): N = 1, R = 1..4, one thread, scalar
+    against one lane group of W = 4 (R < 4: padding lanes), CPU ns per replica-step."""
+    import taifric as tf
+    from taifric import lanes
+    from taifric.bench import common
+    tf.init(threads=1)
+    out = []
+    for integ in ("verlet", "rk4"):
+        for R in (1, 2, 3, 4):
+            dt = tf.integrators.default_dt(integ, [tf.Scene(**common.SCENES[1])])
+            n_steps = common.steps_for(budget, R, 1, 200)
+
+            def make(engine):
+                sim = tf.Simulation(common.scenes(1, R), common.protocol_for(n_steps, dt), dt=dt,
+                                    integrator=integ, lanes="off")
+                if engine == "W4":
+                    sim._advance = lanes.build(sim.features, "on", 4)["advance"]
+                return sim
+
+            times = {"scalar": [], "W4": []}
+            for engine in times:
+                make(engine).advance(2)
+            for _ in range(repeat):
+                for engine in times:
+                    sim = make(engine)
+                    with common.Timer() as t:
+                        sim.advance(sim.n_steps)
+                    times[engine].append(t.cpu / (R * sim.n_steps) * 1e9)
+            out.append(dict(integrator=integ, R=R, scalar=min(times["scalar"]), W4=min(times["W4"])))
+            print(json.dumps(out[-1]), file=sys.stderr, flush=True)
+    return out
+
+
 def _spawn(args):
     env = dict(os.environ, PYTHONPATH=REPO + os.pathsep + os.environ.get("PYTHONPATH", ""))
     p = subprocess.run([sys.executable, "-m", "taifric.bench.lanes"] + args, capture_output=True, text=True,
@@ -136,11 +170,22 @@ def main(argv=None):
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--only-n", default="", help="comma-separated N (default 1,2,10)")
     ap.add_argument("--out", default=os.path.join(REPO, "renders", "bench", "LANES.md"))
+    ap.add_argument("--small", action="store_true", help="only small ensembles, R = 1..4 (the auto rule)")
     ap.add_argument("--worker", type=int, default=0, help=argparse.SUPPRESS)
+    ap.add_argument("--small-worker", action="store_true", help=argparse.SUPPRESS)
     a = ap.parse_args(argv)
     ns = tuple(int(x) for x in a.only_n.split(",")) if a.only_n else ROWS_N
     if a.worker:
         print(json.dumps(_worker(a.worker, a.budget, a.repeat, ns)))
+        return
+    if a.small_worker:
+        print(json.dumps(_small_worker(a.budget, a.repeat)))
+        return
+    if a.small:
+        rows = _spawn(["--small-worker", "--budget", str(a.budget), "--repeat", str(a.repeat)])
+        print("| integrator | R | scalar ns | one W=4 group ns | scalar / lanes |\n| --- | --- | --- | --- | --- |")
+        for r in rows:
+            print(f"| {r['integrator']} | {r['R']} | {r['scalar']:.1f} | {r['W4']:.1f} | {r['scalar'] / r['W4']:.2f} |")
         return
     t_start = time.time()
     commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
