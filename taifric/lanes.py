@@ -47,10 +47,10 @@ WIDTHS = (4, 8)
 #: one W = 4 group against the scalar engine, N = 1, one thread: R = 2 0.78-1.03x, R = 3
 #: 1.80-1.98x, R = 4 1.66-1.92x for verlet and rk4).
 MIN_REPLICAS = 3
-#: Fewest particle-steps left in a run for which "auto" takes the lanes: loading a lanes kernel
-#: costs about 1 s even from the offline cache (Taichi caches LLVM IR and generates machine code
-#: at load; renders/bench/LANES.md), which the lanes repay at ~50 ns saved per particle-step.
-MIN_PARTICLE_STEPS = 2e7
+#: Fewest particle-steps left for "auto" to take the lanes: loading a lanes kernel costs 1.6-5.5 s
+#: even from the offline cache (Taichi caches LLVM IR, generates code at load; LANES.md, first
+#: launch); lanes save 29-85 ns per particle-step (N = 1, 2), so 1e8 particle-steps save 3-8 s.
+MIN_PARTICLE_STEPS = 1e8
 #: Largest N the lanes serve, per integrator (renders/bench/LANES.md: N = 10 goes to the
 #: scalar engine).
 MAX_LANE_PARTICLES = {"rk4": 2, "verlet": 2}
@@ -105,8 +105,8 @@ def candidates(tab_geom: np.ndarray) -> tuple:
 
 def width_for(replicas: int, threads: int) -> int:
     """The lane width of a run: the widest whose groups still give every thread one
-    (renders/bench/LANES.md: W = 8 is the fastest per core, but R = 8 on 2 threads is one
-    group of 8 on one core, slower than two groups of 4)."""
+    (renders/bench/LANES.md: W = 8 is 1.1-1.6x W = 4 per core, so on an idle machine two
+    groups of 4 on two cores beat one group of 8 on one)."""
     for width in sorted(WIDTHS, reverse=True):
         if replicas >= width * threads:
             return width
@@ -146,8 +146,8 @@ def _threads() -> int:
 class _light_optimisation:
     """Compile a lanes kernel without Taichi's own IR optimisation passes (LLVM's stay on).
     Measured on the W-wide scalarised code: cold compile 34 s -> 5 s (W = 4, verlet, N = 1),
-    W = 8 did not finish in 4 min; the same bits and speed. Only the first launch compiles;
-    the setting is restored at once, so no other kernel sees it."""
+    W = 8 did not finish in 4 min with them; still the scalar engine's bits. Only the first
+    launch compiles; the setting is restored at once, so no other kernel sees it."""
 
     def __enter__(self):
         from taichi.lang import impl

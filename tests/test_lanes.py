@@ -166,9 +166,11 @@ def test_runs_with_records_and_small_ensembles_in_auto_take_the_scalar_engine(mo
     tf.Simulation(scenes, tf.Protocol(t_end=0.5), integrator="verlet", lanes="on", record=("F",)).run()
     tf.Simulation(scenes[:lanes.MIN_REPLICAS - 1], tf.Protocol(t_end=0.5), integrator="verlet").run()
     tf.Simulation(scenes, tf.Protocol(t_end=0.5), integrator="verlet").run()  # auto: too short to pay
-    long_run = tf.Simulation(scenes, tf.Protocol(t_end=2e3), integrator="verlet")  # 8e6 steps x 5 replicas
+    dt = 2.5e-4  # auto, R = 5, just above MIN_PARTICLE_STEPS left: lanes
+    long_run = tf.Simulation(scenes, tf.Protocol(t_end=1.01 * lanes.MIN_PARTICLE_STEPS / 5 * dt), dt=dt,
+                             integrator="verlet")
     with pytest.raises(AssertionError):
-        long_run.advance(10)  # auto, R = 5, 4e7 particle-steps left: lanes
+        long_run.advance(10)
 
 
 def test_a_bad_lanes_option_is_a_one_line_error():
