@@ -1,12 +1,15 @@
 """Locking states and how long they live (shared by ``taifric atlas`` and ``taifric paper``).
 
 A locking state is the ratio V/v of the discs' mean velocity to the wall's, named as a
-simple fraction (:func:`taifric.paper.analysis.identify_fraction`), measured in windows of
+simple fraction (:func:`identify_fraction`), measured in windows of
 fixed length. The model's half-turn + boost symmetry maps a state r onto 1 − r (MODEL.md;
 renders/paper/REPORT.md: the branch a run takes at the symmetric saddle is chosen by
 rounding), so a state is counted together with its mirror: :func:`mirror_class` names the
 pair ("1/3|2/3", "0|1"; "1/2" is its own mirror).
 
+- :func:`identify_fraction`: V/v named as the nearest simple fraction within a tolerance;
+  :func:`window_ratios`: V/v over consecutive windows of a trajectory; :func:`state_runs`:
+  runs of one label (censored at the end of the record); :func:`mirror_label`: r → 1 − r.
 - :func:`window_states`: per window, the class of the whole system (every disc in the same
   fraction, else "other") from windowed velocities V_i (e.g. one protocol stage per window).
 - :func:`occupation`: fraction of replicas in each class per window, with binomial errors.
@@ -26,7 +29,76 @@ from fractions import Fraction
 
 import numpy as np
 
-from .paper.analysis import identify_fraction, state_runs
+#: the simple fractions a locking ratio V/v is named by (paper: 0, 1/3, 3/7, 1/2, 2/3, 5/6, 1)
+FRACTIONS = (0.0, 1 / 6, 1 / 4, 1 / 3, 3 / 7, 1 / 2, 4 / 7, 2 / 3, 3 / 4, 5 / 6, 1.0)
+#: V/v within this of a fraction is in that state
+STATE_TOL = 0.02
+
+
+def fraction_name(f: float) -> str:
+    fr = Fraction(f).limit_denominator(12)
+    return str(fr.numerator) if fr.denominator == 1 else f"{fr.numerator}/{fr.denominator}"
+
+
+def identify_fraction(ratio, tol: float = STATE_TOL, fractions=FRACTIONS):
+    """Name V/v as the nearest simple fraction within ``tol`` ("0", "2/3", ...), else
+    "other". Works elementwise on arrays (returns a list then); NaN -> "n/a"."""
+    if np.ndim(ratio) > 0:
+        return [identify_fraction(r, tol, fractions) for r in np.ravel(ratio)]
+    r = float(ratio)
+    if not np.isfinite(r):
+        return "n/a"
+    f = np.asarray(fractions)
+    k = int(np.argmin(np.abs(f - r)))
+    if abs(f[k] - r) <= tol:
+        return fraction_name(f[k])
+    return "other"
+
+
+def label_value(label: str) -> float:
+    """The fraction a label names (NaN for other / n/a)."""
+    if label in ("other", "n/a"):
+        return np.nan
+    return float(Fraction(label))
+
+
+def mirror_label(label: str) -> str:
+    """The mirror state 1 − r of a fraction label ("2/3" → "1/3"); other / n/a unchanged."""
+    v = label_value(label)
+    return label if not np.isfinite(v) else fraction_name(1 - v)
+
+
+def window_ratios(times, x, v, window):
+    """V/v of the unwrapped coordinate ``x`` [T] (or [T, n]) over consecutive windows of
+    length ``window`` (time units). Returns (window start times [W], ratios [W] or [W, n])."""
+    times = np.asarray(times, float)
+    x = np.asarray(x, float)
+    if len(times) < 2:
+        return np.zeros(0), np.zeros((0,) + x.shape[1:])
+    edges = np.arange(times[0], times[-1] + 1e-9, window)
+    if len(edges) < 2:
+        return np.zeros(0), np.zeros((0,) + x.shape[1:])
+    idx = np.searchsorted(times, edges - 1e-9)
+    idx = np.clip(idx, 0, len(times) - 1)
+    dt = times[idx[1:]] - times[idx[:-1]]
+    dx = x[idx[1:]] - x[idx[:-1]]
+    shape = (-1,) + (1,) * (x.ndim - 1)
+    return edges[:-1], dx / (v * dt.reshape(shape))
+
+
+def state_runs(labels, window):
+    """Runs of equal consecutive labels: list of (label, start index, length in time,
+    censored) where censored means the run reached the end of the record."""
+    runs = []
+    n = len(labels)
+    i = 0
+    while i < n:
+        j = i
+        while j + 1 < n and labels[j + 1] == labels[i]:
+            j += 1
+        runs.append((labels[i], i, (j - i + 1) * window, j == n - 1))
+        i = j + 1
+    return runs
 
 TRAPPED = "0|1"
 OTHER = "other"

@@ -1,8 +1,8 @@
 """Analysis helpers for the paper experiments (pure NumPy, no Taichi).
 
-- :func:`identify_fraction`: a velocity ratio V/v named as a simple fraction.
-- :func:`window_ratios` / :func:`state_runs`: V/v in consecutive windows and how long
-  each state lasts (state lifetimes, censored at the end of the run).
+- Locking states come from :mod:`taifric.states` (the one classification, shared with the
+  atlas): :func:`identify_fraction`, :func:`window_ratios`, :func:`state_runs` are its;
+  :func:`lifetimes` and :func:`final_state_fractions` summarise its residences and occupation.
 - :func:`extrapolate_zero`: F_0 = lim_{v→0} ⟨F⟩ from the small-v points (linear fit,
   intercept with its standard error).
 - :func:`detect_slips`: stick-slip events of a spring-driven wall.
@@ -11,101 +11,31 @@
 """
 from __future__ import annotations
 
-from fractions import Fraction
 
 import numpy as np
 
-#: the simple fractions a locking ratio V/v is named by (paper: 0, 1/3, 3/7, 1/2, 2/3, 5/6, 1)
-FRACTIONS = (0.0, 1 / 6, 1 / 4, 1 / 3, 3 / 7, 1 / 2, 4 / 7, 2 / 3, 3 / 4, 5 / 6, 1.0)
-
-
-def fraction_name(f: float) -> str:
-    fr = Fraction(f).limit_denominator(12)
-    return str(fr.numerator) if fr.denominator == 1 else f"{fr.numerator}/{fr.denominator}"
-
-
-def identify_fraction(ratio, tol: float = 0.02, fractions=FRACTIONS):
-    """Name V/v as the nearest simple fraction within ``tol`` ("0", "2/3", ...), else
-    "other". Works elementwise on arrays (returns a list then); NaN -> "n/a"."""
-    if np.ndim(ratio) > 0:
-        return [identify_fraction(r, tol, fractions) for r in np.ravel(ratio)]
-    r = float(ratio)
-    if not np.isfinite(r):
-        return "n/a"
-    f = np.asarray(fractions)
-    k = int(np.argmin(np.abs(f - r)))
-    if abs(f[k] - r) <= tol:
-        return fraction_name(f[k])
-    return "other"
-
-
-def label_value(label: str) -> float:
-    if label in ("other", "n/a"):
-        return np.nan
-    return float(Fraction(label))
-
-
-def window_ratios(times, x, v, window):
-    """V/v of the unwrapped coordinate ``x`` [T] (or [T, n]) over consecutive windows of
-    length ``window`` (time units). Returns (window start times [W], ratios [W] or [W, n])."""
-    times = np.asarray(times, float)
-    x = np.asarray(x, float)
-    if len(times) < 2:
-        return np.zeros(0), np.zeros((0,) + x.shape[1:])
-    edges = np.arange(times[0], times[-1] + 1e-9, window)
-    if len(edges) < 2:
-        return np.zeros(0), np.zeros((0,) + x.shape[1:])
-    idx = np.searchsorted(times, edges - 1e-9)
-    idx = np.clip(idx, 0, len(times) - 1)
-    dt = times[idx[1:]] - times[idx[:-1]]
-    dx = x[idx[1:]] - x[idx[:-1]]
-    shape = (-1,) + (1,) * (x.ndim - 1)
-    return edges[:-1], dx / (v * dt.reshape(shape))
-
-
-def state_runs(labels, window):
-    """Runs of equal consecutive labels: list of (label, start index, length in time,
-    censored) where censored means the run reached the end of the record."""
-    runs = []
-    n = len(labels)
-    i = 0
-    while i < n:
-        j = i
-        while j + 1 < n and labels[j + 1] == labels[i]:
-            j += 1
-        runs.append((labels[i], i, (j - i + 1) * window, j == n - 1))
-        i = j + 1
-    return runs
+from ..states import (FRACTIONS, STATE_TOL, fraction_name, identify_fraction, label_value,  # noqa: F401
+                      mirror_label, occupation, residences, state_runs, window_ratios)
 
 
 def lifetimes(label_lists, window):
-    """Per state over many replicas: dict label -> dict(runs, mean, max, censored, time_fraction).
+    """Per state over many replicas: dict label -> dict(runs, mean, max, censored, time_fraction),
+    from :func:`taifric.states.residences` (windows of a stopped replica, "n/a", are no state).
     ``mean`` is the mean run length (time) including censored runs (a lower bound then)."""
-    out = {}
     total = sum(len(l) for l in label_lists) * window
-    for labels in label_lists:
-        for lab, _, length, cens in state_runs(labels, window):
-            d = out.setdefault(lab, dict(lengths=[], censored=0))
-            d["lengths"].append(length)
-            d["censored"] += int(cens)
-    for lab, d in out.items():
-        L = np.asarray(d["lengths"], float)
-        d.update(runs=len(L), mean=float(L.mean()), max=float(L.max()),
-                 time_fraction=float(L.sum() / total) if total else np.nan)
-        del d["lengths"]
+    out = {}
+    for lab, (d, c) in residences(label_lists, window).items():
+        out[lab] = dict(censored=int(c.sum()), runs=len(d), mean=float(d.mean()), max=float(d.max()),
+                        time_fraction=float(d.sum() / total) if total else np.nan)
     return out
 
 
 def final_state_fractions(labels):
-    """Fraction of replicas per label with the binomial standard error: label -> (p, err, count)."""
+    """Fraction of replicas per label with the binomial standard error: label -> (p, err, count),
+    the one-window :func:`taifric.states.occupation` (a stopped replica, "n/a", has no state)."""
     labels = list(labels)
-    n = len(labels)
-    out = {}
-    for lab in sorted(set(labels), key=lambda s: (label_value(s) if s not in ("other", "n/a") else 9, s)):
-        k = labels.count(lab)
-        p = k / n
-        out[lab] = (p, float(np.sqrt(max(p * (1 - p), 1.0 / n) / n)), k)
-    return out
+    occ = occupation([[lab] for lab in labels])
+    return {lab: (float(p[0]), float(e[0]), labels.count(lab)) for lab, (p, e) in occ.items()}
 
 
 def extrapolate_zero(v, F, k: int | None = None, sigma=None):

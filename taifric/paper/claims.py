@@ -425,7 +425,7 @@ class Claim:
             if callable(tpl):
                 reason = tpl(values)
             elif tpl is not None:
-                reason = tpl.format(**params, **values)
+                reason = tpl.format(**{**values, **params})
             else:
                 reason = ("fails: " + self.rule.reproduces.text().format(**params)) if self.rule.reproduces else ""
         return dict(fig=self.fig.format(**params), claim=self.text.format(**params), paper=self.paper.format(**params),

@@ -9,6 +9,7 @@ import numpy as np
 
 import taifric as tf
 
+from ... import states
 from .. import analysis as A
 from ..claims import fmt  # noqa: F401  (re-exported for the figure modules)
 
@@ -41,14 +42,16 @@ def steps(t: float) -> float:
 
 #: The model is symmetric under a half-turn plus a Galilean boost (docs/MODEL.md: swaps the walls), which maps a
 #: locking state V/v = r to 1 − r with the same ⟨F⟩ and ⟨N⟩. So the paper's 2/3 state and our 1/3 state are
-#: the same state seen from the other wall (as V = 0 and V = v are for one particle); claims count both.
-LOCK23 = ("2/3", "1/3")
-LOCK37 = ("3/7", "4/7")
+#: the same state seen from the other wall (as V = 0 and V = v are for one particle); claims count both:
+#: a state's members are those of its mirror class (taifric.states.mirror_class, shared with the atlas).
+def members(label: str) -> tuple:
+    """The labels of a state and its mirror: "2/3" → ("1/3", "2/3")."""
+    return tuple(states.mirror_class(label).split("|"))
 
 
-def mirror_label(label):
-    v = A.label_value(label)
-    return label if not np.isfinite(v) else A.fraction_name(1 - v)
+LOCK23 = members("2/3")
+LOCK37 = members("3/7")
+mirror_label = states.mirror_label
 
 
 def frac_of(labels, targets):
@@ -80,8 +83,8 @@ def sub(times, series, t0, t1, max_points=4000):
     return times[idx], series[idx]
 
 
-#: V/v within this of a simple fraction names the state (analysis.identify_fraction)
-STATE_TOL = 0.02
+#: V/v within this of a simple fraction names the state (taifric.states.identify_fraction)
+STATE_TOL = states.STATE_TOL
 
 
 def labels_of(ratios, tol=STATE_TOL):
