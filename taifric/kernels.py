@@ -25,7 +25,7 @@ from . import layout as Lo
 from .event_rk4 import rk4_event
 from .flags import Log, init_flags, sync_flags
 from .noise import kick_registers
-from .rhs import Replica, _visitor, derivative
+from .rhs import Replica, _visitor, contact_tally, derivative, tally_visitor
 from .scan import Geometry, pair_separation, wall_table
 from .steppers import copy_xi, rk4, verlet
 
@@ -92,6 +92,8 @@ class Model:
         self.Overlap = ti.types.struct(key=ti.i32, overlap=float)
         self.Crossing = ti.types.struct(key=ti.i32, frac=float, start=float, end=float)
         self.force_visitor = _visitor(self)
+        self.Tally = ti.types.struct(count=self.particle_vector, load=self.particle_vector)
+        self.tally_visitor = tally_visitor(self)
 
 
 @functools.lru_cache(maxsize=None)
@@ -250,6 +252,13 @@ def record(m: ti.template(), geo: ti.template(), rep: ti.template(), y: ti.templ
                 rec[r, row, rec_cols[Lo.Q_GAP] + p] = pair_separation(m, geo, y, i, j).norm() \
                     - geo.radius[i] - geo.radius[j]
                 p += 1
+    if rec_cols[Lo.Q_CONTACTS] >= 0 or rec_cols[Lo.Q_LOAD] >= 0:
+        count, load = contact_tally(m, geo, rep, y)
+        for i in ti.static(range(m.n)):
+            if rec_cols[Lo.Q_CONTACTS] >= 0:
+                rec[r, row, rec_cols[Lo.Q_CONTACTS] + i] = count[i]
+            if rec_cols[Lo.Q_LOAD] >= 0:
+                rec[r, row, rec_cols[Lo.Q_LOAD] + i] = load[i]
 
 
 # ---------------------------------------------------------------------------- the kernels

@@ -649,6 +649,71 @@ def build(features: Features):
 
     # ------------------------------------------------------------------ recording
     @ti.func
+    def contact_tally(y: ti.template(), active: ti.template(), params: ti.template(), body: ti.template(),
+                      tab_wall: ti.template(), tab_cells: ti.template(), tab_count: ti.template(),
+                      tab_geom: ti.template(), rec: ti.template(), rec_cols: ti.template(),
+                      r, row, n, box_length, cell_width):
+        """Record columns contacts, contact_load at y[S_STATE]: per particle, the contacts the
+        force acts through (as in evaluate) and Σ |f_n| (contact.normal_force), in the register
+        engine's order of operations (rhs.contact_tally), so both engines record the same bits."""
+        n_semi = tab_wall.shape[1]
+        n_cells = tab_count.shape[1]
+        wall_keys = n * 2 * n_semi * 2
+        wb = Lo.PARTICLE_STRIDE * n
+        s = Lo.S_STATE
+        stiffness = params[r, Lo.P_K]
+        damping = params[r, Lo.P_ETA]
+        wall_velocity = y[r, s, wb + Lo.WV]
+        c_col = rec_cols[Lo.Q_CONTACTS]
+        l_col = rec_cols[Lo.Q_LOAD]
+        for i in range(n):
+            if c_col >= 0:
+                rec[r, row, c_col + i] = 0.0
+            if l_col >= 0:
+                rec[r, row, l_col + i] = 0.0
+        for i in range(n):
+            b = Lo.PARTICLE_STRIDE * i
+            radius_i = body[i, 0]
+            vel_i = vec2(y[r, s, b + Lo.PVX], y[r, s, b + Lo.PVY])
+            for w in range(2):
+                u, yy = wall_frame(y, params, r, s, i, w, n)
+                first, count = candidate_range(tab_count, tab_geom, w, u, box_length, cell_width, n_cells)
+                for q in range(count):
+                    key, sep, radius_j = wall_candidate(tab_wall, tab_cells, tab_geom, params, r, i, w, u, yy,
+                                                        first, q, box_length, n_semi)
+                    dist = sep.norm()
+                    overlap = radius_i + radius_j - dist
+                    touching = overlap > 0.0
+                    if ti.static(EVENT):
+                        touching = active[r, key] != 0
+                    if touching:
+                        relative = vec2(wall_velocity * w, 0.0) - vel_i
+                        fn = normal_force(overlap, relative.dot(sep / dist), stiffness, damping, CLAMP)
+                        if c_col >= 0:
+                            rec[r, row, c_col + i] += 1.0
+                        if l_col >= 0:
+                            rec[r, row, l_col + i] += ti.abs(fn)
+            if ti.static(PAIRS):
+                for j in range(i + 1, n):
+                    bj = Lo.PARTICLE_STRIDE * j
+                    key = pair_key(i, j, n, wall_keys)
+                    sep = pair_separation(y, r, s, i, j, box_length)
+                    dist = sep.norm()
+                    overlap = radius_i + body[j, 0] - dist
+                    touching = overlap > 0.0
+                    if ti.static(EVENT):
+                        touching = active[r, key] != 0
+                    if touching:
+                        relative = vec2(y[r, s, bj + Lo.PVX], y[r, s, bj + Lo.PVY]) - vel_i
+                        fn = ti.abs(normal_force(overlap, relative.dot(sep / dist), stiffness, damping, CLAMP))
+                        if c_col >= 0:
+                            rec[r, row, c_col + i] += 1.0
+                            rec[r, row, c_col + j] += 1.0
+                        if l_col >= 0:
+                            rec[r, row, l_col + i] += fn
+                            rec[r, row, l_col + j] += fn
+
+    @ti.func
     def record(y: ti.template(), xi: ti.template(), active: ti.template(), params: ti.template(),
                body: ti.template(), tab_wall: ti.template(), tab_cells: ti.template(),
                tab_count: ti.template(), tab_geom: ti.template(), rec: ti.template(), rec_cols: ti.template(),
@@ -693,6 +758,9 @@ def build(features: Features):
                     rec[r, row, rec_cols[Lo.Q_GAP] + p] = pair_separation(
                         y, r, Lo.S_STATE, i, j, box_length).norm() - body[i, 0] - body[j, 0]
                     p += 1
+        if rec_cols[Lo.Q_CONTACTS] >= 0 or rec_cols[Lo.Q_LOAD] >= 0:
+            contact_tally(y, active, params, body, tab_wall, tab_cells, tab_count, tab_geom, rec, rec_cols,
+                          r, row, n, box_length, cell_width)
 
     # ------------------------------------------------------------------ the kernel
     @ti.kernel

@@ -66,10 +66,13 @@ def acc_velocity(n_particles: int) -> int:
     """First column of V_i in acc[r, stage, :]."""
     return ACC_FIXED + n_particles
 
-# recordable quantities, in the order of the kernel's column-offset array
+# recordable quantities, in the order of the kernel's column-offset array.
+# contacts, contact_load (for pictures): per particle, the bodies it touches (walls'
+# semicircles and particles, the contacts the force acts through) and Σ |f_n| over them,
+# f_n from contact.normal_force (rhs.contact_tally; kernels_v1 the same law)
 RECORDABLE = ("F", "N", "X", "wall_velocity", "pull", "energy",
-              "position", "velocity", "angle", "spin", "gap")
-Q_F, Q_N, Q_X, Q_WV, Q_P, Q_E, Q_POS, Q_VEL, Q_ANG, Q_SPIN, Q_GAP = range(len(RECORDABLE))
+              "position", "velocity", "angle", "spin", "gap", "contacts", "contact_load")
+Q_F, Q_N, Q_X, Q_WV, Q_P, Q_E, Q_POS, Q_VEL, Q_ANG, Q_SPIN, Q_GAP, Q_CONTACTS, Q_LOAD = range(len(RECORDABLE))
 
 
 def state_size(n_particles: int) -> int:
@@ -93,4 +96,4 @@ def columns(quantity: str, n_particles: int) -> int:
     """Number of record columns a quantity takes."""
     n = n_particles
     return {"position": 2 * n, "velocity": 2 * n, "angle": n, "spin": n,
-            "gap": max(0, n_pairs(n))}.get(quantity, 1)
+            "gap": max(0, n_pairs(n)), "contacts": n, "contact_load": n}.get(quantity, 1)

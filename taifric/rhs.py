@@ -8,6 +8,10 @@ elastic energy); F and N are the resistance and the normal force on the upper wa
 ndarray, touched only where a contact is (ARCHITECTURE.md, "State in registers").
 
 Which contacts act: δ > 0 at y, or, for rk4-event, the frozen contact flags.
+
+``contact_tally(m, geo, rep, y)``: per particle, the contacts that act and Σ |f_n| over
+them (the record columns ``contacts`` and ``contact_load``, for pictures): the same scan,
+the same test of which contacts act, the same normal-force law.
 """
 from typing import NamedTuple
 
@@ -83,6 +87,56 @@ def _displacement(m: ti.template(), env: ti.template(), key):
     if ti.static(m.tangential_spring):
         xi = env.rep.xi[env.rep.r, env.xi_src, key]
     return xi
+
+
+def tally_visitor(m):
+    """Visitor: per particle, count the contacts that act and add |f_n| (contact.normal_force)."""
+
+    class Tally:
+        @staticmethod
+        @ti.func
+        def wall(acc: ti.template(), env: ti.template(), key, i: ti.template(), w: ti.template(), sep, radius_j):
+            b = Lo.PARTICLE_STRIDE * i
+            dist = sep.norm()
+            overlap = env.radius[i] + radius_j - dist
+            if _touching(m, env, key, overlap):
+                relative = vec2(env.wall_velocity * w, 0.0) - vec2(env.y[b + Lo.PVX], env.y[b + Lo.PVY])
+                fn = normal_force(overlap, relative.dot(sep / dist), env.rep.stiffness, env.rep.damping, m.clamp)
+                acc.count[i] += 1.0
+                acc.load[i] += ti.abs(fn)
+
+        @staticmethod
+        @ti.func
+        def after_walls(acc: ti.template(), env: ti.template(), i: ti.template()):
+            pass
+
+        @staticmethod
+        @ti.func
+        def pair(acc: ti.template(), env: ti.template(), key, i: ti.template(), j: ti.template(), sep):
+            b = Lo.PARTICLE_STRIDE * i
+            bj = Lo.PARTICLE_STRIDE * j
+            dist = sep.norm()
+            overlap = env.radius[i] + env.radius[j] - dist
+            if _touching(m, env, key, overlap):
+                relative = vec2(env.y[bj + Lo.PVX], env.y[bj + Lo.PVY]) - vec2(env.y[b + Lo.PVX], env.y[b + Lo.PVY])
+                fn = ti.abs(normal_force(overlap, relative.dot(sep / dist), env.rep.stiffness, env.rep.damping,
+                                         m.clamp))
+                acc.count[i] += 1.0
+                acc.count[j] += 1.0
+                acc.load[i] += fn
+                acc.load[j] += fn
+
+    return Tally
+
+
+@ti.func
+def contact_tally(m: ti.template(), geo: ti.template(), rep: ti.template(), y: ti.template()):
+    """(contacts [N], Σ |f_n| [N]) of each particle at y: the record columns contacts, contact_load."""
+    acc = m.Tally(count=m.particle_vector(0.0), load=m.particle_vector(0.0))
+    wall_velocity = y[m.wb + Lo.WV]
+    env = ti.static(_Env(rep, y, geo.radius, 0, 0, 0.0, wall_velocity))
+    scan_contacts(m, geo, y, m.tally_visitor, acc, env)
+    return acc.count, acc.load
 
 
 def _visitor(m):
