@@ -14,19 +14,18 @@ PAPER = dict(color="0.45", ls="--", lw=1.0)
 COLORS = ("C0", "C1", "C2", "C3", "C4", "C5")
 
 
-def _walls(ax, h, L, shift, x0=1.0):
-    th = np.linspace(0, np.pi, 60)
-    for j in range(int(np.floor(x0)) - 1, int(np.ceil(x0 + L)) + 2):
-        ax.plot(j + 0.5 * np.cos(th), 0.5 * np.sin(th), color="k", lw=0.8)
-        c = j + (shift % 1.0)
-        ax.plot(c + 0.5 * np.cos(th), h - 0.5 * np.sin(th), color="k", lw=0.8)
-
-
-def _discs(ax, xy, L, r=0.425, x0=1.0, color="C0"):
-    for k in range(len(xy) // 2):
-        x = (xy[2 * k] - x0) % L + x0
-        for dx in (-L, 0, L):
-            ax.add_patch(plt.Circle((x + dx, xy[2 * k + 1]), r, fill=False, color=color, lw=1.2))
+def _state(ax, h, positions, X=0.0, contacts=None, particles=None, y_offset=0.0, margin=0.3, **scene):
+    """Walls and discs of one instant through the renderer's description (taifric.render.frames):
+    the scene's own walls (the upper one at offset s + X), discs coloured by the kernel's recorded
+    contact counts when given."""
+    import taifric as tf
+    from ..render.frames import colour_scale, describe_state, draw_state, state_view
+    pos = np.asarray(positions, float).reshape(-1, 2)
+    sc = tf.Scene(particles=particles or len(pos), height=float(h), **scene)
+    desc = describe_state(sc, pos, float(X), values=contacts, view=state_view(sc, margin), wall_depth=0.1)
+    cmap, norm = colour_scale("contacts") if contacts is not None else (None, None)
+    draw_state(ax, desc, y_offset=y_offset, cmap=cmap, norm=norm)
+    return desc
 
 
 def _finish(fig, out, name, title):
@@ -39,8 +38,9 @@ def _finish(fig, out, name, title):
 def fig1(d, out):
     fig, ax = plt.subplots(2, 3, figsize=(12, 7))
     a = ax[0, 0]
-    _walls(a, 1.703, 1.0, 0.0)
-    a.add_patch(plt.Circle((1.5, 0.778), 0.425, fill=False, color="C0"))
+    from ..geometry import critical_height, trough_height
+    # at h = h_c a disc in a lower trough just touches the upper semicircle above it (offset 1/2)
+    _state(a, critical_height(), [[1.5, trough_height()]], upper_offset=0.5, margin=0.1)
     a.set_xlim(0.9, 2.1), a.set_ylim(-0.1, 1.8), a.set_aspect("equal"), a.set_title("(a) geometry at h = h_c")
     a = ax[0, 1]
     a.plot(d["b_t"], d["b_F"])
@@ -153,16 +153,10 @@ def fig6(d, out):
         if f"snap{j}" in d:
             ts = float(d[f"snap{j}_t"])
             off = -2.3 * j
-            th = np.linspace(0, np.pi, 40)
-            for jj in range(0, 4):
-                a.plot(jj + 0.5 * np.cos(th), off + 0.5 * np.sin(th), "k", lw=0.7)
-                c = jj + ((0.2505 + 0.02 * ts) % 1.0) - 1
-                a.plot(c + 0.5 * np.cos(th), off + 1.46 - 0.5 * np.sin(th), "k", lw=0.7)
-            xy = np.array(d[f"snap{j}"], float).copy()
-            xy[1::2] += off
-            _discs(a, xy, 2.0)
-            a.text(3.1, off + 0.7, f"t={ts:g}", fontsize=8)
-    a.set_xlim(0.5, 3.6), a.set_aspect("equal"), a.set_title("(c) snapshots")
+            _state(a, float(d["h"]), d[f"snap{j}"], d[f"snap{j}_X"], d[f"snap{j}_contacts"], y_offset=off,
+                   margin=0.5)
+            a.text(3.55, off + 0.7, f"t={ts:g}", fontsize=8)
+    a.set_xlim(0.5, 3.5), a.set_ylim(-2.6, 1.7), a.set_aspect("equal"), a.set_title("(c) snapshots (colour: contacts)")
     a = ax[1, 1]
     wr = d["window_ratio"]
     for r in range(len(wr)):
@@ -193,14 +187,9 @@ def fig7(d, out):
 def fig8(d, out):
     fig, ax = plt.subplots(1, 3, figsize=(14, 4))
     a = ax[0]
-    th = np.linspace(0, np.pi, 40)
     ts = float(d["snap_t"])
-    for j in range(0, 12):
-        a.plot(j + 0.5 * np.cos(th), 0.5 * np.sin(th), "k", lw=0.6)
-        c = j + ((0.2505 + 0.03 * ts) % 1.0) - 1
-        a.plot(c + 0.5 * np.cos(th), 1.3 - 0.5 * np.sin(th), "k", lw=0.6)
-    _discs(a, d["snap"], 10.0)
-    a.set_xlim(0.8, 11.2), a.set_aspect("equal"), a.set_title(f"(a) t={ts:g}")
+    _state(a, float(d["h"]), d["snap"], d["snap_X"], d["snap_contacts"], margin=0.2)
+    a.set_xlim(0.8, 11.2), a.set_ylim(-0.2, 1.5), a.set_aspect("equal"), a.set_title(f"(a) t={ts:g} (colour: contacts)")
     a = ax[1]
     for i in range(d["x"].shape[1]):
         a.plot(d["t"], d["x"][:, i], lw=0.7)

@@ -16,10 +16,10 @@ coordinates to pixels) -> :class:`VideoWriter`.
 """
 from .collisions import figure, collision_plot, collision_segments, contact_intervals, trajectory_plot
 from .frames import (COLOR_BY, Disc, FrameDescription, FrameRenderer, FrameSource, Recording,
-                     contact_loads, parse_size, record, wrap_x)
+                     describe_state, draw_state, parse_size, record, wrap_x)
 from .video import Timing, VideoWriter, animate, read_video, resolve_timing
 
 __all__ = ["animate", "record", "Recording", "FrameSource", "FrameDescription", "Disc", "FrameRenderer",
-           "VideoWriter", "read_video", "Timing", "resolve_timing", "parse_size", "contact_loads",
+           "VideoWriter", "read_video", "Timing", "resolve_timing", "parse_size", "describe_state", "draw_state",
            "collision_plot", "collision_segments", "figure", "contact_intervals", "trajectory_plot", "wrap_x",
            "COLOR_BY"]

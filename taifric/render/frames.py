@@ -26,8 +26,9 @@ from ..errors import ParameterError, check_positive
 from ..geometry import BOX_ORIGIN
 
 COLOR_BY = ("contacts", "force")
-#: recorded quantities a recording needs (velocity and wall velocity: damping part of the load)
-RECORDED = ("F", "X", "wall_velocity", "position", "velocity", "angle", "gap")
+#: recorded quantities a recording needs (contacts, contact_load: the kernel's per-particle contact
+#: count and Σ |f_n|, the colour of a disc; the force law is not written again here)
+RECORDED = ("F", "X", "wall_velocity", "position", "velocity", "angle", "gap", "contacts", "contact_load")
 #: contact counts above this share the top colour
 MAX_CONTACTS_COLOURED = 4
 
@@ -37,7 +38,8 @@ MAX_CONTACTS_COLOURED = 4
 class Recording:
     """Decimated record of one replica. Shapes: times [T], positions [T, N, 2] (x̃
     unwrapped, y), velocities [T, N, 2], angles [T, N], F [T], X [T], wall_velocity [T],
-    gaps [T, N(N-1)/2], events [E, 3] rows (t, pair, +1 begins / -1 ends)."""
+    gaps [T, N(N-1)/2], events [E, 3] rows (t, pair, +1 begins / -1 ends), contacts [T, N]
+    and loads [T, N] (the kernel's record columns contacts, contact_load; NaN if not recorded)."""
 
     scene: object
     times: np.ndarray
@@ -51,6 +53,8 @@ class Recording:
     events: np.ndarray
     t_end: float
     simulate_seconds: float = 0.0
+    contacts: Optional[np.ndarray] = None
+    loads: Optional[np.ndarray] = None
 
     @property
     def particles(self) -> int:
@@ -76,10 +80,13 @@ class Recording:
             np.gradient(s["X"][replica, :, 0], result.times) if T > 1 else np.zeros(T)
         gaps = s["gap"][replica] if "gap" in s else np.zeros((T, 0))
         ev = result.events[replica] if result.events else np.zeros((0, 3))
+        missing = np.full((T, n), np.nan)
         return Recording(scene=scene, times=np.asarray(result.times, float), positions=pos,
                          velocities=vel, angles=ang, F=s["F"][replica, :, 0], X=s["X"][replica, :, 0],
                          wall_velocity=wv, gaps=gaps, events=np.asarray(ev, float),
-                         t_end=float(result.stage_times[-1, 2]))
+                         t_end=float(result.stage_times[-1, 2]),
+                         contacts=s["contacts"][replica] if "contacts" in s else missing,
+                         loads=s["contact_load"][replica] if "contact_load" in s else missing)
 
 
 def record(scene, t_end: float, every: float, progress: bool = False, **simulation_options) -> Recording:
@@ -142,48 +149,6 @@ def semicircle_centres(scene, X: float, x_lo: float, x_hi: float, wall: int):
     return np.stack([cx[keep], cy[keep]], axis=1)[order], rr[keep][order]
 
 
-def contact_loads(scene, positions, velocities, X, wall_velocity):
-    """Contacts and normal-force load of every particle at one instant.
-
-    Returns (count [N] int, load [N]): count of touching bodies (wall semicircles and
-    particles, δ > 0) and Σ |K δ + η (v_j − v_i)·n| over them (docs/MODEL.md eq. 1).
-    """
-    n = positions.shape[0]
-    L = scene.length
-    r1 = scene.particle_radius
-    K, eta = scene.stiffness, scene.damping
-    xw = wrap_x(positions[:, 0], L)
-    count = np.zeros(n, int)
-    load = np.zeros(n)
-    for w, wv in ((0, 0.0), (1, float(wall_velocity))):
-        cen, rad = semicircle_centres(scene, X, BOX_ORIGIN - 1.0, BOX_ORIGIN + L + 1.0, w)
-        for i in range(n):
-            d = np.stack([xw[i] - cen[:, 0], positions[i, 1] - cen[:, 1]], axis=1)
-            dist = np.hypot(d[:, 0], d[:, 1])
-            delta = r1 + rad - dist
-            hit = delta > 0
-            if np.any(hit):
-                nrm = d[hit] / dist[hit, None]
-                rel = np.array([wv, 0.0]) - velocities[i]
-                f = K * delta[hit] + eta * (nrm @ rel)
-                count[i] += int(hit.sum())
-                load[i] += float(np.abs(f).sum())
-    for i, j in pair_list(n):
-        dx = positions[i, 0] - positions[j, 0]
-        dx -= L * np.round(dx / L)
-        dy = positions[i, 1] - positions[j, 1]
-        dist = math.hypot(dx, dy)
-        delta = 2 * r1 - dist
-        if delta > 0 and dist > 0:
-            nrm = np.array([dx, dy]) / dist
-            f = abs(K * delta + eta * float(nrm @ (velocities[j] - velocities[i])))
-            count[i] += 1
-            count[j] += 1
-            load[i] += f
-            load[j] += f
-    return count, load
-
-
 # ---------------------------------------------------------------------------- description
 @dataclasses.dataclass(frozen=True)
 class Disc:
@@ -225,6 +190,75 @@ def wall_outline(centres, radii, y_far, upper: bool, points_per_arc: int = 24):
     return np.concatenate([[[x0, y_far]], arcs, [[x1, y_far]]])
 
 
+def state_view(scene, margin: float = 0.3):
+    """(x0, x1, y0, y1) of the box panel: the box [1, 1 + L) with ``margin``, the channel."""
+    return (BOX_ORIGIN - margin, BOX_ORIGIN + scene.length + margin, -0.12, scene.height + 0.12)
+
+
+def describe_state(scene, positions, X: float, values=None, angles=None, view=None, time: float = 0.0,
+                   velocity: float = 0.0, force: float = math.nan, color_by: str = "contacts",
+                   trace=(np.zeros(0), np.zeros(0)), collision_segments=None,
+                   wall_depth: float = 1.0) -> "FrameDescription":
+    """One instant as a :class:`FrameDescription`: both walls' outlines (the upper wall at
+    offset s + X, from the scene's own walls) and every disc with the periodic images that
+    reach into the view. positions [N, 2] (x̃ unwrapped, y); values [N]: colour values
+    (e.g. the recorded contact counts), NaN when None; angles [N] or None (no spin marker);
+    wall_depth: how far beyond the view the walls are filled."""
+    view = state_view(scene) if view is None else view
+    L = scene.length
+    r1 = scene.particle_radius
+    r2 = scene.wall_radius
+    positions = np.asarray(positions, float).reshape(-1, 2)
+    n = len(positions)
+    values = np.full(n, np.nan) if values is None else np.asarray(values, float)
+    outlines = []
+    for w, y_far in ((0, view[2] - wall_depth), (1, view[3] + wall_depth)):
+        cen, rad = semicircle_centres(scene, X if w else 0.0, view[0] - r2, view[1] + r2, w)
+        outlines.append(wall_outline(cen, rad, y_far, upper=bool(w)))
+    discs = []
+    xw = wrap_x(positions[:, 0], L)
+    for i in range(n):
+        ang = float(angles[i]) if angles is not None else None
+        for image in (0, -1, 1):
+            x = float(xw[i] + image * L)
+            if image and not (x + r1 > view[0] and x - r1 < view[1]):
+                continue
+            discs.append(Disc(i, x, float(positions[i, 1]), r1, float(values[i]), ang, image))
+    return FrameDescription(time=float(time), velocity=float(velocity), force=float(force), view=view,
+                            box=(BOX_ORIGIN, BOX_ORIGIN + L), lower_outline=outlines[0], upper_outline=outlines[1],
+                            discs=tuple(discs), trace=trace, color_by=color_by, collision_segments=collision_segments)
+
+
+def colour_scale(color_by: str, value_range=(0.0, float(MAX_CONTACTS_COLOURED))):
+    """(cmap, norm) of the disc colours: one colour per contact count 0 … MAX_CONTACTS_COLOURED+,
+    or the plasma map over ``value_range`` of the load."""
+    from matplotlib import colormaps, colors
+    if color_by == "contacts":
+        cmap = colors.ListedColormap(["#d9d9d9", "#4c9be8", "#2ca02c", "#ff9f1c", "#d62728"])
+        return cmap, colors.BoundaryNorm(np.arange(-0.5, MAX_CONTACTS_COLOURED + 1.0), cmap.N)
+    return colormaps["plasma"], colors.Normalize(*value_range, clip=True)
+
+
+def draw_state(ax, desc: "FrameDescription", y_offset: float = 0.0, cmap=None, norm=None,
+               wall_face="#9a9a9a", wall_edge="#4d4d4d", disc_edge="#1a1a1a"):
+    """Draw a description's walls and discs on a matplotlib axes (a static picture, e.g. a
+    figure panel), shifted up by ``y_offset``; discs coloured by value through cmap/norm
+    (white without). Returns the axes."""
+    from matplotlib.patches import Circle, Polygon
+    shift = np.array([0.0, y_offset])
+    for outline in (desc.lower_outline, desc.upper_outline):
+        ax.add_patch(Polygon(outline + shift, closed=True, facecolor=wall_face, edgecolor=wall_edge, lw=0.6,
+                             zorder=1))
+    for d in desc.discs:
+        face = cmap(norm(d.value)) if cmap is not None and np.isfinite(d.value) else "white"
+        ax.add_patch(Circle((d.x, d.y + y_offset), d.radius, facecolor=face, edgecolor=disc_edge, lw=0.8,
+                            alpha=1.0 if d.image == 0 else 0.5, zorder=3))
+        if d.angle is not None:
+            ax.plot([d.x, d.x + d.radius * math.cos(d.angle)],
+                    [d.y + y_offset, d.y + y_offset + d.radius * math.sin(d.angle)], "k-", lw=0.8, zorder=4)
+    return ax
+
+
 class FrameSource:
     """Turns a :class:`Recording` into :class:`FrameDescription` objects.
 
@@ -257,16 +291,15 @@ class FrameSource:
         L = sc.length
         self.box = (BOX_ORIGIN, BOX_ORIGIN + L)
         r2 = sc.wall_radius
-        self.view = (BOX_ORIGIN - self.margin, BOX_ORIGIN + L + self.margin, -0.12, sc.height + 0.12)
+        self.view = state_view(sc, self.margin)
         cen, rad = semicircle_centres(sc, 0.0, self.view[0] - r2, self.view[1] + r2, 0)
         self._lower = wall_outline(cen, rad, self.view[2] - 1.0, upper=False)
-        n = recording.particles
-        # colour values of every frame, computed once (stable colour scale)
-        self.values = np.zeros((len(self.rows), n))
-        for k, row in enumerate(self.rows):
-            c, ld = contact_loads(sc, recording.positions[row], recording.velocities[row],
-                                  recording.X[row], recording.wall_velocity[row])
-            self.values[k] = c if color_by == "contacts" else ld
+        # colour values of every frame, as the kernel recorded them (stable colour scale)
+        recorded = recording.contacts if color_by == "contacts" else recording.loads
+        if recorded is None or not np.all(np.isfinite(recorded[self.rows])):
+            raise ParameterError("recording", f"lacks the record column {'contacts' if color_by == 'contacts' else 'contact_load'}",
+                                 "a recording made by frames.record (RECORDED)")
+        self.values = np.asarray(recorded[self.rows], float)
         if color_by == "contacts":
             self.value_range = (0.0, float(MAX_CONTACTS_COLOURED))
         else:
@@ -283,7 +316,7 @@ class FrameSource:
         self.force_range = (float(min(lo - pad, -pad)), float(max(hi + pad, pad)))
         self.time_range = (float(recording.times[self.rows[0]]), float(recording.times[self.rows[-1]]))
         self.segments = None
-        if collisions and n > 1:
+        if collisions and recording.particles > 1:
             from .collisions import collision_segments
             self.segments, self.segment_times = collision_segments(recording, self.time_range, collision_rows)
 
@@ -294,31 +327,16 @@ class FrameSource:
         """Description of frame k (0 <= k < len(self))."""
         rec, sc = self.rec, self.scene
         row = int(self.rows[k])
-        L = sc.length
-        r1 = sc.particle_radius
-        X = float(rec.X[row])
-        r2 = sc.wall_radius
-        cen, rad = semicircle_centres(sc, X, self.view[0] - r2, self.view[1] + r2, 1)
-        upper = wall_outline(cen, rad, self.view[3] + 1.0, upper=True)
-        discs = []
-        xw = wrap_x(rec.positions[row, :, 0], L)
-        for i in range(rec.particles):
-            ang = float(rec.angles[row, i]) if sc.rotation else None
-            for image in (0, -1, 1):
-                x = float(xw[i] + image * L)
-                if image and not (x + r1 > self.view[0] and x - r1 < self.view[1]):
-                    continue
-                discs.append(Disc(i, x, float(rec.positions[row, i, 1]), r1, float(self.values[k, i]), ang, image))
         t0 = int(self.rows[0])
         segs = None
         if self.segments is not None:
             m = int(np.searchsorted(self.segment_times, rec.times[row], side="right"))
             segs = self.segments[:m]
-        return FrameDescription(
-            time=float(rec.times[row]), velocity=float(rec.wall_velocity[row]), force=float(rec.F[row]),
-            view=self.view, box=self.box, lower_outline=self._lower, upper_outline=upper,
-            discs=tuple(discs), trace=(rec.times[t0:row + 1], rec.F[t0:row + 1]), color_by=self.color_by,
-            collision_segments=segs)
+        return describe_state(sc, rec.positions[row], float(rec.X[row]), values=self.values[k],
+                              angles=rec.angles[row] if sc.rotation else None, view=self.view,
+                              time=float(rec.times[row]), velocity=float(rec.wall_velocity[row]),
+                              force=float(rec.F[row]), color_by=self.color_by,
+                              trace=(rec.times[t0:row + 1], rec.F[t0:row + 1]), collision_segments=segs)
 
 
 # ---------------------------------------------------------------------------- drawing
@@ -349,7 +367,6 @@ class FrameRenderer:
     def __init__(self, source: FrameSource, size=(640, 360)):
         from matplotlib.figure import Figure
         from matplotlib.backends.backend_agg import FigureCanvasAgg
-        from matplotlib import colormaps, colors
         from matplotlib.patches import Circle, Polygon, Rectangle
         from matplotlib.collections import LineCollection
 
@@ -376,13 +393,7 @@ class FrameRenderer:
         ax.add_patch(self.lower)
         ax.add_patch(self.upper)
         # colour scale
-        vmin, vmax = source.value_range
-        if source.color_by == "contacts":
-            self.cmap = colors.ListedColormap(["#d9d9d9", "#4c9be8", "#2ca02c", "#ff9f1c", "#d62728"])
-            self.norm = colors.BoundaryNorm(np.arange(-0.5, MAX_CONTACTS_COLOURED + 1.0), self.cmap.N)
-        else:
-            self.cmap = colormaps["plasma"]
-            self.norm = colors.Normalize(vmin, vmax, clip=True)
+        self.cmap, self.norm = colour_scale(source.color_by, source.value_range)
         n = source.rec.particles
         self.discs = []
         for _ in range(3 * n):

@@ -118,8 +118,9 @@ def kicked(run, scenes, t_total, chunk, eps, rec, seed=0):
 def run(run, c, context):
     base = paper_two(c.h, c.v)
     scenes = [base, kick(c.h, c.v)] + broad_scenes(base, c.replicas, seed=600)
-    res = run(scenes, tf.Protocol(t_end=c.t_end, average_from=c.t_end / 2), record=("position", "gap"),
-              record_every=c.rec, collisions=True)
+    # X and contacts only for the snapshots' pictures (the kernel's contact counts)
+    res = run(scenes, tf.Protocol(t_end=c.t_end, average_from=c.t_end / 2),
+              record=("position", "gap", "X", "contacts"), record_every=c.rec, collisions=True)
     t = res.times
     labs, rats = window_labels(res, c.v, c.window)
     final = [l[-1] if len(l) else "n/a" for l in labs]
@@ -138,6 +139,9 @@ def run(run, c, context):
         i = int(np.argmin(np.abs(t - ts)))
         data[f"snap{k}"] = res.series["position"][0, i]
         data[f"snap{k}_t"] = np.array(t[i])
+        data[f"snap{k}_X"] = np.array(res.series["X"][0, i, 0])
+        data[f"snap{k}_contacts"] = res.series["contacts"][0, i]
+    data["h"] = np.array(c.h)
     claims = []
     p0 = final[0]
     ratio0 = float(res.V[0, 0] / c.v)

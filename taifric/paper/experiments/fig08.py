@@ -46,8 +46,9 @@ CLAIMS = registry(globals())
 def run(run, c, context):
     base = tf.Scene(particles=10, height=c.h, velocity=c.v)
     scenes = [base] + broad_scenes(base, c.replicas - 1, seed=800)
-    res = run(scenes, tf.Protocol(t_end=c.t_end, average_from=c.t_end / 2), record=("position", "gap"),
-              record_every=c.rec, collisions=True)
+    # X and contacts only for the snapshot's picture (the kernel's contact counts)
+    res = run(scenes, tf.Protocol(t_end=c.t_end, average_from=c.t_end / 2),
+              record=("position", "gap", "X", "contacts"), record_every=c.rec, collisions=True)
     t = res.times
     n = 10
     W = 7 / c.v
@@ -90,6 +91,7 @@ def run(run, c, context):
         fpos, nn = np.nan, 0
     k = int(np.argmin(np.abs(t - c.snap)))
     data = dict(t=t, x=res.series["position"][0, :, 0::2], snap=res.series["position"][0, k], snap_t=np.array(t[k]),
+                snap_X=np.array(res.series["X"][0, k, 0]), snap_contacts=res.series["contacts"][0, k], h=np.array(c.h),
                 events=ex[:20000], V=V, final=np.array(final, dtype=str),
                 window_ratio=np.array(mean_rat), cluster_counts=np.array([sizes[s] for s in (2, 3, 4, 5)]))
     claims = []
