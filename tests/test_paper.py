@@ -105,6 +105,18 @@ def test_every_claim_has_value_uncertainty_and_verdict(smoke):
     assert text.count("\n| ") >= n
 
 
+def test_every_claim_comes_from_its_figure_modules_registry(smoke):
+    """A row is judged by a Claim its figure's module defines (taifric.paper.claims): its rule's
+    text is that Claim's, so the report's rule and the verdict come from one object."""
+    from taifric.paper import experiments as E
+    results, _ = smoke
+    for r in results:
+        reg = E.claims_of(r.name)
+        for c in r.claims:
+            assert c["key"] in reg, (r.name, c["key"])
+            assert c["fig"] == reg[c["key"]].fig or "{" in reg[c["key"]].fig
+
+
 def test_fraction_identification_and_slips():
     assert A.identify_fraction(0.6667) == "2/3"
     assert A.identify_fraction(0.43) == "3/7"

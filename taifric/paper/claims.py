@@ -382,7 +382,7 @@ class Rule:
                 s += f" (partly: {_partly_text(self.reproduces, self.partly)})"
             if self.note:
                 s += f"; {self.note}"
-        return s.format(**(params or {}))
+        return s.format_map(params if params is not None else {})
 
     def constants(self) -> list:
         out = []
