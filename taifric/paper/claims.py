@@ -24,7 +24,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import operator
-from typing import Any, Callable
+from typing import Callable
 
 VERDICTS = ("reproduces", "partly", "does not")
 
@@ -217,7 +217,7 @@ class Condition:
         return All((self, o))
 
     def __or__(self, o):
-        return Any_((self, o))
+        return AnyOf((self, o))
 
 
 _COMPARE = {"<": operator.lt, "<=": operator.le, ">": operator.gt, ">=": operator.ge, "==": operator.eq}
@@ -286,7 +286,7 @@ class All(Condition):
         return all(p.holds(env) for p in self.parts)
 
     def text(self):
-        return " and ".join(_paren(p, Any_) for p in self.parts)
+        return " and ".join(_paren(p, AnyOf) for p in self.parts)
 
     def constants(self):
         return [c for p in self.parts for c in p.constants()]
@@ -296,7 +296,7 @@ class All(Condition):
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
-class Any_(Condition):
+class AnyOf(Condition):
     parts: tuple
 
     def holds(self, env):
@@ -309,7 +309,7 @@ class Any_(Condition):
         return [c for p in self.parts for c in p.constants()]
 
     def __or__(self, o):
-        return Any_(self.parts + (o,))
+        return AnyOf(self.parts + (o,))
 
 
 def _paren(c, kind):
