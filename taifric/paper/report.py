@@ -190,7 +190,9 @@ def write(results, path, mode, wall, times=None, ensembles=None, wall_label="wal
         f"- claims: {n}; reproduces {counts['reproduces']}, partly {counts['partly']}, "
         f"does not {counts['does not']}",
         "",
-        "Verdicts follow the rule stated in each row (never tuned to the paper). \"ours\" gives the value with "
+        "Verdicts follow the rule stated in each row (never tuned to the paper); a row's rule text is written from "
+        "the same rule object that decides its verdict (taifric/paper/claims.py), so the two cannot differ. "
+        "\"ours\" gives the value with "
         "its uncertainty (fit standard error, spread over replicas or initial conditions, or grid resolution).",
         "",
     ]
