@@ -42,7 +42,8 @@ HC2 = Claim("hc2", "5b", "F_0 > 0 below h_c2 ≈ 1.55 (paper start)", "h_c2 ≈ 
 MU_K = Claim("mu_k", "5c", "kinetic μ_k = F_0/N_0 < static μ_s (Fig 3b)", "μ_k < μ_s",
              Rule(every(Q("mu_k", "μ_k") < Q("mu_s", "μ_s"), "heights", "h with F_0 > 0")),
              reasons={"does not": lambda v: "μ_k ≥ μ_s somewhere" if v["heights"] else "no kinetic friction found"})
-MU_K_NO_FIG3 = Claim("mu_k_no_fig3", "5c", "kinetic μ_k < static μ_s", "μ_k < μ_s",
+#: the same text as MU_K: REPORT.md joins a claim's rows of the noise-free and noisy passes by their text
+MU_K_NO_FIG3 = Claim("mu_k_no_fig3", "5c", MU_K.text, "μ_k < μ_s",
                      Rule(fixed="partly", note="needs fig3 (μ_s)"),
                      reasons={"partly": "μ_s not computed in this run (run fig3 too)"})
 CLAIMS = registry(globals())

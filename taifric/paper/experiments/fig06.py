@@ -33,6 +33,7 @@ def estimate(c) -> float:
 
 #: a run is (self-)mirror-symmetric, and two runs agree, to this distance
 SYMMETRY_TOL = 1e-6
+_TOL = f"{SYMMETRY_TOL:.0e}".replace("e-0", "e-")  # as the text writes it: 1e-6
 _STATE = Q("state", "state of the last {window:g}-t.u. window of the paper start")
 PAPER_START = Claim("paper_start", "6a", "paper start, h=1.46, v=0.02: V ≈ 0.0133 = (2/3) v", "V/v = 2/3",
                     Rule(_STATE.isin(LOCK23), note="a state is V/v within {tol} of a fraction"),
@@ -57,7 +58,7 @@ SEEDED_NONE = Claim("seeded_none", "6/7", "a run started in the 2/3 state stays 
 MIRROR = Claim("mirror", "6/7", "(not in the paper) mirror symmetry: starts funnel into a self-symmetric state whose "
                "breaking is decided by rounding", "—",
                Rule(fixed="partly", note="diagnostic: asymmetry |y1 + y2 − h| + dist(x1 + x2 − s − vt, ℤ) < "
-                                         f"{SYMMETRY_TOL:g} at some record"),
+                                         f"{_TOL} at some record"),
                reasons={"partly": "not a claim of the paper: explains why broad starts do not sample the states "
                                   "independently (one symmetric saddle, its side chosen by floating-point rounding)"})
 KICKED = Claim("kicked", "6/7", "the 2/3 state under noise (paper start, ±{eps:g} kicks every {chunk:g} t.u.)", "exists",
@@ -194,9 +195,9 @@ def run(run, c, context):
     Vo, Vm = rm.V[0, 0] / c.v, rm.V[1, 0] / c.v
     near = int(np.sum(amin < SYMMETRY_TOL))
     claims.append(MIRROR.judge(
-        f"{near}/{len(scenes)} runs come within {SYMMETRY_TOL:g} of a self-mirror-symmetric state (median time "
+        f"{near}/{len(scenes)} runs come within {_TOL} of a self-mirror-symmetric state (median time "
         f"{np.median(tmin[amin < SYMMETRY_TOL]) if near else np.nan:.0f}); the paper start and its exact mirror image "
-        f"agree to {SYMMETRY_TOL:g} until t = {tt[kdev] if kdev >= 0 else np.nan:.1f}, then end at V/v = {Vo:.3f} and "
+        f"agree to {_TOL} until t = {tt[kdev] if kdev >= 0 else np.nan:.1f}, then end at V/v = {Vo:.3f} and "
         f"{Vm:.3f} (exact symmetry: {1 - Vo:.3f})", near / len(scenes)))
     # noise: the paper start with tiny random kicks (±eps every chunk): which states does noise select?
     kc = c.kicks
