@@ -3,11 +3,15 @@
     taifric atlas --quick                      # a few minutes on 2 cores (renders/atlas/quick)
     taifric atlas --full                       # the committed renders/atlas (see ATLAS.md for its wall time)
     taifric atlas --test --out /tmp/atlas      # the CI grid (< 1 min)
+    taifric atlas --followup                   # only the full atlas's follow-up blocks (rule 7), merged in
+    taifric atlas --quick --workers 2          # every ensemble through a Dask LocalCluster (--scheduler ADDR)
 
 Over a grid of heights h, wall velocities v, white-noise levels σ (taifric.noise; σ = 0 and
 decades), model variants (the paper's law; the normal force clamped at 0) and starts (the
 paper's, slightly perturbed; physically settled: random positions relaxed at v = 0, at rest),
-for N = 2 (L = 2) and the ten-disc chain (L = 10 and another length):
+for N = 2 (L = 2) and the ten-disc chain (L = 10 and another length); the variants are
+VARIANTS (the paper's law, the clamped normal force, and the paper's Fig 10 rotation variant
+η_t = 0.1 η with rotation):
 
 - one Simulation per (block, variant, v) holds every (h, σ, start) replica; its protocol is
   a chain of equal stages, one per window of ``WINDOW_PERIODS`` / v time units, so each
@@ -29,6 +33,7 @@ import time
 
 import numpy as np
 
+from .contact import NORMAL_DAMPING
 from .errors import ParameterError
 
 #: a window is this many wall periods long (V/v resolution: 1 / (periods × ...) )
@@ -41,6 +46,15 @@ F0_FRACTION = 0.1
 TRANSIENT_FRACTION = 0.2    # the first 20 % of the windows are left out of ⟨F⟩ and occupations
 PAPER_PERTURB = 1e-3        # the paper's start, each replica perturbed by ±1e-3 (seeded)
 SETTLE_TIME = 20.0          # relaxation of the settled starts at v = 0 (η/m ≈ 116 /t.u.)
+RARE_FRACTION = 0.01        # rule 7b: a lone, ended residence holding < 1 % of its point's record is "rare"
+
+#: model variants: Scene settings of each (docs/MODEL.md). "rotation" is the paper's Fig 10
+#: variant: tangential viscosity η_t = 0.1 η (K_t = 0) with rotation (MODEL.md, Tangential force)
+VARIANTS = {
+    "paper": dict(),
+    "clamp": dict(clamp=True),
+    "rotation": dict(eta_t=0.1 * NORMAL_DAMPING, rotation=True),
+}
 
 RULES = [
     f"A window of {WINDOW_PERIODS:g}/v t.u. has a locking state r when every disc's V/v is within 0.02 of the "
@@ -62,6 +76,23 @@ RULES = [
     "± half that spacing; n/a when no h has F_0 > 0.",
 ]
 
+#: rule 7, declared (and committed) before the follow-up runs it judges; rules 1-6 stay as they were
+FOLLOWUP_RULES = [
+    "Follow-up (the blocks marked follow-up in grid(), run at the points where rules 1-6 left a class undecided; "
+    "rule 2 with one exit after d t.u. gives an upper bound of 39.5 d, above 10^4 t.u. for every d > 253 t.u., "
+    "so a class seen once can never be closed by run length alone): "
+    "(a) a point is (family, variant, h, v, σ) and rule 2 uses the residences of all its replicas in every block "
+    "of its family (map, long and follow-up runs); a replica whose window record repeats another's bitwise over "
+    "their common length (the same start and noise stream in two blocks: N2 and N2-long2 share two) counts once, "
+    "with the longer record; F_0 (rule 4) and h_c2 (rule 6) come from the pooled points.",
+    "(b) A collision class seen in exactly one residence at a pooled point, a residence that ended (an exit, not "
+    f"censored) and holds < {RARE_FRACTION:.0%} of the point's pooled record (replicas × run length), is *rare*: "
+    "entered once in a record over 100 times its stay, and left, it is not a state the system settles into; "
+    "rare classes are listed, and count as neither long-lived nor undecided.",
+    "(c) The follow-up answer is rule 5 on the pooled points with rare classes left out; the map answer "
+    "(rules 1-6 on the points of each block, follow-up blocks left out) is reported beside it.",
+]
+
 
 @dataclasses.dataclass(frozen=True)
 class Block:
@@ -78,6 +109,8 @@ class Block:
     seeds: int = 1                   # replicas per (h, σ, start)
     t_end: float = 4000.0
     family: str = ""                 # blocks of one family (same N, L) share their F_0 (default: name)
+    stream_offset: int = 0           # noise / perturbation streams start here (distinct per block of a family)
+    followup: bool = False           # a follow-up block (rule 7): run by --followup, left out of the map answer
 
     def __post_init__(self):
         if not self.family:
@@ -89,14 +122,20 @@ class Block:
 
 
 def grid(mode: str):
-    """The blocks of a mode: "test" (CI), "quick" (minutes), "full" (the committed atlas)."""
+    """The blocks of a mode: "test" (CI), "quick" (minutes), "full" (the committed atlas).
+    Blocks with ``followup`` are rule 7's follow-up runs (``--followup`` runs only those)."""
     if mode == "test":
-        return [Block("N2", 2, 2.0, (1.46,), (0.02, 0.04), (0.0, 1e-4), ("paper",), ("paper", "settled"), 1, 450.0),
-                Block("N10-L10", 10, 10.0, (1.30,), (0.03,), (0.0, 1e-4), ("paper",), ("paper",), 1, 100.0)]
+        return [Block("N2", 2, 2.0, (1.46,), (0.02, 0.04), (0.0, 1e-4), ("paper", "rotation"), ("paper", "settled"),
+                      1, 450.0),
+                Block("N10-L10", 10, 10.0, (1.30,), (0.03,), (0.0, 1e-4), ("paper",), ("paper",), 1, 100.0),
+                Block("N2-follow", 2, 2.0, (1.46,), (0.02, 0.04), (1e-4,), ("paper",), ("paper",), 1, 600.0,
+                      family="N2", stream_offset=1000, followup=True)]
     if mode == "quick":
-        return [Block("N2", 2, 2.0, (1.46, 1.51, 1.56), (0.01, 0.03), (0.0, 1e-6, 1e-3), ("paper", "clamp"),
+        return [Block("N2", 2, 2.0, (1.46, 1.51, 1.56), (0.01, 0.03), (0.0, 1e-6, 1e-3), ("paper", "clamp", "rotation"),
                       ("paper", "settled"), 1, 1200.0),
-                Block("N10-L10", 10, 10.0, (1.30,), (0.01, 0.03), (0.0, 1e-4), ("paper",), ("paper",), 1, 400.0)]
+                Block("N10-L10", 10, 10.0, (1.30,), (0.01, 0.03), (0.0, 1e-4), ("paper",), ("paper",), 1, 400.0),
+                Block("N2-follow", 2, 2.0, (1.46, 1.51), (0.01,), (1e-6,), ("paper", "clamp"), ("paper", "settled"), 1,
+                      1.0e4, family="N2", stream_offset=1000, followup=True)]
     if mode == "full":
         # the map (breadth, 2000 t.u.), then long runs where the lifetime question is decided:
         # small σ, h ≤ 1.51, 4 replicas × 10^4 t.u. per point (a 95 % lower bound up to 1.08e4 t.u.);
@@ -111,12 +150,29 @@ def grid(mode: str):
                 Block("N10-L10", 10, 10.0, (1.25, 1.30, 1.35), (0.01, 0.03), (0.0, 1e-5), ("paper",),
                       ("paper", "settled"), 1, 1500.0),
                 Block("N10-L12", 10, 12.0, (1.25, 1.30, 1.35), (0.01, 0.03), (0.0, 1e-5), ("paper",),
-                      ("paper",), 1, 1500.0)]
+                      ("paper",), 1, 1500.0),
+                # the rotation variant (Fig 10: η_t = 0.1 η, rotation), the map of N2 (σ 0, small, thermal)
+                Block("N2-rot", 2, 2.0, (1.40, 1.43, 1.46, 1.49, 1.51, 1.53, 1.56), (0.005, 0.01, 0.03),
+                      (0.0, 1e-5, 1e-2), ("rotation",), ("paper", "settled"), 1, 2000.0, family="N2",
+                      stream_offset=500),
+                # follow-up (rule 7), fixed before its runs: every (variant, h, v) where rules 1-6 left a class
+                # undecided (ATLAS.md of the map: N2 h 1.40-1.53 at v 0.005 and 0.01, and 1.53 at 0.03; N10-L10
+                # at v 0.01), both small σ; the rotation variant at every h of its map and the two small v.
+                # 4 independent replicas (2 starts × 2 seeds) × 2e4 t.u. per point: 8e4 t.u. of record
+                Block("N2-follow", 2, 2.0, (1.40, 1.43, 1.46, 1.49, 1.51, 1.53), (0.005, 0.01), (1e-7, 1e-5),
+                      ("paper", "clamp"), ("paper", "settled"), 2, 2.0e4, family="N2", stream_offset=1000,
+                      followup=True),
+                Block("N2-follow-v03", 2, 2.0, (1.53,), (0.03,), (1e-7, 1e-5), ("paper",), ("paper", "settled"), 2,
+                      2.0e4, family="N2", stream_offset=2000, followup=True),
+                Block("N2-rot-follow", 2, 2.0, (1.40, 1.43, 1.46, 1.49, 1.51, 1.53, 1.56), (0.005, 0.01), (1e-5,),
+                      ("rotation",), ("paper", "settled"), 2, 2.0e4, family="N2", stream_offset=3000, followup=True),
+                Block("N10-follow", 10, 10.0, (1.25, 1.30, 1.35), (0.01,), (1e-5,), ("paper",),
+                      ("paper", "settled"), 1, 4000.0, family="N10-L10", stream_offset=1000, followup=True)]
     raise ParameterError("mode", f"unknown mode {mode!r}", "test, quick, full")
 
 
 # ---------------------------------------------------------------------- starts
-def settled_starts(block: Block, count: int, seed: int = 0):
+def settled_starts(block: Block, count: int, seed: int = 0, client=None):
     """Physically settled starts: per h, ``count`` random placements (taifric.paper.analysis.
     broad_initial: least overlap of 400 candidates, random wall phase) relaxed for
     SETTLE_TIME at v = 0 with the paper's law, then put at rest. Returns {h: [(InitialState,
@@ -124,7 +180,9 @@ def settled_starts(block: Block, count: int, seed: int = 0):
     import taifric as tf
     from .paper.analysis import broad_initial
 
-    rng = np.random.default_rng([seed, block.particles, int(block.box_length * 1000)])
+    # a block with a stream offset (follow-ups) draws its own placements; the others keep their key
+    key = [seed, block.particles, int(block.box_length * 1000)] + ([block.stream_offset] if block.stream_offset else [])
+    rng = np.random.default_rng(key)
     scenes, keys = [], []
     for h in block.heights:
         for k in range(count):
@@ -133,7 +191,7 @@ def settled_starts(block: Block, count: int, seed: int = 0):
             scenes.append(tf.Scene(particles=block.particles, box_length=block.box_length, height=h, velocity=0.0,
                                    initial=ini, upper_offset=s))
             keys.append(h)
-    res = tf.Simulation(scenes, tf.Protocol(t_end=SETTLE_TIME)).run()
+    res = tf.Simulation(scenes, tf.Protocol(t_end=SETTLE_TIME)).run(client=client)
     out = {h: [] for h in block.heights}
     n = block.particles
     for r, h in enumerate(keys):
@@ -147,8 +205,9 @@ def settled_starts(block: Block, count: int, seed: int = 0):
 def block_scenes(block: Block, variant: str, v: float, settled):
     """Scenes of one ensemble (block, variant, v) and their labels (h, σ, start, seed).
 
-    Streams: replica k of the block (the same k at every v and variant) gets stream k, so the
-    noise of a (h, start, seed) is the same sequence at every σ (common random numbers)."""
+    Streams: replica k of the block (the same k at every v and variant) gets stream
+    ``block.stream_offset + k``, so the noise of a (h, start, seed) is the same sequence at
+    every σ (common random numbers). Variant settings from VARIANTS."""
     import taifric as tf
 
     scenes, labels = [], []
@@ -158,7 +217,7 @@ def block_scenes(block: Block, variant: str, v: float, settled):
             for seed in range(block.seeds):
                 for sigma in block.sigmas:
                     base = dict(particles=block.particles, box_length=block.box_length, height=h, velocity=v,
-                                clamp=variant == "clamp", noise=sigma, seed=seed, stream=k)
+                                noise=sigma, seed=seed, stream=block.stream_offset + k, **VARIANTS[variant])
                     if start == "paper":
                         scenes.append(tf.Scene(**base, perturb=PAPER_PERTURB))
                     else:
@@ -170,12 +229,15 @@ def block_scenes(block: Block, variant: str, v: float, settled):
 
 
 # ---------------------------------------------------------------------- running
-def run_block(block: Block, progress=False):
-    """Every ensemble of a block. Returns a list of runs: dict(variant, v, window, labels, F, T, replicas)."""
+def run_block(block: Block, progress=False, client=None):
+    """Every ensemble of a block. Returns a list of runs: dict(variant, v, window, labels, F, T, replicas).
+
+    client: a ``dask.distributed.Client`` (taifric.cluster): every ensemble runs as tasks on
+    its workers (``Simulation.run(client=)``, the same bits as one process); None: here."""
     import taifric as tf
     from . import states
 
-    settled = settled_starts(block, block.seeds) if "settled" in block.starts else None
+    settled = settled_starts(block, block.seeds, client=client) if "settled" in block.starts else None
     runs = []
     for variant in block.variants:
         for v in block.velocities:
@@ -183,7 +245,7 @@ def run_block(block: Block, progress=False):
             scenes, meta = block_scenes(block, variant, v, settled)
             sim = tf.Simulation(scenes, tf.Protocol(t_end=n_w * w, stage_duration=w, stage_discard=0.0))
             t0 = time.perf_counter()
-            res = sim.run(progress=progress)
+            res = sim.run(progress=progress, client=client)
             classes = states.window_states(res.stage_V, v)
             runs.append(dict(block=block.name, family=block.family, variant=variant, v=v, window=w, classes=classes,
                              F=res.stage_F_mean, T=res.stage_temperature, replicas=meta,
@@ -323,74 +385,125 @@ def add_parser(sub):
     g.add_argument("--quick", action="store_const", dest="mode", const="quick", help="a few minutes (default)")
     g.add_argument("--full", action="store_const", dest="mode", const="full", help="the committed atlas")
     g.add_argument("--test", action="store_const", dest="mode", const="test", help="the CI grid (< 1 min)")
+    p.add_argument("--followup", action="store_true",
+                   help="run only the follow-up blocks of the mode (rule 7; --full when no mode is given), "
+                        "merged into OUT/runs.json of an earlier run of the mode")
     p.add_argument("--out", default=None,
                    help="output folder (default renders/atlas for --full, renders/atlas/MODE otherwise)")
-    p.add_argument("--threads", type=int, default=None, help="CPU threads (default: all)")
+    p.add_argument("--threads", type=int, default=None, help="CPU threads (default: all; per worker with --workers)")
     p.add_argument("--progress", action="store_true", help="progress bars")
     p.add_argument("--only", default=None,
                    help="comma-separated blocks of the mode to (re)run, merged into OUT/runs.json")
     p.add_argument("--replot", action="store_true",
                    help="rewrite ATLAS.md and the figures from OUT/runs.json (no simulation)")
-    p.set_defaults(func=run_command, mode="quick")
+    c = p.add_argument_group("cluster (Dask; taifric.cluster)")
+    c.add_argument("--workers", type=int, default=None,
+                   help="run every ensemble on a LocalCluster of N worker processes (127.0.0.1 only)")
+    c.add_argument("--scheduler", default=None,
+                   help="run every ensemble on a running cluster: tcp://HOST:PORT, tls://HOST:PORT or a scheduler file")
+    c.add_argument("--connect-timeout", type=float, default=30.0, help="seconds to reach the scheduler (30)")
+    p.set_defaults(func=run_command, mode=None)
     return p
+
+
+def _load_runs(path):
+    with open(path) as fh:
+        saved = json.load(fh)
+    for run in saved["runs"]:
+        run["F"], run["T"] = (np.array(run[k], float) for k in ("F", "T"))
+    return saved
+
+
+def _save_runs(path, mode, wall, sessions, runs, names):
+    order = {n: i for i, n in enumerate(names)}
+    runs = sorted(runs, key=lambda r: order.get(r["block"], 99))
+    tmp = path + ".tmp"
+    with open(tmp, "w") as fh:
+        json.dump(dict(mode=mode, wall=wall, sessions=sessions,
+                       runs=[dict(r, F=np.asarray(r["F"]).tolist(), T=np.asarray(r["T"]).tolist()) for r in runs]),
+                  fh, default=lambda x: None if isinstance(x, float) and not math.isfinite(x) else x)
+    os.replace(tmp, path)
+    return runs
+
+
+def _check_args(args, names):
+    if args.threads is not None and args.threads < 1:
+        raise ParameterError("--threads", f"got {args.threads}", "integers >= 1")
+    if args.workers is not None and args.workers < 1:
+        raise ParameterError("--workers", f"got {args.workers}", "integers >= 1")
+    if args.workers is not None and args.scheduler:
+        raise ParameterError("--scheduler", "given with --workers", "one of --workers N or --scheduler ADDR")
+    if args.replot and (args.workers is not None or args.scheduler or args.only or args.followup):
+        raise ParameterError("--replot", "runs nothing", "without --workers, --scheduler, --only, --followup")
+    if args.followup and args.only is not None:
+        raise ParameterError("--followup", "given with --only", "one of --followup or --only BLOCKS")
 
 
 def run_command(args) -> int:
     from . import runtime
     from .atlas_report import write_report
 
-    if args.threads is not None and args.threads < 1:
-        raise ParameterError("--threads", f"got {args.threads}", "integers >= 1")
+    if args.mode is None:
+        args.mode = "full" if args.followup else "quick"
     blocks = grid(args.mode)
+    names = [b.name for b in blocks]
+    _check_args(args, names)
     if args.out is None:  # a quick run never overwrites the committed full atlas
         args.out = "renders/atlas" if args.mode == "full" else os.path.join("renders", "atlas", args.mode)
-    os.makedirs(args.out, exist_ok=True)
     raw = os.path.join(args.out, "runs.json")
     if args.replot:
         if not os.path.exists(raw):
             raise ParameterError("--replot", f"no {raw}", "an --out folder written by taifric atlas")
-        with open(raw) as fh:
-            saved = json.load(fh)
+        saved = _load_runs(raw)
         if saved["mode"] != args.mode:
             raise ParameterError("--replot", f"{raw} holds mode {saved['mode']!r}", f"--{saved['mode']}")
         runs, wall, sessions = saved["runs"], saved["wall"], saved.get("sessions")
-        for run in runs:
-            run["F"], run["T"] = (np.array(run[k], float) for k in ("F", "T"))
     else:
-        names = [b.name for b in blocks]
-        chosen = names if args.only is None else [n.strip() for n in args.only.split(",") if n.strip()]
+        if args.followup:
+            chosen = [b.name for b in blocks if b.followup]
+        else:
+            chosen = names if args.only is None else [n.strip() for n in args.only.split(",") if n.strip()]
         bad = [n for n in chosen if n not in names]
         if bad or not chosen:
             raise ParameterError("--only", f"unknown block(s) {bad}", ", ".join(names))
         kept, wall_before, sessions = [], 0.0, []
-        if args.only is not None:
+        if args.only is not None or args.followup:
+            flag = "--followup" if args.followup else "--only"
             if not os.path.exists(raw):
-                raise ParameterError("--only", f"no {raw} to merge into", "a full run first")
-            with open(raw) as fh:
-                saved = json.load(fh)
+                raise ParameterError(flag, f"no {raw} to merge into", f"a --{args.mode} run into {args.out} first")
+            saved = _load_runs(raw)
+            if saved["mode"] != args.mode:
+                raise ParameterError(flag, f"{raw} holds mode {saved['mode']!r}", f"--{saved['mode']}")
             kept = [r for r in saved["runs"] if r["block"] not in chosen]
             wall_before, sessions = saved["wall"], saved.get("sessions", [dict(blocks=names, wall=saved["wall"])])
-        runtime.init("cpu", "f64", args.threads)
-        t0 = time.perf_counter()
-        fresh = []
-        for block in blocks:
-            if block.name not in chosen:
-                continue
-            tb = time.perf_counter()
-            fresh += run_block(block, progress=args.progress)
-            print(f"taifric atlas: {block.name} done in {time.perf_counter() - tb:.0f} s", flush=True)
-        new_wall = time.perf_counter() - t0
+        os.makedirs(args.out, exist_ok=True)
+        runtime.init("cpu", "f64", args.threads)  # here; with a cluster, its workers start the same backend
+        with _client(args) as client:
+            t0 = time.perf_counter()
+            fresh = []
+            for block in blocks:
+                if block.name not in chosen:
+                    continue
+                tb = time.perf_counter()
+                fresh += run_block(block, progress=args.progress, client=client)
+                new_wall = time.perf_counter() - t0
+                done = [n for n in chosen if any(r["block"] == n for r in fresh)]
+                # saved after every block: an interrupted run keeps what it finished (rerun the rest with --only)
+                runs = _save_runs(raw, args.mode, wall_before + new_wall,
+                                  sessions + [dict(blocks=done, wall=new_wall)], kept + fresh, names)
+                print(f"taifric atlas: {block.name} done in {time.perf_counter() - tb:.0f} s", flush=True)
         wall = wall_before + new_wall
         sessions = sessions + [dict(blocks=chosen, wall=new_wall)]
-        order = {n: i for i, n in enumerate(names)}
-        runs = sorted(kept + [dict(r, F=np.asarray(r["F"]).tolist(), T=np.asarray(r["T"]).tolist()) for r in fresh],
-                      key=lambda r: order.get(r["block"], 99))
-        with open(raw, "w") as fh:
-            json.dump(dict(mode=args.mode, wall=wall, sessions=sessions, runs=runs), fh,
-                      default=lambda x: None if isinstance(x, float) and not math.isfinite(x) else x)
-        for run in runs:
-            run["F"], run["T"] = (np.array(run[k], float) for k in ("F", "T"))
     points = summarise(runs)
     write_report(args.out, args.mode, blocks, runs, points, wall, sessions)
     print(f"taifric atlas: {args.out}/ATLAS.md ({wall:.0f} s)")
     return 0
+
+
+def _client(args):
+    """The Dask client of --workers / --scheduler (taifric.cluster.connect), or a no-op context giving None."""
+    import contextlib
+    if args.workers is None and not args.scheduler:
+        return contextlib.nullcontext(None)
+    from . import cluster
+    return cluster.connect(args.workers, args.scheduler, args.threads, args.connect_timeout)
