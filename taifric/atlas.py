@@ -255,45 +255,97 @@ def run_block(block: Block, progress=False, client=None):
 
 
 # ---------------------------------------------------------------------- analysis
-def summarise(runs):
-    """Per point (block, variant, h, v, σ): occupations, lifetimes, ⟨F⟩ per class, T_kin."""
+def _point_summary(key: dict, window: float, labels, F_rows, T_rows, statuses):
+    """The summary of one point from its replicas (rows may differ in length: pooled blocks).
+
+    labels: [R][W_r] classes; F_rows, T_rows: [R] arrays [W_r] of window ⟨F⟩ and T_kin;
+    statuses: [R] engine status. The first TRANSIENT_FRACTION of each row is left out of the
+    occupations, ⟨F⟩ and T_kin; residences (lifetimes) use the whole record."""
     from . import states
 
+    skips = [int(math.ceil(TRANSIENT_FRACTION * len(row))) for row in labels]
+    flat = np.array([c for row, k in zip(labels, skips) for c in row[k:]], dtype=object)
+    Fflat = np.concatenate([np.asarray(F, float)[k:] for F, k in zip(F_rows, skips)])
+    Tlate = np.concatenate([np.asarray(T, float)[k:] for T, k in zip(T_rows, skips)])
+    occ, Fcls = {}, {}
+    for cls in sorted(set(flat) - {states.UNKNOWN}, key=states._order):
+        m = flat == cls
+        occ[cls] = float(m.mean())
+        vals = Fflat[m]
+        vals = vals[np.isfinite(vals)]
+        Fcls[cls] = (float(vals.mean()), float(vals.std(ddof=1) / math.sqrt(len(vals))) if len(vals) > 1
+                     else math.nan, int(len(vals)))
+    final = {}
+    for row in labels:
+        final[row[-1]] = final.get(row[-1], 0) + 1 / len(labels)
+    allF = Fflat[np.isfinite(Fflat)]
+    return dict(key, window=window, replicas=len(labels), windows=max(len(row) for row in labels),
+                record=float(sum(len(row) for row in labels) * window), occupation=occ, final=final, F_class=Fcls,
+                F_all=(float(allF.mean()), float(allF.std(ddof=1) / math.sqrt(len(allF))) if len(allF) > 1
+                       else math.nan),
+                temperature=float(np.nanmean(Tlate)), lifetimes=states.lifetime_table(labels, window),
+                labels=labels, stopped=sum(st != "ok" for st in statuses))
+
+
+def summarise(runs):
+    """Per point (block, variant, h, v, σ): occupations, lifetimes, ⟨F⟩ per class, T_kin."""
     points = []
     for run in runs:
         groups = {}
         for r, m in enumerate(run["replicas"]):
             groups.setdefault((m["h"], m["sigma"]), []).append(r)
         for (h, sigma), rows in sorted(groups.items()):
-            labels = [run["classes"][r] for r in rows]
-            W = len(labels[0])
-            skip = int(math.ceil(TRANSIENT_FRACTION * W))
-            late = [row[skip:] for row in labels]
-            F = run["F"][rows][:, skip:]
-            occ = {}
-            Fcls = {}
-            flat = np.array(late, dtype=object).ravel()
-            Fflat = F.ravel()
-            for cls in sorted(set(flat) - {states.UNKNOWN}, key=states._order):
-                m = flat == cls
-                occ[cls] = float(m.mean())
-                vals = Fflat[m]
-                vals = vals[np.isfinite(vals)]
-                Fcls[cls] = (float(vals.mean()), float(vals.std(ddof=1) / math.sqrt(len(vals))) if len(vals) > 1
-                             else math.nan, int(len(vals)))
-            final = {}
-            for row in labels:
-                final[row[-1]] = final.get(row[-1], 0) + 1 / len(labels)
-            life = states.lifetime_table(labels, run["window"])
-            allF = Fflat[np.isfinite(Fflat)]
-            points.append(dict(
-                block=run["block"], family=run.get("family", run["block"]), variant=run["variant"], h=h, v=run["v"], sigma=sigma, window=run["window"],
-                replicas=len(rows), windows=W, occupation=occ, final=final, F_class=Fcls,
-                F_all=(float(allF.mean()), float(allF.std(ddof=1) / math.sqrt(len(allF))) if len(allF) > 1
-                       else math.nan),
-                temperature=float(np.nanmean(run["T"][rows][:, skip:])),
-                lifetimes=life, labels=labels, stopped=sum(run["status"][r] != "ok" for r in rows)))
+            key = dict(block=run["block"], family=run.get("family", run["block"]), variant=run["variant"], h=h,
+                       v=run["v"], sigma=sigma)
+            points.append(_point_summary(key, run["window"], [run["classes"][r] for r in rows],
+                                         [run["F"][r] for r in rows], [run["T"][r] for r in rows],
+                                         [run["status"][r] for r in rows]))
     return points
+
+
+def _same_start(F_a, F_b) -> bool:
+    """Two replicas' window ⟨F⟩ records equal bitwise over their common length (one trajectory twice)."""
+    n = min(len(F_a), len(F_b))
+    a, b = np.asarray(F_a[:n], float), np.asarray(F_b[:n], float)
+    return bool(n > 0 and np.array_equal(a, b, equal_nan=True))
+
+
+def pooled_points(runs, skip_blocks=()):
+    """Rule 7a: per point (family, variant, h, v, σ), the replicas of every block of the family
+    (blocks in ``skip_blocks`` left out); a replica that repeats another's record bitwise over
+    their common length counts once, the longer kept. The points' "block" is the family;
+    "blocks" lists the blocks pooled and "duplicates" how many replicas were dropped."""
+    groups = {}
+    for run in runs:
+        if run["block"] in skip_blocks:
+            continue
+        fam = run.get("family", run["block"])
+        for r, m in enumerate(run["replicas"]):
+            g = groups.setdefault((fam, run["variant"], m["h"], run["v"], m["sigma"]),
+                                  dict(window=run["window"], rows=[], blocks=set(), duplicates=0))
+            if abs(g["window"] - run["window"]) > 1e-12 * run["window"]:
+                raise ValueError(f"pooled windows differ at {fam} {run['variant']} v={run['v']}")
+            row = (run["classes"][r], run["F"][r], run["T"][r], run["status"][r])
+            twin = next((k for k, o in enumerate(g["rows"]) if _same_start(o[1], row[1])), None)
+            if twin is None:
+                g["rows"].append(row)
+            else:
+                g["duplicates"] += 1
+                if len(row[1]) > len(g["rows"][twin][1]):
+                    g["rows"][twin] = row
+            g["blocks"].add(run["block"])
+    points = []
+    for (fam, var, h, v, sigma), g in sorted(groups.items()):
+        labels, F, T, st = zip(*g["rows"])
+        p = _point_summary(dict(block=fam, family=fam, variant=var, h=h, v=v, sigma=sigma), g["window"],
+                           list(labels), list(F), list(T), list(st))
+        points.append(dict(p, blocks=sorted(g["blocks"]), duplicates=g["duplicates"]))
+    return points
+
+
+def is_rare(life: dict, record: float) -> bool:
+    """Rule 7b: one residence, which ended, holding < RARE_FRACTION of the point's record."""
+    return life["residences"] == 1 and life["exits"] == 1 and life["exposure"] < RARE_FRACTION * record
 
 
 def f0_table(points):
@@ -321,11 +373,12 @@ def f0_table(points):
     return out
 
 
-def verdict(points, f0):
-    """The answer to the locking question under RULES: (answer, [long-lived finds], [undecided])."""
+def verdict(points, f0, rare_rule: bool = False):
+    """The answer to the locking question under RULES: (answer, [long-lived finds], [undecided],
+    [rare]). rare_rule: rule 7b (pooled points, FOLLOWUP_RULES) sets rare classes aside."""
     from . import states
 
-    long_lived, undecided = [], []
+    long_lived, undecided, rare = [], [], []
     families = {}
     for p in points:
         families.setdefault(p.get("family", p["block"]), set()).add(p["block"])
@@ -347,14 +400,17 @@ def verdict(points, f0):
             if life["lo"] >= LONG_LIFE:
                 long_lived.append(row)
             elif life["hi"] >= LONG_LIFE:
-                undecided.append(row)
+                if rare_rule and is_rare(life, p["record"]):
+                    rare.append(row)
+                else:
+                    undecided.append(row)
     if any(r["F0_positive"] for r in long_lived):
         answer = "YES"
     elif any(r["F0_positive"] or not math.isfinite(r["F0"]) for r in long_lived + undecided):
         answer = "UNDECIDED"
     else:
         answer = "NO"
-    return answer, long_lived, undecided
+    return answer, long_lived, undecided, rare
 
 
 def h_c2(points, f0):

@@ -32,43 +32,116 @@ def dominant(p):
     return max(occ, key=occ.get)
 
 
+def _answer_line(answer, long_lived, undecided, label):
+    if answer == "YES":
+        found = sorted({(r["block"], r["variant"], r["h"], r["v"], r["cls"]) for r in long_lived if r["F0_positive"]})
+        return f"**{label}: YES** — " + "; ".join(f"{b} {var} h={h} v={v}: {c}" for b, var, h, v, c in found)
+    if answer == "NO":
+        return (f"**{label}: NO** — at small noise every collision-sustained class seen is short-lived (95 % upper "
+                f"bound of its mean lifetime < {A.LONG_LIFE:g} t.u.) or has no F_0 > 0")
+    single = sum(r["residences"] <= 1 for r in undecided)
+    return (f"**{label}: UNDECIDED at these run lengths** — no collision class at small noise is shown to live "
+            f"≫ 10^4 t.u., but {len(undecided)} (point, class) lifetime intervals straddle {A.LONG_LIFE:g} t.u. "
+            f"({single} of them classes seen in a single residence, whose interval no run length alone can close)")
+
+
+def _main_class(p):
+    """The most occupied collision class of a point and its lifetime (or (None, None))."""
+    coll = {c: f for c, f in p["occupation"].items() if states.is_collision_state(c)}
+    if not coll:
+        return None, None
+    c = max(coll, key=coll.get)
+    return c, p["lifetimes"].get(c)
+
+
 def write_report(out, mode, blocks, runs, points, wall, sessions=None):
+    follow_names = {b.name for b in blocks if b.followup}
     f0 = A.f0_table(points)
-    answer, long_lived, undecided = A.verdict(points, f0)
+    map_points = [p for p in points if p["block"] not in follow_names]
+    map_answer, map_long, map_undecided, _ = A.verdict(map_points, f0)
+    followed = any(r["block"] in follow_names for r in runs)
+    if followed:  # rule 7: points pooled over each family's blocks, rare classes set aside
+        pooled = A.pooled_points(runs)
+        pf0 = A.f0_table(pooled)
+        answer, long_lived, undecided, rare = A.verdict(pooled, pf0, rare_rule=True)
+    else:
+        pooled, pf0, rare = [], {}, []
+        answer, long_lived, undecided = map_answer, map_long, map_undecided
     hc2 = A.h_c2(points, f0)
-    figs = figures(out, points, f0)
+    figs = figures(out, [p for p in points if p["block"] not in follow_names], f0)
+    if pooled:
+        figs += pooled_figures(out, pooled)
     steps = sum(r["particle_steps"] for r in runs)
     lines = ["# taifric atlas: do collision-sustained locking states live?", ""]
     q = ("**Question**: is there any (h, v, variant) where a collision-sustained state with F_0 > 0 lives "
          "≫ 10^4 t.u. at small noise, and which?")
     lines += [q, ""]
-    if answer == "YES":
-        found = sorted({(r["block"], r["variant"], r["h"], r["v"], r["cls"]) for r in long_lived if r["F0_positive"]})
-        ans = "**Answer: YES** — " + "; ".join(f"{b} {var} h={h} v={v}: {c}" for b, var, h, v, c in found)
-    elif answer == "NO":
-        ans = ("**Answer: NO** — at small noise every collision-sustained class seen is short-lived (95 % upper "
-               f"bound of its mean lifetime < {A.LONG_LIFE:g} t.u.) or has no F_0 > 0.")
+    small_pooled = [p for p in pooled if 0 < p["sigma"] <= A.SMALL_NOISE]
+    if followed:
+        ans = _answer_line(answer, long_lived, undecided, "Answer (rules 1–7: the map pooled with its follow-up runs)")
+        mains = [(p, *_main_class(p)) for p in small_pooled]
+        mains = [(p, c, l) for p, c, l in mains if l is not None]
+        closed = sum(1 for p in small_pooled for c, l in p["lifetimes"].items()
+                     if states.is_collision_state(c) and l["hi"] < A.LONG_LIFE)
+        ans += (f". At {len(small_pooled)} pooled points at small σ ({', '.join(sorted({p['variant'] for p in small_pooled}))}"
+                f"; {min(p['record'] for p in small_pooled):.3g}–{max(p['record'] for p in small_pooled):.3g} t.u. of "
+                f"record each), {closed} (point, collision class) lifetimes close below {A.LONG_LIFE:g} t.u.")
+        if mains:
+            top = max(mains, key=lambda m: m[2]["hi"])
+            taus = [l["tau"] for _, _, l in mains]
+            ans += (f"; the most occupied collision class of each point has τ = {_g(min(taus))}–{_g(max(taus))} t.u., "
+                    f"the largest 95 % upper bound {_g(top[2]['hi'])} t.u. ({top[1]} at {top[0]['block']} "
+                    f"{top[0]['variant']} h={top[0]['h']} v={top[0]['v']} σ={_sig(top[0]['sigma'])})")
+        ans += (f"; {len(rare)} classes are rare (rule 7b: entered once and left)"
+                + (f", {len(undecided)} still straddle 10^4 t.u." if undecided else ", none still straddles 10^4 t.u.")
+                + (f" {len(long_lived)} live ≫ 10^4 t.u." if long_lived else ""))
+        lines += [ans, "",
+                  _answer_line(map_answer, map_long, map_undecided,
+                               "Map answer (rules 1–6 alone, as fixed before the results; follow-up blocks left out)")
+                  + ".", ""]
     else:
-        rare = sum(r["residences"] <= 1 for r in undecided)
-        ans = ("**Answer: UNDECIDED at these run lengths** — no collision class at small noise is shown to live "
-               f"≫ 10^4 t.u., but {len(undecided)} (point, class) lifetime intervals straddle {A.LONG_LIFE:g} t.u. "
-               f"(listed below; {rare} of them are classes seen in a single residence, whose interval no run "
-               "length short of many residences can close); longer runs would decide.")
-    longs = [p for p in points if p["block"] != p.get("family", p["block"]) and 0 < p["sigma"] <= A.SMALL_NOISE]
-    main = []
-    for p in longs:
-        coll = {c: f for c, f in p["occupation"].items() if states.is_collision_state(c)}
-        if coll and max(coll, key=coll.get) in p["lifetimes"]:
-            main.append(p["lifetimes"][max(coll, key=coll.get)])
-    if main:
-        top = max(main, key=lambda l: l["hi"])
-        ans += (f" In every long run ({len(main)} points, small σ) the most occupied collision class is "
-                + ("short-lived" if top["hi"] < A.LONG_LIFE else "not shown short-lived")
-                + f": the largest mean lifetime is {_g(max(l['tau'] for l in main))} t.u., the largest 95 % "
-                f"upper bound {_g(top['hi'])} t.u.")
-    lines += [ans, ""]
-    longs = [p for p in points if p["block"] != p.get("family", p["block"])]
-    if longs:
+        lines += [_answer_line(answer, long_lived, undecided, "Answer") + ".", ""]
+    if small_pooled:
+        lines += ["Pooled points at small noise (rule 7a: every block of the family; the collision class with the most "
+                  "windows, its lifetime, ⟨F⟩ of its windows and its F_0 from the pooled v points):", "",
+                  "| family | variant | h | v | σ | replicas | record (t.u.) | class | occupation | τ [95 %] (t.u.) | "
+                  "exits | ⟨F⟩ class | F_0 class | kind |",
+                  "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+        for p in sorted(small_pooled, key=lambda p: (p["block"], p["variant"], p["h"], p["v"], p["sigma"])):
+            c, life = _main_class(p)
+            if c is None:
+                lines.append(f"| {p['block']} | {p['variant']} | {p['h']} | {p['v']} | {_sig(p['sigma'])} | "
+                             f"{p['replicas']} | {p['record']:.3g} | none | | | | | | |")
+                continue
+            d = pf0.get((p["block"], p["variant"], p["h"], p["sigma"], c))
+            kind = ("long" if life["lo"] >= A.LONG_LIFE else "short" if life["hi"] < A.LONG_LIFE
+                    else "rare" if A.is_rare(life, p["record"]) else "undecided")
+            lines.append(f"| {p['block']} | {p['variant']} | {p['h']} | {p['v']} | {_sig(p['sigma'])} | "
+                         f"{p['replicas']} | {p['record']:.3g} | {c} | {p['occupation'][c]:.0%} | {_life(life)} | "
+                         f"{life['exits']} | {_g(p['F_class'][c][0])} | "
+                         f"{(_g(d['F0']) + ' ± ' + _g(d['err'], 2)) if d else 'n/a'} | {kind} |")
+        lines.append("")
+        for title, rows in (("Rare classes (rule 7b: one residence, ended, < 1 % of the point's record)", rare),
+                            ("Still undecided after the follow-up", undecided),
+                            ("Long-lived after the follow-up", long_lived)):
+            if not rows:
+                continue
+            lines += [f"{title}:", "", "| family | variant | h | v | σ | class | τ [95 %] (t.u.) | exposure (t.u.) | "
+                      "F_0 of the class |", "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+            for r in rows:
+                lines.append(f"| {r['block']} | {r['variant']} | {r['h']} | {r['v']} | {_sig(r['sigma'])} | "
+                             f"{r['cls']} | {_g(r['tau'])} [{_g(r['lo'])}, {_g(r['hi'])}] | {_g(r['exposure'])} | "
+                             f"{_g(r['F0'])} ± {_g(r['F0_err'])} |")
+            lines.append("")
+        dup = sum(p["duplicates"] for p in pooled)
+        lines += [f"Pooling: {len(pooled)} points from {len({b for p in pooled for b in p['blocks']})} blocks; "
+                  f"{dup} replicas repeated another bitwise over their common length and were counted once.", ""]
+    long_names = {b.name for b in blocks if b.name != b.family and not b.followup and b.t_end >= 5000}
+    longs = [p for p in points if p["block"] in long_names]
+    # the most occupied collision class of every long record at small σ (pooled points with a follow-up)
+    main = [l for p in (small_pooled if followed else [p for p in longs if 0 < p["sigma"] <= A.SMALL_NOISE])
+            for l in [_main_class(p)[1]] if l is not None]
+    if longs and not followed:
         lines += ["Long runs (replicas × windows at one v; the collision class with the most windows, its lifetime "
                   "and ⟨F⟩ of all windows):", "",
                   "| block | variant | h | v | σ | reps × windows | class | occupation | τ [95 %] (t.u.) | exits | ⟨F⟩ |",
@@ -114,13 +187,18 @@ def write_report(out, mode, blocks, runs, points, wall, sessions=None):
               "of a replica (common random numbers), so σ-to-σ differences are pathwise", ""]
     lines += ["## Rules (fixed in taifric/atlas.py before the results)", ""] + [f"{i + 1}. {r}" for i, r in
                                                                                   enumerate(A.RULES)] + [""]
+    lines += ["Rule 7, declared (commit c29ba69, taifric/atlas.py FOLLOWUP_RULES) after the map's results and "
+              "before the follow-up runs it judges; rules 1–6 unchanged:", ""]
+    lines += ["7. " + " ".join(A.FOLLOWUP_RULES), ""]
     lines += ["Note on rule 1 (seen after the run; the rules are unchanged): a window with one disc held by each "
               "wall (V/v = 0 and 1) is \"other\", not \"0|1\", since the discs are not at the same fraction; the "
               "occupation of 0|1 is therefore a lower bound of the trapped time. The lifetime question concerns the "
               "collision classes and is not affected.", ""]
     lines += ["## h_c2 (end of collision friction, all-window F_0 > 0)", "",
               "| block | variant | σ | h with F_0 > 0 | h_c2 |", "| --- | --- | --- | --- | --- |"]
-    for (b, var, sig), (h, e, pos) in sorted(hc2.items()):
+    hc2_rows = sorted(hc2.items()) + sorted(((f"{b} (pooled)", var, sig), d)
+                                            for (b, var, sig), d in (A.h_c2(pooled, pf0) if pooled else {}).items())
+    for (b, var, sig), (h, e, pos) in hc2_rows:
         txt = "n/a" if not math.isfinite(h) else (f"≥ {h}" if e == math.inf else f"{h:.3f} ± {e:.3f}")
         lines.append(f"| {b} | {var} | {_sig(sig)} | {', '.join(map(str, pos)) or '—'} | {txt} |")
     lines += ["", "(paper: h_c2 ≈ 1.55 for N = 2)", ""]
@@ -164,7 +242,10 @@ def write_report(out, mode, blocks, runs, points, wall, sessions=None):
               "= random placement with the least overlap of 400 candidates, relaxed 20 t.u. at v = 0, at rest.", ""]
     with open(os.path.join(out, "ATLAS.md"), "w") as fh:
         fh.write("\n".join(lines))
-    data = dict(mode=mode, wall=wall, answer=answer, rules=A.RULES,
+    data = dict(mode=mode, wall=wall, answer=answer, map_answer=map_answer, rules=A.RULES,
+                followup_rules=A.FOLLOWUP_RULES, rare=rare,
+                pooled=[{k: v for k, v in p.items() if k != "labels"} for p in pooled],
+                pooled_f0=[dict(zip(("block", "variant", "h", "sigma", "cls"), k), **d) for k, d in pf0.items()],
                 h_c2=[dict(block=b, variant=var, sigma=sig, h=h, err=e, positive=pos)
                       for (b, var, sig), (h, e, pos) in sorted(hc2.items())],
                 long_runs=dict(points=len(main), tau_max=max((l["tau"] for l in main), default=None),
@@ -293,4 +374,69 @@ def figures(out, points, f0):
             ax.legend(fontsize=6)
         fig.tight_layout()
         _save(fig, out, f"friction_{b}.png", made)
+    return made
+
+
+def pooled_figures(out, pooled):
+    """Rule 7's evidence: the mean lifetime (95 % interval) of each point's most occupied
+    collision class against h, per family and variant, with the 10^4 t.u. line; and the
+    Kaplan–Meier survival of the collision classes of the pooled small-σ points."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    made = []
+    small = [p for p in pooled if 0 < p["sigma"] <= A.SMALL_NOISE]
+    panels = sorted({(p["block"], p["variant"]) for p in small})
+    if not panels:
+        return made
+    fig, axes = plt.subplots(1, len(panels), figsize=(3.3 * len(panels), 3.0), squeeze=False, sharey=True)
+    for ax, (fam, var) in zip(axes[0], panels):
+        pts = [p for p in small if (p["block"], p["variant"]) == (fam, var)]
+        series = sorted({(p["v"], p["sigma"]) for p in pts})
+        for k, (v, sig) in enumerate(series):
+            rows = sorted((p for p in pts if (p["v"], p["sigma"]) == (v, sig)), key=lambda p: p["h"])
+            hs, tau, lo, hi = [], [], [], []
+            for p in rows:
+                c, life = _main_class(p)
+                if life is None:
+                    continue
+                hs.append(p["h"] + 0.002 * (k - len(series) / 2))
+                t = life["tau"] if math.isfinite(life["tau"]) else life["lo"]
+                tau.append(t)
+                lo.append(t - life["lo"])
+                hi.append((life["hi"] if math.isfinite(life["hi"]) else 1e6) - t)
+            if hs:
+                ax.errorbar(hs, tau, yerr=[lo, hi], fmt="o", ms=3, capsize=2, label=f"v={v} σ={_sig(sig)}")
+        ax.axhline(A.LONG_LIFE, color="k", lw=0.8, ls="--")
+        ax.set_yscale("log")
+        ax.set_xlabel("h")
+        ax.set_title(f"{fam} {var}", fontsize=8)
+        ax.legend(fontsize=5)
+    axes[0][0].set_ylabel("τ of the main collision class (t.u.)")
+    fig.suptitle("pooled points (rule 7a): mean lifetime, 95 % interval; dashed: 10^4 t.u.", fontsize=8)
+    fig.tight_layout()
+    _save(fig, out, "lifetime_pooled.png", made)
+    fig, axes = plt.subplots(1, len(panels), figsize=(3.3 * len(panels), 3.0), squeeze=False, sharey=True)
+    for ax, (fam, var) in zip(axes[0], panels):
+        for v in sorted({p["v"] for p in small if (p["block"], p["variant"]) == (fam, var)}):
+            d, c = [], []
+            for p in small:
+                if (p["block"], p["variant"], p["v"]) != (fam, var, v):
+                    continue
+                for cls, (dd, cc) in states.residences(p["labels"], p["window"]).items():
+                    if states.is_collision_state(cls):
+                        d.append(dd)
+                        c.append(cc)
+            if d:
+                t, S = states.kaplan_meier(np.concatenate(d), np.concatenate(c))
+                ax.step(t, S, where="post", label=f"v={v}")
+        ax.axvline(A.LONG_LIFE, color="k", lw=0.8, ls="--")
+        ax.set_yscale("log")
+        ax.set_xlabel("residence time (t.u.)")
+        ax.set_title(f"{fam} {var}: collision classes, every h, small σ", fontsize=7)
+        ax.legend(fontsize=6)
+    axes[0][0].set_ylabel("survival")
+    fig.tight_layout()
+    _save(fig, out, "survival_pooled.png", made)
     return made
