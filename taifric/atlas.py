@@ -83,7 +83,7 @@ FOLLOWUP_RULES = [
     "so a class seen once can never be closed by run length alone): "
     "(a) a point is (family, variant, h, v, σ) and rule 2 uses the residences of all its replicas in every block "
     "of its family (map, long and follow-up runs); a replica whose window record repeats another's bitwise over "
-    "their common length (the same start and noise stream in two blocks: N2 and N2-long2 share two) counts once, "
+    "their common length (the same start and noise stream in two blocks: N2 and N2-long2 share one, h = 1.40, paper start, seed 0, at each variant and v) counts once, "
     "with the longer record; F_0 (rule 4) and h_c2 (rule 6) come from the pooled points.",
     "(b) A collision class seen in exactly one residence at a pooled point, a residence that ended (an exit, not "
     f"censored) and holds < {RARE_FRACTION:.0%} of the point's pooled record (replicas × run length), is *rare*: "
@@ -155,19 +155,22 @@ def grid(mode: str):
                 Block("N2-rot", 2, 2.0, (1.40, 1.43, 1.46, 1.49, 1.51, 1.53, 1.56), (0.005, 0.01, 0.03),
                       (0.0, 1e-5, 1e-2), ("rotation",), ("paper", "settled"), 1, 2000.0, family="N2",
                       stream_offset=500),
-                # follow-up (rule 7), fixed before its runs: every (variant, h, v) where rules 1-6 left a class
-                # undecided (ATLAS.md of the map: N2 h 1.40-1.53 at v 0.005 and 0.01, and 1.53 at 0.03; N10-L10
-                # at v 0.01), both small σ; the rotation variant at every h of its map and the two small v.
-                # 4 independent replicas (2 starts × 2 seeds) × 2e4 t.u. per point: 8e4 t.u. of record
-                Block("N2-follow", 2, 2.0, (1.40, 1.43, 1.46, 1.49, 1.51, 1.53), (0.005, 0.01), (1e-7, 1e-5),
-                      ("paper", "clamp"), ("paper", "settled"), 2, 2.0e4, family="N2", stream_offset=1000,
-                      followup=True),
-                Block("N2-follow-v03", 2, 2.0, (1.53,), (0.03,), (1e-7, 1e-5), ("paper",), ("paper", "settled"), 2,
-                      2.0e4, family="N2", stream_offset=2000, followup=True),
-                Block("N2-rot-follow", 2, 2.0, (1.40, 1.43, 1.46, 1.49, 1.51, 1.53, 1.56), (0.005, 0.01), (1e-5,),
-                      ("rotation",), ("paper", "settled"), 2, 2.0e4, family="N2", stream_offset=3000, followup=True),
+                # follow-up (rule 7), fixed before its runs: exactly the (variant, h, v) where rules 1-6 left a
+                # collision class undecided at small σ (the map's ATLAS.md; N2-rot's after its map ran), each with
+                # 4 new independent replicas (2 starts × 2 seeds) × 1.5e4 t.u. (with the map: >= 6.4e4 t.u. of record
+                # per point, so a lone 600-t.u. window is < 1 % of it, rule 7b); both small σ of the map
+                *[Block(f"N2-follow-{var[0]}{int(v * 1000)}", 2, 2.0, hs, (v,), (1e-7, 1e-5), (var,),
+                        ("paper", "settled"), 2, 1.5e4, family="N2", stream_offset=1000 + 100 * k, followup=True)
+                  for k, (var, v, hs) in enumerate((
+                      ("paper", 0.005, (1.40, 1.43, 1.51, 1.53)), ("paper", 0.01, (1.40, 1.46, 1.49, 1.51, 1.53)),
+                      ("paper", 0.03, (1.53,)), ("clamp", 0.005, (1.40, 1.43, 1.51, 1.53)),
+                      ("clamp", 0.01, (1.40, 1.43, 1.46, 1.49, 1.51))))],
+                *[Block(f"N2-follow-r{int(v * 1000)}", 2, 2.0, hs, (v,), (1e-5,), ("rotation",), ("paper", "settled"),
+                        2, 1.5e4, family="N2", stream_offset=3000 + 100 * k, followup=True)
+                  for k, (v, hs) in enumerate(((0.005, (1.40, 1.43, 1.46, 1.49, 1.53)), (0.01, (1.40, 1.46, 1.49, 1.53))))],
+                # the ten-disc chain: 45x the cost of N = 2 per t.u.; 2 new replicas × 2500 t.u. per h
                 Block("N10-follow", 10, 10.0, (1.25, 1.30, 1.35), (0.01,), (1e-5,), ("paper",),
-                      ("paper", "settled"), 1, 4000.0, family="N10-L10", stream_offset=1000, followup=True)]
+                      ("paper", "settled"), 1, 2500.0, family="N10-L10", stream_offset=1000, followup=True)]
     raise ParameterError("mode", f"unknown mode {mode!r}", "test, quick, full")
 
 
