@@ -39,10 +39,10 @@ def test_test_grid_end_to_end_and_replot_is_identical(tmp_path):
     pooled = {(p["variant"], p["v"], p["sigma"]): p for p in data["pooled"] if p["block"] == "N2"}
     follow = pooled[("paper", 0.02, 1e-4)]
     assert follow["blocks"] == ["N2", "N2-follow"] and follow["replicas"] == 3 and follow["duplicates"] == 0
-    assert follow["record"] == 2 * 450 + 600
+    assert follow["record"] == 3 * 4 * 150.0  # 3 replicas × (at least 4) windows of 3/v = 150 t.u.
     # every (h, v, σ) point of the grid, with its replicas and the temperature measured
     n2 = [p for p in data["points"] if p["block"] == "N2"]
-    assert len(n2) == 1 * 2 * 2 and all(p["replicas"] == 2 for p in n2)
+    assert len(n2) == 1 * 2 * 2 * 2 and all(p["replicas"] == 2 for p in n2)  # h × v × σ × variants
     quiet = {p["v"]: p["temperature"] for p in n2 if p["sigma"] == 0}
     assert all(math.isfinite(t) and t >= 0 for t in quiet.values())
     again = cli("--test", "--out", out, "--replot")
