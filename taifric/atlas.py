@@ -111,6 +111,7 @@ class Block:
     family: str = ""                 # blocks of one family (same N, L) share their F_0 (default: name)
     stream_offset: int = 0           # noise / perturbation streams start here (distinct per block of a family)
     followup: bool = False           # a follow-up block (rule 7): run by --followup, left out of the map answer
+    run_heights: tuple = ()          # simulate only these of ``heights`` (streams and settled draws still count all)
 
     def __post_init__(self):
         if not self.family:
@@ -168,6 +169,11 @@ def grid(mode: str):
                 *[Block(f"N2-follow-r{int(v * 1000)}", 2, 2.0, hs, (v,), (1e-5,), ("rotation",), ("paper", "settled"),
                         2, 1.5e4, family="N2", stream_offset=3000 + 100 * k, followup=True)
                   for k, (v, hs) in enumerate(((0.005, (1.40, 1.43, 1.46, 1.49, 1.53)), (0.01, (1.40, 1.46, 1.49, 1.53))))],
+                # added after the follow-up below: at N10-L10 h = 1.35 v = 0.01 the map's only 1/3|2/3 residence
+                # (settled start) was still running at the end (censored) and no new replica entered the class, so
+                # that replica itself is run on, 5x longer (its first 1500 t.u. bitwise the map's: one replica, rule 7a)
+                Block("N10-L10-ext", 10, 10.0, (1.25, 1.30, 1.35), (0.01,), (1e-5,), ("paper",), ("paper", "settled"),
+                      1, 7500.0, family="N10-L10", followup=True, run_heights=(1.35,)),
                 # the ten-disc chain: 45x the cost of N = 2 per t.u.; 2 new replicas × 2500 t.u. per h
                 Block("N10-follow", 10, 10.0, (1.25, 1.30, 1.35), (0.01,), (1e-5,), ("paper",),
                       ("paper", "settled"), 1, 2500.0, family="N10-L10", stream_offset=1000, followup=True)]
@@ -218,7 +224,7 @@ def block_scenes(block: Block, variant: str, v: float, settled):
     for h in block.heights:
         for start in block.starts:
             for seed in range(block.seeds):
-                for sigma in block.sigmas:
+                for sigma in (block.sigmas if not block.run_heights or h in block.run_heights else ()):
                     base = dict(particles=block.particles, box_length=block.box_length, height=h, velocity=v,
                                 noise=sigma, seed=seed, stream=block.stream_offset + k, **VARIANTS[variant])
                     if start == "paper":
