@@ -172,6 +172,11 @@ def grid(mode: str):
                 # added after the follow-up below: at N10-L10 h = 1.35 v = 0.01 the map's only 1/3|2/3 residence
                 # (settled start) was still running at the end (censored) and no new replica entered the class, so
                 # that replica itself is run on, 5x longer (its first 1500 t.u. bitwise the map's: one replica, rule 7a)
+                # likewise at N2 h = 1.53 (v 0.005: 3/7|4/7, v 0.03: 1/4|3/4, each a lone residence in the map's last
+                # window, never entered by a follow-up replica): the map's replicas at 1.53 run on to 1e4 t.u.
+                Block("N2-ext", 2, 2.0, (1.40, 1.43, 1.46, 1.49, 1.51, 1.53, 1.56), (0.005, 0.03), (1e-7, 1e-5),
+                      ("paper", "clamp"), ("paper", "settled"), 1, 1.0e4, family="N2", followup=True,
+                      run_heights=(1.53,)),
                 Block("N10-L10-ext", 10, 10.0, (1.25, 1.30, 1.35), (0.01,), (1e-5,), ("paper",), ("paper", "settled"),
                       1, 7500.0, family="N10-L10", followup=True, run_heights=(1.35,)),
                 # the ten-disc chain: 45x the cost of N = 2 per t.u.; 2 new replicas × 2500 t.u. per h
