@@ -79,22 +79,29 @@ def write_report(out, mode, blocks, runs, points, wall, sessions=None):
     small_pooled = [p for p in pooled if 0 < p["sigma"] <= A.SMALL_NOISE]
     if followed:
         ans = _answer_line(answer, long_lived, undecided, "Answer (rules 1–7: the map pooled with its follow-up runs)")
-        mains = [(p, *_main_class(p)) for p in small_pooled]
-        mains = [(p, c, l) for p, c, l in mains if l is not None]
-        closed = sum(1 for p in small_pooled for c, l in p["lifetimes"].items()
-                     if states.is_collision_state(c) and l["hi"] < A.LONG_LIFE)
-        ans += (f". At {len(small_pooled)} pooled points at small σ ({', '.join(sorted({p['variant'] for p in small_pooled}))}"
-                f"; {min(p['record'] for p in small_pooled):.3g}–{max(p['record'] for p in small_pooled):.3g} t.u. of "
-                f"record each), {closed} (point, collision class) lifetimes close below {A.LONG_LIFE:g} t.u.")
-        if mains:
-            top = max(mains, key=lambda m: m[2]["hi"])
-            taus = [l["tau"] for _, _, l in mains]
-            ans += (f"; the most occupied collision class of each point has τ = {_g(min(taus))}–{_g(max(taus))} t.u., "
-                    f"the largest 95 % upper bound {_g(top[2]['hi'])} t.u. ({top[1]} at {top[0]['block']} "
-                    f"{top[0]['variant']} h={top[0]['h']} v={top[0]['v']} σ={_sig(top[0]['sigma'])})")
-        ans += (f"; {len(rare)} classes are rare (rule 7b: entered once and left)"
-                + (f", {len(undecided)} still straddle 10^4 t.u." if undecided else ", none still straddles 10^4 t.u.")
-                + (f" {len(long_lived)} live ≫ 10^4 t.u." if long_lived else ""))
+        ans += "."
+        for fam in sorted({p["block"] for p in small_pooled}):
+            fp = [p for p in small_pooled if p["block"] == fam]
+            mains = [(p, *_main_class(p)) for p in fp]
+            mains = [(p, c, l) for p, c, l in mains if l is not None]
+            closed = sum(1 for p in fp for c, l in p["lifetimes"].items()
+                         if states.is_collision_state(c) and l["hi"] < A.LONG_LIFE)
+            n_rare = sum(r["block"] == fam for r in rare)
+            n_und = sum(r["block"] == fam for r in undecided)
+            n_long = sum(r["block"] == fam for r in long_lived)
+            ans += (f" **{fam}** ({', '.join(sorted({p['variant'] for p in fp}))}; {len(fp)} points at small σ, "
+                    f"{min(p['record'] for p in fp):.3g}–{max(p['record'] for p in fp):.3g} t.u. of record each): "
+                    f"{closed} (point, collision class) lifetimes close below {A.LONG_LIFE:g} t.u.")
+            if mains:
+                finite = [l["tau"] for _, _, l in mains if math.isfinite(l["tau"])]
+                top = max(mains, key=lambda m: m[2]["hi"])
+                ans += (f"; the most occupied collision class of each point has τ = "
+                        f"{_g(min(finite)) if finite else 'n/a'}–{_g(max(finite)) if finite else 'n/a'} t.u."
+                        + (f" (and {len(mains) - len(finite)} without an exit)" if len(finite) < len(mains) else "")
+                        + f", the largest 95 % upper bound {_g(top[2]['hi'])} t.u. ({top[1]} at h={top[0]['h']} "
+                        f"v={top[0]['v']} σ={_sig(top[0]['sigma'])} {top[0]['variant']})")
+            ans += (f"; {n_rare} rare (rule 7b), {n_und} still straddle 10^4 t.u."
+                    + (f", {n_long} live ≫ 10^4 t.u." if n_long else "") + ".")
         lines += [ans, "",
                   _answer_line(map_answer, map_long, map_undecided,
                                "Map answer (rules 1–6 alone, as fixed before the results; follow-up blocks left out)")
@@ -135,7 +142,8 @@ def write_report(out, mode, blocks, runs, points, wall, sessions=None):
             lines.append("")
         dup = sum(p["duplicates"] for p in pooled)
         lines += [f"Pooling: {len(pooled)} points from {len({b for p in pooled for b in p['blocks']})} blocks; "
-                  f"{dup} replicas repeated another bitwise over their common length and were counted once.", ""]
+                  f"{dup} replicas repeated another (one trajectory twice: their first {A.TWIN_WINDOWS} windows agree to "
+                  f"{A.TWIN_RTOL:g}) and were counted once, with the longer record.", ""]
     long_names = {b.name for b in blocks if b.name != b.family and not b.followup and b.t_end >= 5000}
     longs = [p for p in points if p["block"] in long_names]
     # the most occupied collision class of every long record at small σ (pooled points with a follow-up)
@@ -181,7 +189,10 @@ def write_report(out, mode, blocks, runs, points, wall, sessions=None):
     lines += [f"- mode: **{mode}**; wall time **{wall:.0f} s** ({wall / 60:.1f} min) on this machine "
               f"(2 shared cores); {steps / 1e9:.2f} G particle-steps ({steps / max(wall, 1e-9) / 1e6:.2f} M/s)"
               + (" in " + "; ".join(
-                  f"{s['wall']:.0f} s for {', '.join(s['blocks'])}" for s in sessions)
+                  f"{s['wall']:.0f} s for {', '.join(s['blocks'])}" + (" ‖" if s.get("process") else "")
+                  for s in sessions)
+                 + ("; ‖: follow-up sessions that ran at the same time, as one-thread processes on the loaded machine "
+                    "(the wall time above is their sum)" if any(s.get("process") for s in sessions) else "")
                  if sessions and len(sessions) > 1 else ""),
               f"- noise: σ per velocity component, dv = F/m dt + σ dW (taifric.noise); the same stream at every σ "
               "of a replica (common random numbers), so σ-to-σ differences are pathwise", ""]
