@@ -175,6 +175,14 @@ def grid(mode: str):
                 # added after the follow-up below: at N10-L10 h = 1.35 v = 0.01 the map's only 1/3|2/3 residence
                 # (settled start) was still running at the end (censored) and no new replica entered the class, so
                 # that replica itself is run on, 5x longer (its first 1500 t.u. bitwise the map's: one replica, rule 7a)
+                # a second round, after the first: the three (variant, h, v) where a class still straddled 10^4 t.u.
+                # with one ended residence of 900-1200 t.u. (1.4-1.9 % of the record, above rule 7b's 1 %): 4 more
+                # new replicas × 1.5e4 t.u. each (disclosed in ATLAS.md: a sequential follow-up)
+                *[Block(f"N2-follow2-{var[0]}{int(v * 1000)}", 2, 2.0, hs, (v,), sig, (var,), ("paper", "settled"),
+                        2, 1.5e4, family="N2", stream_offset=5000 + 100 * k, followup=True)
+                  for k, (var, v, hs, sig) in enumerate((
+                      ("clamp", 0.005, (1.51,), (1e-7, 1e-5)), ("rotation", 0.005, (1.40,), (1e-5,)),
+                      ("rotation", 0.01, (1.46,), (1e-5,))))],
                 # likewise at N2 h = 1.53 (v 0.005: 3/7|4/7, v 0.03: 1/4|3/4, each a lone residence in the map's last
                 # window, never entered by a follow-up replica): the map's replicas at 1.53 run on to 1e4 t.u.
                 Block("N2-ext", 2, 2.0, (1.40, 1.43, 1.46, 1.49, 1.51, 1.53, 1.56), (0.005, 0.03), (1e-7, 1e-5),
