@@ -85,9 +85,9 @@ FOLLOWUP_RULES = [
     "of its family (map, long and follow-up runs); a replica whose window record repeats another's bitwise over "
     "their common length (the same start and noise stream in two blocks: N2 and N2-long2 share one, h = 1.40, paper "
     "start, seed 0, at each variant and v) counts once, with the longer record [amended after the first extension "
-    "run: 'bitwise' read as 'the first two windows agree to 1e-8 relative', since a map replica continued by "
-    "today's engine agrees with the map's record to ~1e-10, not bitwise; this only merges a trajectory with "
-    "itself]; F_0 (rule 4) and h_c2 (rule 6) come from the pooled points.",
+    "run: 'bitwise' read as 'the first two windows agree to 1e-6 relative', since a map replica continued by "
+    "today's engine agrees with the map's record to 1e-14 to 4e-8, not bitwise, while independent replicas differ by "
+    ">= 8e-4; this only merges a trajectory with itself]; F_0 (rule 4) and h_c2 (rule 6) come from the pooled points.",
     "(b) A collision class seen in exactly one residence at a pooled point, a residence that ended (an exit, not "
     f"censored) and holds < {RARE_FRACTION:.0%} of the point's pooled record (replicas × run length), is *rare*: "
     "entered once in a record over 100 times its stay, and left, it is not a state the system settles into; "
@@ -329,15 +329,16 @@ def summarise(runs):
 
 
 #: rule 7a: two replicas are one trajectory when their first TWIN_WINDOWS window ⟨F⟩ agree to this
-TWIN_RTOL = 1e-8
+TWIN_RTOL = 1e-6
 TWIN_WINDOWS = 2
 
 
 def _same_start(F_a, F_b) -> bool:
     """Two replicas are one trajectory twice (the same start and noise stream): their first
     TWIN_WINDOWS window ⟨F⟩ agree to TWIN_RTOL, bitwise or up to the rounding of an engine
-    change (the -ext blocks continue map replicas run by an earlier engine: they agree to
-    ~1e-10). Independent replicas differ at O(1) within a window."""
+    change. Measured (renders/atlas runs): the -ext blocks' continuations of map replicas
+    agree with the map's first two windows to 1e-14 ... 4e-8; replicas of one start with
+    another noise stream differ by >= 8e-4, and one stream at σ = 1e-7 against 1e-5 by >= 4e-3."""
     n = min(len(F_a), len(F_b), TWIN_WINDOWS)
     a, b = np.asarray(F_a[:n], float), np.asarray(F_b[:n], float)
     return bool(n > 0 and np.allclose(a, b, rtol=TWIN_RTOL, atol=0.0, equal_nan=True))
