@@ -265,7 +265,7 @@ def write_report(out, mode, blocks, runs, points, wall, sessions=None):
                 f0=[dict(zip(("block", "variant", "h", "sigma", "cls"), k), **d) for k, d in f0.items()],
                 long_lived=long_lived, undecided=undecided)
     with open(os.path.join(out, "atlas.json"), "w") as fh:
-        json.dump(data, fh, indent=1, default=_json)
+        json.dump(data, fh, separators=(",", ":"), default=_json)
     return answer
 
 
