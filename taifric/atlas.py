@@ -97,6 +97,16 @@ FOLLOWUP_RULES = [
 ]
 
 
+#: how the follow-up went (ATLAS.md): each block was committed before it ran
+FOLLOWUP_HISTORY = (
+    "Follow-up runs, in order, each block committed before it ran: (1) N2-follow-* and N10-follow at exactly the "
+    "(variant, h, v) where rules 1-6 left a class undecided on the map (N2-rot's included); (2) N2-ext and "
+    "N10-L10-ext: the map replicas whose lone residence was still running at the map's end (censored) and that no "
+    "new replica revisited, run on 5x longer; (3) N2-follow2-*: the three points where a lone ended residence of "
+    "900-1200 t.u. still straddled 10^4 t.u. after (1)-(2), 4 more replicas each. The rounds are sequential "
+    "(each chosen after the previous one's results); none changes rules 1-6 or rule 7's thresholds.")
+
+
 @dataclasses.dataclass(frozen=True)
 class Block:
     """One family of runs: N discs in a box of length L over a grid of (h, v, σ)."""

@@ -201,6 +201,8 @@ def write_report(out, mode, blocks, runs, points, wall, sessions=None):
     lines += ["Rule 7, declared (commit c29ba69, taifric/atlas.py FOLLOWUP_RULES) after the map's results and "
               "before the follow-up runs it judges; rules 1–6 unchanged:", ""]
     lines += ["7. " + " ".join(A.FOLLOWUP_RULES), ""]
+    if followed:
+        lines += [A.FOLLOWUP_HISTORY, ""]
     lines += ["Note on rule 1 (seen after the run; the rules are unchanged): a window with one disc held by each "
               "wall (V/v = 0 and 1) is \"other\", not \"0|1\", since the discs are not at the same fraction; the "
               "occupation of 0|1 is therefore a lower bound of the trapped time. The lifetime question concerns the "
@@ -248,7 +250,9 @@ def write_report(out, mode, blocks, runs, points, wall, sessions=None):
     for b in blocks:
         lines.append(f"- {b.name}: N = {b.particles}, L = {b.box_length}, h = {list(b.heights)}, v = {list(b.velocities)}, "
                      f"σ = {list(b.sigmas)}, variants {list(b.variants)}, starts {list(b.starts)} × {b.seeds} seed(s), "
-                     f"{b.t_end:g} t.u. per run (windows of {A.WINDOW_PERIODS:g}/v)")
+                     f"{b.t_end:g} t.u. per run (windows of {A.WINDOW_PERIODS:g}/v)"
+                     + (f"; simulated only at h = {list(b.run_heights)} (streams and settled starts as the map's)"
+                        if b.run_heights else "") + ("; follow-up (rule 7)" if b.followup else ""))
     lines += ["", "Starts: *paper* = the paper's positions (docs/MODEL.md default) perturbed by ±1e-3 (seeded); *settled* "
               "= random placement with the least overlap of 400 candidates, relaxed 20 t.u. at v = 0, at rest.", ""]
     with open(os.path.join(out, "ATLAS.md"), "w") as fh:
