@@ -82,7 +82,10 @@ def load_checkpoint(path: str, t_end: float | None = None, average_from: float |
             changes["average_from"] = average_from
         protocol = dataclasses.replace(protocol, **changes)
     scenes = [Scene.from_parameters(p) for p in meta["scenes"]]
-    sim = Simulation(scenes, protocol, **meta["settings"])
+    settings = dict(meta["settings"])
+    if settings.pop("engine", None) == "layer":   # the many-disc engine (taifric.layer)
+        from .layer.simulation import LayerSimulation as Simulation
+    sim = Simulation(scenes, protocol, **settings)
     if sim.n_steps < meta["step"]:
         raise ParameterError("--t-end", "ends before the checkpoint", f">= {meta['time']}")
     _check_windows(sim, np.asarray(meta["stage_steps"], np.int64), int(meta["step"]),

@@ -223,9 +223,6 @@ def run_command(args) -> int:
     else:
         sim = simulation_from_args(args)
         path, every = args.checkpoint, args.checkpoint_every
-        from .simulation import Simulation
-        if path and not isinstance(sim, Simulation):
-            raise ParameterError("--checkpoint", "not kept by the many-disc engine yet", "no --checkpoint")
     writer = checkpoint.Checkpointer(sim, path, every, argv=sys.argv[1:]) if path and every else None
     with checkpoint.graceful_stop(sim, path):
         result = sim.run(progress=args.progress, on_chunk=writer.maybe_write if writer else None,

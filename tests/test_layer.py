@@ -57,6 +57,26 @@ def test_cell_list_pair_forces_equal_the_all_pairs_loop_across_the_periodic_boun
     np.testing.assert_allclose(lists, ref, rtol=0, atol=1e-12 * np.abs(ref).max())
 
 
+def test_spatial_sorting_keeps_the_forces_and_every_output_in_the_discs_own_order():
+    pos, vel, radii = random_discs(100, 12.0, 10.0)
+    scene = layer_scene(pos, vel, radii)
+    ref = np.zeros((len(pos), 2))
+    K.all_pairs(False)(pos, vel, radii, ref, 12.0, tf.Scene().stiffness, tf.Scene().damping)
+    sim = LayerSimulation(scene, tf.Protocol(t_end=1.0), sort_every=1000)
+    before = sim.state()
+    sim.sort_discs()
+    assert np.count_nonzero(sim.order != np.arange(len(pos))) > 80      # the slots really moved
+    after = sim.state()
+    for key in ("positions", "velocities", "contacts", "accelerations"):
+        assert np.array_equal(after[key], before[key])                  # same state, same order outside
+    # the lists were renamed and re-sorted: the forces are the same sums in another order
+    np.testing.assert_allclose(sim.pair_forces()[0], ref, rtol=0, atol=1e-12 * np.abs(ref).max())
+    unsorted = LayerSimulation(scene, tf.Protocol(t_end=1.0), sort_every=0).run()
+    res = sim.run()
+    np.testing.assert_allclose(res.final_state, unsorted.final_state, rtol=0, atol=1e-9)
+    assert not np.array_equal(sim.order, np.arange(len(pos)))
+
+
 def test_pair_forces_conserve_momentum():
     pos, vel, radii = random_discs(80, 12.0, 14.0, margin=3.0, min_gap=-0.1, seed=3)
     scene = layer_scene(pos, vel, radii, height=14.0)
@@ -170,10 +190,54 @@ def test_the_engine_is_picked_by_size_and_the_small_engine_refuses_many_discs():
 def test_discs_in_parallel_and_replicas_in_parallel_give_the_same_numbers_bit_for_bit(options):
     scene = tf.Scene(particles=40, box_length=16, height=4.0, velocity=0.2, polydispersity=0.1, seed=3, **options)
     protocol = tf.Protocol(t_end=0.5)
-    a = LayerSimulation(scene, protocol, parallel="discs", steps_per_launch=4).run()
-    b = LayerSimulation(scene, protocol, parallel="replicas").run()
+    a = LayerSimulation(scene, protocol, parallel="discs", steps_per_launch=4, sort_every=300).run()
+    b = LayerSimulation(scene, protocol, parallel="replicas", sort_every=300).run()
     assert np.array_equal(a.final_state, b.final_state)
     assert np.array_equal(a.F_mean, b.F_mean) and np.array_equal(a.N_mean, b.N_mean)
+
+
+@pytest.mark.parametrize("options", [{}, dict(kt=42.0, eta_t=8.39, rotation=True, normal_load=30.0)],
+                         ids=["normal", "tangential-loaded"])
+def test_a_layer_checkpoint_resumes_bitwise(tmp_path, options):
+    """Checkpoint mid-stage (sorted, records, profiles, collision counts, a loaded wall), resume:
+    every number equals the uninterrupted run's."""
+    from taifric.checkpoint import load_checkpoint, save_checkpoint
+    scene = tf.Scene(particles=60, box_length=16, height=5.0, velocity=0.2, polydispersity=0.1, seed=3, **options)
+    protocol = tf.Protocol(t_end=1.5, stage_duration=0.5, stage_discard=0.1)
+    kw = dict(sort_every=300, observe=("profiles", "coordination", "collisions"), record=("F", "position"),
+              record_every=0.05)
+    full = LayerSimulation(scene, protocol, **kw).run()
+    first = LayerSimulation(scene, protocol, **kw)
+    first.advance(2517)
+    save_checkpoint(first, str(tmp_path / "layer.npz"))
+    resumed, _ = load_checkpoint(str(tmp_path / "layer.npz"))
+    assert isinstance(resumed, LayerSimulation) and resumed.step == 2517
+    res = resumed.run()
+    for key in ("final_state", "stage_F_mean", "stage_N_mean", "stage_V", "times", "max_overlap"):
+        assert np.array_equal(getattr(res, key), getattr(full, key)), key
+    for q in full.series:
+        assert np.array_equal(res.series[q], full.series[q]), q
+    for q in full.observables:
+        assert np.array_equal(res.observables[q], full.observables[q], equal_nan=True), q
+
+
+def test_simulate_checkpoints_and_resumes_a_layer_from_the_command_line(tmp_path):
+    import json
+    import subprocess
+    import sys
+    common = ["--particles", "100", "--box-length", "30", "--height", "4", "--normal-load", "30", "--json"]
+    run = lambda *a: subprocess.run([sys.executable, "-m", "taifric.cli", "simulate", *a], capture_output=True,
+                                    text=True)
+    whole = run(*common, "--t-end", "0.4")
+    ck = str(tmp_path / "ck.npz")
+    half = run(*common, "--t-end", "0.2", "--checkpoint", ck, "--checkpoint-every", "0.1")
+    assert whole.returncode == 0 and half.returncode == 0, half.stderr
+    resumed = run("--resume", ck, "--t-end", "0.4", "--json")
+    assert resumed.returncode == 0, resumed.stderr
+    a, b = json.loads(whole.stdout)["replicas"][0], json.loads(resumed.stdout)["replicas"][0]
+    assert a["status"] == "ok" and a["V"] == b["V"] and a["F_mean"] == b["F_mean"] and a["N_mean"] == b["N_mean"]
+    bad = run(*common, "--t-end", "0.2", "--collisions")
+    assert bad.returncode == 2 and "collisions" in bad.stderr and "Traceback" not in bad.stderr
 
 
 def test_a_layer_result_with_observables_saves_loads_and_prints(tmp_path):

@@ -22,7 +22,7 @@ import sys
 import tempfile
 import time
 
-REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 DT = 2.5e-4
 SKIN = 0.25          # in units of r1, as the engine's default
 RADIUS = 0.425
@@ -63,7 +63,7 @@ def worker(job: dict) -> dict:
     else:
         from taifric.layer import LayerSimulation
         sim = LayerSimulation(scene, protocol, dt=DT, steps_per_launch=job.get("spl", 4), skin=SKIN,
-                              parallel=job.get("parallel"))
+                              parallel=job.get("parallel"), sort_every=job.get("sort_every"))
     sim.advance(100)  # compile and warm
     best = math.inf
     for k in range(3):
@@ -167,23 +167,71 @@ def main(argv=None):
     p.add_argument("--repeat", type=int, default=2)
     p.add_argument("--out", default=os.path.join(REPO, "renders", "bench", "LAYER.md"))
     p.add_argument("--worker", default=None, help=argparse.SUPPRESS)
+    p.add_argument("--only-lammps", action="store_true", help="only the first table (cost against N, LAMMPS)")
+    p.add_argument("--budget", type=float, default=None, help="particle-steps per timed block (default 2e6)")
     args = p.parse_args(argv)
     if args.worker:
         print(json.dumps(worker(json.loads(args.worker))))
         return 0
-    budget = 2e5 if args.quick else 2e6
+    budget = args.budget or (2e5 if args.quick else 2e6)
     sizes = [100, 1000] if args.quick else [100, 300, 1000, 3000, 10000]
     small_sizes = [10, 64] if args.quick else [2, 5, 10, 20, 64, 300, 1000, 3000, 10000]
     have_lammps = shutil.which("lmp") or shutil.which("lmp_serial")
     t0 = time.time()
     jobs = []
     for n in sizes:
+        # 1 thread: without spatial sorting (the engine before it) and with the engine's default
+        jobs.append(((n, "unsorted", 1), dict(engine="layer", n=n, threads=1, budget=budget, parallel="replicas",
+                                              sort_every=0)))
         for threads in (1, 2):
             jobs.append(((n, "layer", threads), dict(engine="layer", n=n, threads=threads, budget=budget,
                                                      parallel="discs" if threads == 2 else "replicas")))
         if have_lammps:
             jobs.append(((n, "lammps", 1), dict(engine="lammps", n=n, threads=1, budget=budget)))
     scaling = interleaved(jobs, args.repeat)
+    cross, launch = {}, {}
+    if not args.only_lammps:
+        cross, launch = _other_tables(args, budget, small_sizes)
+    lines = _header(args, t0)
+    lines += ["## Cost against N (many-disc engine) and LAMMPS", "",
+              "Ours: 1 thread (replicas in parallel: one task, its discs in turn) without spatial sorting "
+              "(`sort_every=0`, the engine before it) and with the default (sorted by cell every "
+              "4000 steps from N = 500); 2 threads: discs in parallel (4 steps per launch).", "",
+              "| N | 1 thread, unsorted | 1 thread | 2 threads | speed-up 2/1 | LAMMPS 1 rank | "
+              "LAMMPS / ours unsorted | LAMMPS / ours (1 thread) | LAMMPS / ours (2 threads) |",
+              "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+    for n in sizes:
+        u = scaling.get((n, "unsorted", 1), {}).get("ns", float("nan"))
+        a, b = scaling.get((n, "layer", 1), {}), scaling.get((n, "layer", 2), {})
+        c = scaling.get((n, "lammps", 1), {"error": "LAMMPS not installed (apt-get install lammps)"})
+        fa, fb = a.get("ns", float("nan")), b.get("ns", float("nan"))
+        fc = c.get("ns", float("nan"))
+        lam = f"{fc:.0f}" if "ns" in c else c.get("error", "")[:60]
+        lines.append(f"| {n} | {u:.0f} | {fa:.0f} | {fb:.0f} | {fa / fb:.2f} | {lam} | {fc / u:.2f} | {fc / fa:.2f} | "
+                     f"{fc / fb:.2f} |")
+    if not args.only_lammps:
+        lines += _crossover_lines(cross, small_sizes) + _launch_lines(launch)
+    errors = [r for tab in (scaling, cross, launch) for r in tab.values() if "error" in r]
+    if errors:
+        lines += ["", "Errors: " + "; ".join(f"{e['engine']} N={e['n']}: {e['error']}" for e in errors[:5])]
+    os.makedirs(os.path.dirname(args.out), exist_ok=True)
+    with open(args.out, "w") as f:
+        f.write("\n".join(lines) + "\n")
+    print("\n".join(lines))
+    return 0
+
+
+def _header(args, t0):
+    return ["# Many-disc engine: ns per particle-step", "",
+            f"Machine: {platform.processor() or platform.machine()}, {os.cpu_count()} CPU threads, shared with "
+            f"other agents' jobs (load average {os.getloadavg()[0]:.1f} at the end): absolute numbers are slow "
+            "and noisy; compare only the ratios, each table measured side by side (interleaved, best of "
+            f"{args.repeat}) in one run. Scene: N discs, L = N/4, h = 5, v = 0.05, r1 = 0.425, dt = {DT}, "
+            f"skin {SKIN} r1, same jittered-lattice packing and velocities for every engine. "
+            f"Total time {time.time() - t0:.0f} s. `python3.11 -m taifric.bench.layer`.", ""]
+
+
+def _other_tables(args, budget, small_sizes):
     cjobs = []
     for n in small_sizes:
         if n <= 64:
@@ -198,24 +246,11 @@ def main(argv=None):
             ljobs.append(((n, spl), dict(engine="layer", n=n, threads=2, budget=budget / 2, spl=spl,
                                          parallel="discs")))
     launch = interleaved(ljobs, args.repeat)
-    lines = ["# Many-disc engine: ns per particle-step", "",
-             f"Machine: {platform.processor() or platform.machine()}, {os.cpu_count()} CPU threads, shared with "
-             f"other agents' jobs (load average {os.getloadavg()[0]:.1f} at the end): absolute numbers are slow "
-             "and noisy; compare only the ratios, each table measured side by side (interleaved, best of "
-             f"{args.repeat}) in one run. Scene: N discs, L = N/4, h = 5, v = 0.05, r1 = 0.425, dt = {DT}, "
-             f"skin {SKIN} r1, same jittered-lattice packing and velocities for every engine. "
-             f"Total time {time.time() - t0:.0f} s. `python3.11 -m taifric.bench.layer`.", "",
-             "## Cost against N (many-disc engine) and LAMMPS", "",
-             "| N | 1 thread | 2 threads | speed-up | LAMMPS 1 rank | LAMMPS / ours (1 thread) | LAMMPS / ours (2 threads) |",
-             "| --- | --- | --- | --- | --- | --- | --- |"]
-    for n in sizes:
-        a, b = scaling.get((n, "layer", 1), {}), scaling.get((n, "layer", 2), {})
-        c = scaling.get((n, "lammps", 1), {"error": "LAMMPS not installed (apt-get install lammps)"})
-        fa, fb = a.get("ns", float("nan")), b.get("ns", float("nan"))
-        fc = c.get("ns", float("nan"))
-        lam = f"{fc:.0f}" if "ns" in c else c.get("error", "")[:60]
-        lines.append(f"| {n} | {fa:.0f} | {fb:.0f} | {fa / fb:.2f} | {lam} | {fc / fa:.2f} | {fc / fb:.2f} |")
-    lines += ["", "## Crossover, one replica, Verlet: the small-N engine (O(N²) pairs, one task per replica) "
+    return cross, launch
+
+
+def _crossover_lines(cross, small_sizes):
+    lines = ["", "## Crossover, one replica, Verlet: the small-N engine (O(N²) pairs, one task per replica) "
               "against the many-disc engine with replicas in parallel (one task per replica, time loop inside) "
               "and with discs in parallel (a launch per 4 steps, 2 threads)", "",
               "| N | small-N engine | layer, replicas in parallel | layer, discs in parallel (2 threads) | small / layer-replicas | layer-replicas / layer-discs |",
@@ -224,19 +259,16 @@ def main(argv=None):
         g = lambda e: cross.get((n, e, 1 if e == "small" else 2), {}).get("ns", float("nan"))
         lines.append(f"| {n} | {g('small'):.0f} | {g('replicas'):.0f} | {g('discs'):.0f} | "
                      f"{g('small') / g('replicas'):.2f} | {g('replicas') / g('discs'):.2f} |")
-    lines += ["", "## Launch structure: steps per kernel launch (2 threads)", "",
+    return lines
+
+
+def _launch_lines(launch):
+    lines = ["", "## Launch structure: steps per kernel launch (2 threads)", "",
               "| N | 1 step | 4 steps | 16 steps |", "| --- | --- | --- | --- |"]
     for n in sorted({k[0] for k in launch}):
         lines.append("| " + " | ".join([str(n)] + [f"{launch.get((n, s), {}).get('ns', float('nan')):.0f}"
                                                   for s in (1, 4, 16)]) + " |")
-    errors = [r for tab in (scaling, cross, launch) for r in tab.values() if "error" in r]
-    if errors:
-        lines += ["", "Errors: " + "; ".join(f"{e['engine']} N={e['n']}: {e['error']}" for e in errors[:5])]
-    os.makedirs(os.path.dirname(args.out), exist_ok=True)
-    with open(args.out, "w") as f:
-        f.write("\n".join(lines) + "\n")
-    print("\n".join(lines))
-    return 0
+    return lines
 
 
 if __name__ == "__main__":

@@ -26,7 +26,7 @@ import taichi as ti
 from .. import layout as Lo
 from .. import runtime
 from ..errors import ParameterError, check_positive
-from ..geometry import build_wall_tables
+from ..geometry import BOX_ORIGIN, build_wall_tables
 from ..integrators import DEFAULT_DT_WITH_PAIRS, STABILITY_FACTOR, TANGENTIAL_STABILITY, TANGENTIAL_DEFAULT_FRACTION
 from ..scene import Scene, scene_list
 from . import kernels as K
@@ -40,6 +40,11 @@ DEFAULT_STEPS_PER_LAUNCH = 4
 RECORDABLE = ("F", "N", "X", "wall_velocity", "pull", "energy", "position", "velocity", "angle", "spin",
               "height", "contacts")
 DEFAULT_OVERLAP_LIMIT = 0.9
+#: spatial sorting: every this many steps the discs of each replica are reordered in memory by
+#: cell (x-major), so that neighbours lie close in memory (renders/bench/LAYER.md measures it)
+DEFAULT_SORT_EVERY = 4000
+#: below this N the state fits the cache anyway: no sorting
+SORT_FROM = 500
 #: "discs" (parallel loops over discs, a launch per few steps) from this N on for one replica on
 #: the CPU (always on CUDA); below it, and for several replicas, "replicas" (one task per replica,
 #: the time loop inside). Measured (taifric/bench/layer.py, renders/bench/LAYER.md, 2 shared cores):
@@ -89,6 +94,9 @@ class LayerSimulation:
     every ``record_every`` time units. observe: names from observables.OBSERVABLES, sampled
     every ``sample_every`` time units in each stage's window (default 100 samples per window).
     skin: neighbour-list skin in units of r1. steps_per_launch: steps per kernel launch.
+    sort_every: reorder the discs in memory by cell at step 0 and every this many steps (0: never; default
+    ``DEFAULT_SORT_EVERY`` from N = ``SORT_FROM`` on). Sorting changes only the order of the
+    force sums (round-off); every output is in the discs' own order.
     """
 
     integrator = "verlet"
@@ -98,7 +106,7 @@ class LayerSimulation:
                  sample_every: Optional[float] = None, bins: int = DEFAULT_BINS,
                  skin: float = DEFAULT_SKIN, steps_per_launch: int = DEFAULT_STEPS_PER_LAUNCH,
                  overlap_limit: float = DEFAULT_OVERLAP_LIMIT, collisions: bool = False,
-                 parallel: Optional[str] = None):
+                 parallel: Optional[str] = None, sort_every: Optional[int] = None):
         runtime.ensure_init()
         scenes = scene_list(scenes)
         if collisions:
@@ -126,6 +134,11 @@ class LayerSimulation:
         check_positive("overlap_limit", overlap_limit)
         if int(steps_per_launch) != steps_per_launch or not 1 <= steps_per_launch <= 64:
             raise ParameterError("steps_per_launch", f"got {steps_per_launch!r}", "integers 1..64")
+        if sort_every is None:
+            sort_every = DEFAULT_SORT_EVERY if first.particles >= SORT_FROM else 0
+        if int(sort_every) != sort_every or sort_every < 0:
+            raise ParameterError("sort_every", f"got {sort_every!r}", "integers >= 0 (0: never sort)")
+        self.sort_every = int(sort_every)
         self.record_names = tuple(record)
         for q in self.record_names:
             if q not in RECORDABLE:
@@ -135,6 +148,7 @@ class LayerSimulation:
             raise ParameterError("observe", "height is measured only under a normal load",
                                  "normal_load > 0, or leave height out")
         self.collisions = False
+        self.stop_requested = False
         self.radii = radii
         self.n = first.particles
         self.box_length = first.length
@@ -183,6 +197,14 @@ class LayerSimulation:
         self._kernels = K.build(self.features)
         self._single = K.build(K.LayerFeatures(**{**self.features.__dict__, "steps_per_launch": 1}))
         self._pack(record_every, sample_every, bins)
+        #: what rebuilds this run (checkpoint.load_checkpoint: LayerSimulation(scenes, protocol, **settings));
+        #: cadences as resolved here, so that a resumed run with a longer t_end keeps them
+        self.settings = dict(engine="layer", dt=self.dt, record=list(self.record_names),
+                             record_every=self.rec_every * self.dt if self.rec_every else None,
+                             observe=list(self.observe),
+                             sample_every=self.sample_every * self.dt if self.sample_every else None,
+                             bins=int(bins), skin=float(skin), steps_per_launch=self.steps_per_launch,
+                             overlap_limit=float(overlap_limit), parallel=self.parallel, sort_every=self.sort_every)
         self._prime()
         ctl = self.a_ctl.to_numpy()
         ctl[:, K.C_BEGINS] = 0  # contacts of the start are not collisions
@@ -259,6 +281,9 @@ class LayerSimulation:
         if not tang:
             self.a_nx.fill(0)
         self.body = body
+        #: order[r, s]: the disc held in memory slot s of replica r (spatial sorting permutes slots)
+        self.order = np.tile(np.arange(n), (R, 1))
+        self._sorted_at = -1   # the first sort is at step 0 (a packing comes in random order)
         self.step = 0
         self.stage = 0
         self.acc = np.full((R, S, 4 + 2 * n), np.nan)
@@ -307,7 +332,7 @@ class LayerSimulation:
     def _window(self, k: int, on: bool):
         wall = self.a_wall.to_numpy()
         ctl = self.a_ctl.to_numpy()
-        ps = self.a_ps.to_numpy()
+        ps = self._discs()
         if on:
             wall[:, K.W_IF] = wall[:, K.W_IN] = 0.0
             wall[:, K.W_FMAX], wall[:, K.W_FMIN] = -1e300, 1e300
@@ -341,8 +366,8 @@ class LayerSimulation:
             and s > self.stage_steps[k, 1]
         if not (need_rec or need_sample):
             return
-        ps = self.a_ps.to_numpy()
-        contacts = self.a_nb.to_numpy()[0, :, :, self.max_neighbours + 1]
+        ps = self._discs()
+        contacts = self._contacts()
         wall = self.a_wall.to_numpy()
         running = self.a_ctl.to_numpy()[:, K.C_STATUS] == K.STATUS_OK
         if need_sample:
@@ -389,7 +414,65 @@ class LayerSimulation:
             cands.append((s // self.rec_every + 1) * self.rec_every)
         if self.sample_every:
             cands.append((s // self.sample_every + 1) * self.sample_every)
+        if self.sort_every:
+            cands.append((s // self.sort_every + 1) * self.sort_every)
         return min(cands)
+
+    # ------------------------------------------------------------------ spatial sorting
+    def _slots_to_discs(self, a):
+        """a[R, N, ...] in memory-slot order -> the discs' own order."""
+        out = np.empty_like(a)
+        rows = np.arange(len(a))[:, None]
+        out[rows, self.order] = a
+        return out
+
+    def _discs(self):
+        """ps [R, N, NPS] in the discs' own order."""
+        return self._slots_to_discs(self.a_ps.to_numpy())
+
+    def _contacts(self):
+        return self._slots_to_discs(self.a_nb.to_numpy()[0, :, :, self.max_neighbours + 1])
+
+    def sort_discs(self):
+        """Reorder every replica's discs in memory by cell (x-major: column cx, then row cy; ties
+        kept in the present order), with their neighbour lists (indices renamed, each list sorted
+        by the new indices, its ξ and u_t carried along) and wall-contact history. The state is
+        unchanged; only the order of later force sums differs (round-off). Each replica by its
+        own state alone: replicas stay independent."""
+        ps = self.a_ps.to_numpy()
+        nb = self.a_nb.to_numpy()
+        nx = self.a_nx.to_numpy() if self.features.tangential else None
+        wx = self.a_wx.to_numpy() if self.features.tangential else None
+        R, n = ps.shape[:2]
+        Kn = self.max_neighbours
+        x = ps[:, :, K.PX] - BOX_ORIGIN
+        cx = np.clip(np.floor((x - self.box_length * np.floor(x / self.box_length)) / self.cell_x), 0,
+                     self.n_cells_x - 1)
+        cy = np.clip(np.floor(ps[:, :, K.PY] / self.cell_y), 0, self.n_cells_y - 1)
+        slot = np.argsort(cx * self.n_cells_y + cy, axis=1, kind="stable")   # new slot s <- old slot[s]
+        rows = np.arange(R)[:, None]
+        renamed = np.empty_like(slot)
+        renamed[rows, slot] = np.arange(n)[None, :]                           # old slot -> new slot
+        ps = ps[rows, slot]
+        lists = nb[0][rows, slot]                                             # [R, N, K + 2]
+        count = lists[:, :, Kn]
+        entries = lists[:, :, :Kn]
+        used = np.arange(Kn)[None, None, :] < count[:, :, None]
+        j = np.where(used, entries // 2, 0)
+        new_j = renamed[rows[:, :, None], j]
+        key = np.where(used, new_j, np.iinfo(np.int32).max)
+        by = np.argsort(key, axis=2, kind="stable")
+        entries = np.where(used, 2 * new_j + entries % 2, 0)
+        lists[:, :, :Kn] = np.take_along_axis(entries, by, axis=2)
+        nb[0] = lists
+        self.a_nb.from_numpy(nb)
+        self.a_ps.from_numpy(ps)
+        if nx is not None:
+            hist = nx[0][rows, slot]                                          # [R, N, K, 2]
+            nx[0] = np.take_along_axis(hist, by[..., None], axis=2)
+            self.a_nx.from_numpy(nx)
+            self.a_wx.from_numpy(wx[rows, slot])
+        self.order = self.order[rows, slot]
 
     def advance(self, to_step: int):
         """Advance every replica to ``to_step``: stage changes, windows, records and samples on the way."""
@@ -405,6 +488,9 @@ class LayerSimulation:
             if self.step == self.stage_steps[k, 1]:
                 self._window(k, True)
             self._observe()
+            if self.sort_every and self.step % self.sort_every == 0 and self.step != self._sorted_at:
+                self._sorted_at = self.step
+                self.sort_discs()
             target = int(min(self._next_event(), to_step))
             args = self._args() + (self.dt, limit, finite)
             while self.step < target and self.parallel == "replicas":
@@ -424,17 +510,24 @@ class LayerSimulation:
             self._observe()
 
     def run(self, progress: bool = False, on_chunk=None, every_steps=None):
-        """Run to the end of the protocol and return the :class:`~taifric.results.Result`."""
+        """Run to the end of the protocol and return the :class:`~taifric.results.Result`.
+
+        on_chunk(sim): called after every chunk; every_steps: chunks also end at multiples of
+        this step count (checkpoints). Where chunks end does not change any number (bitwise).
+        Stops early when ``stop_requested`` is set (the CLI's signal handlers)."""
         bar = None
         if progress:
             from tqdm import tqdm
             bar = tqdm(total=self.n_steps, initial=self.step, unit="step", unit_scale=True, desc="simulate",
                        leave=False)
         chunk = max(1, min(self.n_steps, 2000))
-        while self.step < self.n_steps:
+        while self.step < self.n_steps and not self.stop_requested:
             before = self.step
+            target = self.step + chunk
+            if every_steps:
+                target = min(target, (self.step // every_steps + 1) * every_steps)
             t0 = time.perf_counter()
-            self.advance(self.step + chunk)
+            self.advance(target)
             elapsed = time.perf_counter() - t0
             if elapsed > 0:
                 chunk = int(max(100, min(chunk * 1.0 / elapsed, 10 ** 7)))
@@ -450,15 +543,91 @@ class LayerSimulation:
     def time(self) -> float:
         return self.step * self.dt
 
+    # ------------------------------------------------------------------ checkpoints
+    #: arrays of a snapshot (taifric.checkpoint writes them by these names)
+    _STATE_ARRAYS = ("layer_ps", "layer_nb", "layer_nx", "layer_wx", "layer_cells", "layer_wall", "layer_ctl",
+                     "layer_acc", "layer_x_window", "layer_begins_window", "layer_collision_rate", "layer_order",
+                     "layer_counters", "layer_sampler")
+
+    @property
+    def n_rec_cols(self) -> int:
+        """Columns of one record row: every recorded quantity side by side."""
+        return sum(self._record_width(q) for q in self.record_names) or 1
+
+    def _record_width(self, q):
+        return {"position": 2 * self.n, "velocity": 2 * self.n, "angle": self.n, "spin": self.n,
+                "contacts": self.n}.get(q, 1)
+
+    def snapshot(self) -> dict:
+        """Everything needed to continue bitwise (the device arrays, accumulators, the stage and
+        observation counters, the sort order, records and samples so far)."""
+        R = len(self.scenes)
+        sampler = (np.concatenate([self.sampler.count, self.sampler.vx_sum, self.sampler.samples[:, :, None],
+                                   self.sampler.contacts[:, :, None]], axis=2)
+                   if self.sampler is not None else np.zeros((R, 0, 0)))
+        snap = dict(layer_ps=self.a_ps.to_numpy(), layer_nb=self.a_nb.to_numpy(), layer_nx=self.a_nx.to_numpy(),
+                    layer_wx=self.a_wx.to_numpy(), layer_cells=self.a_cells.to_numpy(),
+                    layer_wall=self.a_wall.to_numpy(), layer_ctl=self.a_ctl.to_numpy(), layer_acc=self.acc.copy(),
+                    layer_x_window=self.x_window.copy(), layer_begins_window=self.begins_window.copy(),
+                    layer_collision_rate=self.collision_rate.copy(), layer_order=self.order.copy(),
+                    layer_counters=np.array([self.stage, self._last_observed, self._sorted_at], np.int64),
+                    layer_sampler=sampler, step=self.step, event_log=[[] for _ in range(R)])
+        if self._record_times:
+            rows = [np.concatenate([self._records[q][k] for q in self.record_names], axis=1)
+                    for k in range(len(self._record_times))]
+            snap["records"] = [np.stack(rows, axis=1)]
+            snap["record_steps"] = [np.rint(np.array(self._record_times) / self.dt).astype(np.int64)]
+        else:
+            snap["records"], snap["record_steps"] = [], []
+        return snap
+
+    def restore(self, snap: dict):
+        """Continue from :meth:`snapshot` (of a run of the same scenes, protocol and settings)."""
+        device = (("layer_ps", self.a_ps), ("layer_nb", self.a_nb), ("layer_nx", self.a_nx), ("layer_wx", self.a_wx),
+                  ("layer_cells", self.a_cells), ("layer_wall", self.a_wall), ("layer_ctl", self.a_ctl))
+        host = (("layer_acc", "acc"), ("layer_x_window", "x_window"), ("layer_begins_window", "begins_window"),
+                ("layer_collision_rate", "collision_rate"), ("layer_order", "order"))
+        for key, arr in device:
+            val = np.asarray(snap[key])
+            if val.shape != tuple(arr.shape):
+                raise ParameterError("checkpoint", f"array {key} has shape {val.shape}, expected {tuple(arr.shape)}",
+                                     "a checkpoint of the same scenes")
+        for key, arr in device:
+            arr.from_numpy(np.asarray(snap[key]))
+        for key, name in host:
+            setattr(self, name, np.array(snap[key], dtype=getattr(self, name).dtype))
+        self.stage, self._last_observed, self._sorted_at = (int(c) for c in snap["layer_counters"])
+        if self.sampler is not None:
+            sampler = np.asarray(snap["layer_sampler"])
+            b = self.sampler.count.shape[2]
+            self.sampler.count[...] = sampler[:, :, :b]
+            self.sampler.vx_sum[...] = sampler[:, :, b:2 * b]
+            self.sampler.samples[...] = sampler[:, :, 2 * b]
+            self.sampler.contacts[...] = sampler[:, :, 2 * b + 1]
+        self.step = int(snap["step"])
+        self._records = {q: [] for q in self.record_names}
+        self._record_times = []
+        if snap["records"]:
+            rec = np.concatenate(snap["records"], axis=1)
+            steps = np.concatenate(snap["record_steps"])
+            for k, st in enumerate(steps):
+                col = 0
+                for q in self.record_names:
+                    w = self._record_width(q)
+                    self._records[q].append(rec[:, k, col:col + w].copy())
+                    col += w
+                self._record_times.append(st * self.dt)
+        self.wall = self.a_wall.to_numpy()
+
     # ------------------------------------------------------------------ state views
     def state(self) -> dict:
         """Current state as NumPy arrays: positions [R, N, 2] (x̃, y), velocities, angles, spins,
         accelerations [R, N, 2], pair contacts per disc [R, N], wall [R, NW], status [R]."""
-        ps = self.a_ps.to_numpy().astype(np.float64)
+        ps = self._discs().astype(np.float64)
         ctl = self.a_ctl.to_numpy()
         return dict(positions=ps[:, :, [K.PX, K.PY]], velocities=ps[:, :, [K.VX, K.VY]], angles=ps[:, :, K.TH],
                     spins=ps[:, :, K.OM], accelerations=ps[:, :, [K.AX, K.AY]],
-                    contacts=self.a_nb.to_numpy()[0, :, :, self.max_neighbours + 1], wall=self.a_wall.to_numpy(),
+                    contacts=self._contacts(), wall=self.a_wall.to_numpy(),
                     status=ctl[:, K.C_STATUS], rebuilds=ctl[:, K.C_REBUILDS], elastic=ps[:, :, K.EL])
 
     def pair_forces(self) -> np.ndarray:
@@ -466,12 +635,12 @@ class LayerSimulation:
         out = np.zeros((len(self.scenes), self.n, 2), self.fp)
         self._kernels["pair_forces"](self.a_ps, self.a_nb, self.a_nx, self.a_wx, self.a_wall, self.a_ctl, out,
                                      self.box_length)
-        return out
+        return self._slots_to_discs(out)
 
     def result(self):
         from ..results import Result
         R, n = len(self.scenes), self.n
-        ps = self.a_ps.to_numpy().astype(np.float64)
+        ps = self._discs().astype(np.float64)
         wall = self.a_wall.to_numpy().astype(np.float64)
         ctl = self.a_ctl.to_numpy()
         done = np.array([self.step >= e for _, _, e in self.stage_steps])
@@ -499,6 +668,7 @@ class LayerSimulation:
             run=dict(dt=float(self.dt), integrator="verlet", engine="layer", n_steps=int(self.n_steps), steps_done=int(self.step),
                      record=list(self.record_names), record_every=self.rec_every * self.dt, collisions=False,
                      overlap_limit=self.overlap_limit, skin=self.skin, steps_per_launch=self.steps_per_launch, parallel=self.parallel,
+                     sort_every=self.sort_every,
                      observe=list(self.observe), precision="f64" if self.fp is np.float64 else "f32"),
             stage_times=np.array(self.stage_times, float), stage_velocity=self.sched[:, :, 0].copy(),
             stage_eta_t=self.sched[:, :, 1].copy(), stage_F_mean=F, stage_N_mean=N, stage_mu=mu,

@@ -1,0 +1,176 @@
+"""⟨F⟩ against v of a sheared, loaded layer, with error bars (issue 13's first physics).
+
+    python3.11 -m taifric.layer.friction [--smoke] [--json renders/layer/friction.json]
+    python3.11 -m taifric.layer.friction --report-only      # plot + markdown from the JSON
+
+One run per (thickness h0, load P per wall period, v): N = packing.capacity(L, h0) discs of
+r1 (frictionless unless asked: K_t = η_t = 0), the upper wall free in y under P L (mass 5),
+driven at v. The run is cut into ``blocks`` equal stages (Protocol with stage_discard = 0:
+each stage's ⟨F⟩ is the time average over that block, ∫F dt / T_b); the first
+``discard`` fraction is dropped as the transient, and :func:`block_statistics` gives the mean
+over the rest, its standard error from the spread of the block means (blocks taken as
+independent), and the means of the two halves (steady state: they should agree within their
+errors). μ = ⟨F⟩ / ⟨N⟩ per block, the same way.
+
+Every point is appended to the JSON as it finishes (a long run that is cut off keeps what it
+did). Runs on one thread (``--threads``).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+import time
+
+import numpy as np
+
+RADIUS = 0.425
+DEFAULT_VELOCITIES = (0.003, 0.01, 0.03, 0.1, 0.3)
+
+
+def block_statistics(block_means, discard: float = 0.2) -> dict:
+    """Mean and standard error of a steady time average from equal blocks.
+
+    block_means: the time average of each of k equal consecutive blocks. The first
+    ceil(discard k) blocks are dropped (transient); of the m left: mean, sem = std(ddof=1)/√m,
+    the two halves' means and their difference in units of its standard error
+    (``halves_z``, |z| ≲ 2 for a steady signal).
+    """
+    b = np.asarray(block_means, float)
+    if not 0 <= discard < 1:
+        raise ValueError("discard must lie in [0, 1)")
+    kept = b[int(math.ceil(discard * len(b))):]
+    m = len(kept)
+    if m < 4:
+        raise ValueError(f"{m} blocks left after the transient: need at least 4")
+    sem = float(kept.std(ddof=1) / math.sqrt(m))
+    a, c = kept[: m // 2], kept[m - m // 2:]
+    sa, sc = a.std(ddof=1) / math.sqrt(len(a)), c.std(ddof=1) / math.sqrt(len(c))
+    spread = math.hypot(sa, sc)
+    z = float((c.mean() - a.mean()) / spread) if spread > 0 else 0.0
+    return dict(mean=float(kept.mean()), sem=sem, blocks=m, first_half=float(a.mean()),
+                second_half=float(c.mean()), halves_z=z)
+
+
+def run_point(h0, pressure, v, box_length=30.0, t_end=1000.0, blocks=20, discard=0.2, seed=1, kt=0.0,
+              eta_t=0.0, rotation=False):
+    """One loaded, sheared layer: block statistics of F/L and μ, ⟨h⟩, collision rate, z."""
+    import taifric as tf
+    from .packing import capacity
+    from .simulation import LayerSimulation
+    n = capacity(box_length, h0, RADIUS)
+    scene = tf.Scene(particles=n, box_length=box_length, height=h0, seed=seed, normal_load=pressure * box_length,
+                     velocity=v, kt=kt, eta_t=eta_t, rotation=rotation)
+    protocol = tf.Protocol(t_end=t_end, stage_duration=t_end / blocks, stage_discard=0.0)
+    t0 = time.perf_counter()
+    sim = LayerSimulation(scene, protocol, observe=("collisions", "height"), record=("height",),
+                          record_every=t_end / (10 * blocks))
+    res = sim.run()
+    F = res.stage_F_mean[0] / box_length
+    mu = res.stage_mu[0]
+    h = res.series["height"][0, :, 0]
+    keep = res.times >= math.ceil(discard * blocks) * t_end / blocks
+    return dict(h0=h0, pressure=pressure, v=v, particles=n, box_length=box_length, t_end=t_end, dt=sim.dt,
+                status=res.status[0], F=block_statistics(F, discard), mu=block_statistics(mu, discard),
+                block_F=F.tolist(), height=float(h[keep].mean()), height_sd=float(h[keep].std()),
+                collision_rate=float(np.nanmean(res.observables["collision_rate"][0, int(math.ceil(discard * blocks)):])),
+                seconds=time.perf_counter() - t0)
+
+
+def plan(smoke: bool):
+    """[(h0, P per period, v, t_end)]: three thicknesses at P = 2, two more loads at h0 = 4.5;
+    longer runs at small v (the wall moves 6-12 periods there)."""
+    if smoke:
+        return [(3.0, 2.0, v, 8.0) for v in (0.03, 0.3)]
+    # the thin layer first, longest; the others about half as long (the machine is shared); two
+    # more loads at two velocities
+    long = {0.003: 4000.0, 0.01: 2000.0, 0.03: 1000.0, 0.1: 600.0, 0.3: 600.0}
+    short = {0.003: 2000.0, 0.01: 1000.0, 0.03: 500.0, 0.1: 300.0, 0.3: 300.0}
+    points = [(3.0, 2.0, v, long[v]) for v in DEFAULT_VELOCITIES]
+    points += [(4.5, 2.0, v, short[v]) for v in DEFAULT_VELOCITIES]
+    points += [(4.5, p, v, short[v]) for p in (1.0, 4.0) for v in (0.01, 0.1)]
+    points += [(6.0, 2.0, v, short[v]) for v in DEFAULT_VELOCITIES[::-1]]
+    return points
+
+
+def report(points, png, md, note=""):
+    """friction.png (⟨F⟩/L ± sem against v, per thickness and load) and the markdown table."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, axes = plt.subplots(1, 2, figsize=(8.4, 3.4), dpi=90)
+    groups = {}
+    for p in points:
+        groups.setdefault((p["h0"], p["pressure"]), []).append(p)
+    for (h0, P), rows in sorted(groups.items()):
+        rows = sorted(rows, key=lambda r: r["v"])
+        v = np.array([r["v"] for r in rows])
+        for ax, key, scale in ((axes[0], "F", 1.0), (axes[1], "mu", 1.0)):
+            y = np.array([r[key]["mean"] for r in rows]) * scale
+            e = np.array([r[key]["sem"] for r in rows]) * scale
+            ax.errorbar(v, y, yerr=2 * e, fmt="o-", ms=3, capsize=2,
+                        label=f"h0 = {h0:g}, N = {rows[0]['particles']}, P = {P:g}/period")
+    for ax, lab in zip(axes, ("⟨F⟩ / L", "μ = ⟨F⟩ / ⟨N⟩")):
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel("v")
+        ax.set_ylabel(lab)
+    axes[0].legend(fontsize=6)
+    axes[0].set_title("error bars: ±2 s.e. (block means)", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(png)
+    plt.close(fig)
+    lines = ["| h0 | N | P/period | v | t | ⟨F⟩/L ± s.e. | μ ± s.e. | halves (F/L) | z of halves | ⟨h⟩ ± sd | "
+             "collisions per disc per time | status |", "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+    for p in sorted(points, key=lambda r: (r["pressure"] != 2.0, r["h0"], r["pressure"], r["v"])):
+        F, mu = p["F"], p["mu"]
+        lines.append(f"| {p['h0']:g} | {p['particles']} | {p['pressure']:g} | {p['v']:g} | {p['t_end']:g} | "
+                     f"{F['mean']:.4f} ± {F['sem']:.4f} | {mu['mean']:.4f} ± {mu['sem']:.4f} | "
+                     f"{F['first_half']:.4f} / {F['second_half']:.4f} | {F['halves_z']:+.1f} | "
+                     f"{p['height']:.3f} ± {p['height_sd']:.3f} | {p['collision_rate']:.3g} | {p['status']} |")
+    with open(md, "w") as f:
+        f.write("# Sheared, loaded layer: ⟨F⟩ against v with block errors (`python3.11 -m taifric.layer.friction`)\n\n"
+                + note + "\n\n" + "\n".join(lines) + "\n")
+    return png, md
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--smoke", action="store_true")
+    here = os.path.join(os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))), "renders", "layer")
+    p.add_argument("--json", default=os.path.join(here, "friction_study.json"))
+    p.add_argument("--threads", type=int, default=1)
+    p.add_argument("--report-only", action="store_true")
+    args = p.parse_args(argv)
+    done = []
+    if os.path.exists(args.json):
+        with open(args.json) as f:
+            done = json.load(f)
+    if not args.report_only:
+        import taifric as tf
+        tf.init(threads=args.threads)
+        have = {(d["h0"], d["pressure"], d["v"], d["t_end"]) for d in done}
+        for h0, P, v, t_end in plan(args.smoke):
+            if (h0, P, v, t_end) in have:
+                continue
+            row = run_point(h0, P, v, t_end=t_end, blocks=8 if args.smoke else 20)
+            done.append(row)
+            with open(args.json + ".tmp", "w") as f:
+                json.dump(done, f, indent=1)
+            os.replace(args.json + ".tmp", args.json)
+            print(f"h0={h0} P={P} v={v}: F/L = {row['F']['mean']:.4f} ± {row['F']['sem']:.4f} "
+                  f"(halves z {row['F']['halves_z']:+.1f}) {row['seconds']:.0f} s", flush=True)
+    base = os.path.splitext(args.json)[0]
+    total = sum(d["seconds"] for d in done)
+    note = (f"L = 30 wall periods, N = packing.capacity(30, h0) frictionless discs of r1 = {RADIUS} (K_t = η_t = 0), "
+            f"upper wall under P·L (mass 5), dt = {done[0]['dt'] if done else 0:.3g}; each run cut into 20 equal "
+            f"blocks, the first 4 dropped as the transient; s.e. from the spread of the 16 block means; "
+            f"'halves' = mean of blocks 5-12 / 13-20. {total / 60:.0f} min of one shared core.")
+    report(done, base + ".png", base + ".md", note)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
