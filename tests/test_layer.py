@@ -271,3 +271,27 @@ def test_simulate_runs_a_many_disc_layer_from_the_command_line():
                           "100", "--height", "5", "--t-end", "0.2"], capture_output=True, text=True)
     assert bad.returncode == 2 and len(bad.stderr.strip().splitlines()[-1]) > 0
     assert "at most" in bad.stderr and "Traceback" not in bad.stderr
+
+
+def test_block_statistics_drop_the_transient_and_flag_a_drift():
+    from taifric.layer.friction import block_statistics
+    rng = np.random.default_rng(0)
+    blocks = np.concatenate([[50.0, 20.0, 9.0, 5.0], 1.0 + 0.1 * rng.standard_normal(16)])
+    st = block_statistics(blocks, discard=0.2)
+    assert st["blocks"] == 16
+    assert st["mean"] == pytest.approx(blocks[4:].mean(), rel=1e-15)
+    assert st["sem"] == pytest.approx(blocks[4:].std(ddof=1) / 4, rel=1e-15)
+    assert abs(st["mean"] - 1.0) < 4 * st["sem"] and abs(st["halves_z"]) < 4
+    drifting = block_statistics(np.linspace(1.0, 2.0, 20) + 0.01 * rng.standard_normal(20))
+    assert drifting["halves_z"] > 5          # a ramp: the halves differ by far more than their errors
+    with pytest.raises(ValueError):
+        block_statistics(np.ones(4), discard=0.5)
+
+
+def test_recurring_blocks_are_averaged_over_whole_cycles():
+    from taifric.layer.friction import recurrence
+    cycle = np.array([-0.057, 0.141, -0.169, 0.177, -0.014])
+    rec = recurrence(np.tile(cycle, 4) + 1e-6 * np.arange(20))
+    assert rec["lag"] == 5 and rec["cycles"] == 3
+    assert rec["mean"] == pytest.approx(cycle.mean(), abs=2e-5) and rec["sem"] < 1e-5
+    assert recurrence(np.random.default_rng(1).standard_normal(20)) is None

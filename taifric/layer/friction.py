@@ -54,6 +54,29 @@ def block_statistics(block_means, discard: float = 0.2) -> dict:
                 second_half=float(c.mean()), halves_z=z)
 
 
+def recurrence(block_means, discard: float = 0.2, tolerance: float = 0.1):
+    """A layer locked into a periodic motion (crystallised, slow wall) gives block means that
+    repeat: F is a deterministic function of the wall position, and blocks that are not whole
+    multiples of its period scatter although nothing is random (the block s.e. then over-states
+    the error). This finds the smallest lag p (>= 1 block, at least 2 whole cycles after the
+    transient) with max |b[k + p] - b[k]| <= tolerance × ptp(b), and returns the mean over the
+    last whole cycles and its error (spread of the cycle means / √cycles), or None if the
+    blocks do not recur."""
+    b = np.asarray(block_means, float)
+    # after the transient; else from block 0 (a recurrence that spans the whole run shows that
+    # the transient was over within the first block)
+    for start in (int(math.ceil(discard * len(b))), 0):
+        kept = b[start:]
+        spread = np.ptp(kept)
+        for p in range(1, len(kept) // 2 + 1):
+            if np.max(np.abs(kept[p:] - kept[:-p])) <= tolerance * spread or spread == 0:
+                cycles = len(kept) // p
+                c = kept[len(kept) - cycles * p:].reshape(cycles, p).mean(axis=1)
+                return dict(lag=p, cycles=cycles, first=start, mean=float(c.mean()),
+                            sem=float(c.std(ddof=1) / math.sqrt(cycles)))
+    return None
+
+
 def run_point(h0, pressure, v, box_length=30.0, t_end=1000.0, blocks=20, discard=0.2, seed=1, kt=0.0,
               eta_t=0.0, rotation=False):
     """One loaded, sheared layer: block statistics of F/L and μ, ⟨h⟩, collision rate, z."""
@@ -95,6 +118,16 @@ def plan(smoke: bool):
     return points
 
 
+def best_estimate(point, key="F"):
+    """(mean, s.e.) of F/L or μ: over whole recurrence cycles where the blocks recur (μ then as
+    F / P: under the load ⟨N⟩/L = P), else the block statistics."""
+    rec = recurrence(point["block_F"]) if "block_F" in point else None
+    if rec and rec["lag"] > 1:
+        scale = 1.0 if key == "F" else 1.0 / point["pressure"]
+        return rec["mean"] * scale, rec["sem"] * scale
+    return point[key]["mean"], point[key]["sem"]
+
+
 def report(points, png, md, note=""):
     """friction.png (⟨F⟩/L ± sem against v, per thickness and load) and the markdown table."""
     import matplotlib
@@ -107,9 +140,8 @@ def report(points, png, md, note=""):
     for (h0, P), rows in sorted(groups.items()):
         rows = sorted(rows, key=lambda r: r["v"])
         v = np.array([r["v"] for r in rows])
-        for ax, key, scale in ((axes[0], "F", 1.0), (axes[1], "mu", 1.0)):
-            y = np.array([r[key]["mean"] for r in rows]) * scale
-            e = np.array([r[key]["sem"] for r in rows]) * scale
+        for ax, key in ((axes[0], "F"), (axes[1], "mu")):
+            y, e = np.transpose([best_estimate(r, key) for r in rows])
             ax.errorbar(v, y, yerr=2 * e, fmt="o-", ms=3, capsize=2,
                         label=f"h0 = {h0:g}, N = {rows[0]['particles']}, P = {P:g}/period")
     for ax, lab in zip(axes, ("⟨F⟩ / L", "μ = ⟨F⟩ / ⟨N⟩")):
@@ -118,16 +150,20 @@ def report(points, png, md, note=""):
         ax.set_xlabel("v")
         ax.set_ylabel(lab)
     axes[0].legend(fontsize=6)
-    axes[0].set_title("error bars: ±2 s.e. (block means)", fontsize=8)
+    axes[0].set_title("±2 s.e.; whole recurrence cycles where the blocks recur", fontsize=8)
     fig.tight_layout()
     fig.savefig(png)
     plt.close(fig)
-    lines = ["| h0 | N | P/period | v | t | ⟨F⟩/L ± s.e. | μ ± s.e. | halves (F/L) | z of halves | ⟨h⟩ ± sd | "
-             "collisions per disc per time | status |", "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+    lines = ["| h0 | N | P/period | v | t | ⟨F⟩/L ± s.e. (blocks) | recurring blocks: lag, cycles, ⟨F⟩/L ± s.e. | "
+             "μ ± s.e. | halves (F/L) | z of halves | ⟨h⟩ ± sd | collisions per disc per time | status |",
+             "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
     for p in sorted(points, key=lambda r: (r["pressure"] != 2.0, r["h0"], r["pressure"], r["v"])):
         F, mu = p["F"], p["mu"]
+        rec = recurrence(p["block_F"]) if "block_F" in p else None
+        cyc = (f"{rec['lag']}, {rec['cycles']}, {rec['mean']:.4f} ± {rec['sem']:.4f}" if rec and rec["lag"] > 1
+               else "–")
         lines.append(f"| {p['h0']:g} | {p['particles']} | {p['pressure']:g} | {p['v']:g} | {p['t_end']:g} | "
-                     f"{F['mean']:.4f} ± {F['sem']:.4f} | {mu['mean']:.4f} ± {mu['sem']:.4f} | "
+                     f"{F['mean']:.4f} ± {F['sem']:.4f} | {cyc} | {mu['mean']:.4f} ± {mu['sem']:.4f} | "
                      f"{F['first_half']:.4f} / {F['second_half']:.4f} | {F['halves_z']:+.1f} | "
                      f"{p['height']:.3f} ± {p['height_sd']:.3f} | {p['collision_rate']:.3g} | {p['status']} |")
     with open(md, "w") as f:
