@@ -65,12 +65,15 @@ def worker(job: dict) -> dict:
         sim = LayerSimulation(scene, protocol, dt=DT, steps_per_launch=job.get("spl", 4), skin=SKIN,
                               parallel=job.get("parallel"), sort_every=job.get("sort_every"))
     sim.advance(100)  # compile and warm
-    best = math.inf
+    best, best_cpu = math.inf, math.inf
     for k in range(3):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         sim.advance(100 + (k + 1) * steps)
         best = min(best, time.perf_counter() - t0)
-    return dict(job, steps=steps, seconds=best, ns=best / steps / n * 1e9,
+        best_cpu = min(best_cpu, time.process_time() - c0)
+    # CPU time of this process (all its threads): on a shared, overloaded machine it is what
+    # one thread's cost is; wall time also counts the time the process waited for a core
+    return dict(job, steps=steps, seconds=best, ns=best / steps / n * 1e9, cpu_ns=best_cpu / steps / n * 1e9,
                 mode=getattr(sim, "parallel", "replicas"))
 
 
@@ -126,7 +129,7 @@ def lammps_job(job: dict) -> dict:
         with open(os.path.join(tmp, "in.layer"), "w") as f:
             f.write(LAMMPS_INPUT.format(data="layer.data", mass=4 * RADIUS ** 2, k=scene.stiffness,
                                         eta=scene.damping, skin=SKIN * RADIUS, v=VELOCITY, dt=DT, steps=steps))
-        best = math.inf
+        best, best_cpu = math.inf, math.inf
         for _ in range(3):
             out = subprocess.run([exe, "-in", "in.layer", "-log", "none", "-screen", "log.txt"], cwd=tmp,
                                  capture_output=True, text=True, env=dict(os.environ, OMP_NUM_THREADS="1"))
@@ -134,8 +137,12 @@ def lammps_job(job: dict) -> dict:
             loops = [line for line in text.splitlines() if line.startswith("Loop time of")]
             if out.returncode != 0 or len(loops) < 2:
                 return dict(job, error=(out.stderr or text)[-300:])
-            best = min(best, float(loops[-1].split()[3]))
-    return dict(job, steps=steps, seconds=best, ns=best / steps / n * 1e9)
+            loop = float(loops[-1].split()[3])
+            use = [line for line in text.splitlines() if "% CPU use" in line]
+            share = float(use[-1].split("%")[0]) / 100 if use else 1.0   # LAMMPS' own CPU-use figure
+            best = min(best, loop)
+            best_cpu = min(best_cpu, loop * share)
+    return dict(job, steps=steps, seconds=best, ns=best / steps / n * 1e9, cpu_ns=best_cpu / steps / n * 1e9)
 
 
 def run_job(job: dict) -> dict:
@@ -153,6 +160,7 @@ def interleaved(jobs, repeat):
     for _ in range(repeat):
         for key, job in jobs:
             res = lammps_job(job) if job.get("engine") == "lammps" else run_job(job)
+            print(json.dumps(dict(key=list(key), **res)), file=sys.stderr, flush=True)   # progress
             if "error" in res:
                 best.setdefault(key, res)
                 continue
@@ -169,12 +177,15 @@ def main(argv=None):
     p.add_argument("--worker", default=None, help=argparse.SUPPRESS)
     p.add_argument("--only-lammps", action="store_true", help="only the first table (cost against N, LAMMPS)")
     p.add_argument("--budget", type=float, default=None, help="particle-steps per timed block (default 2e6)")
+    p.add_argument("--sizes", default=None, help="comma-separated N of the first table (default 100,...,10000)")
     args = p.parse_args(argv)
     if args.worker:
         print(json.dumps(worker(json.loads(args.worker))))
         return 0
     budget = args.budget or (2e5 if args.quick else 2e6)
     sizes = [100, 1000] if args.quick else [100, 300, 1000, 3000, 10000]
+    if args.sizes:
+        sizes = [int(x) for x in args.sizes.split(",")]
     small_sizes = [10, 64] if args.quick else [2, 5, 10, 20, 64, 300, 1000, 3000, 10000]
     have_lammps = shutil.which("lmp") or shutil.which("lmp_serial")
     t0 = time.time()
@@ -197,18 +208,23 @@ def main(argv=None):
               "Ours: 1 thread (replicas in parallel: one task, its discs in turn) without spatial sorting "
               "(`sort_every=0`, the engine before it) and with the default (sorted by cell every "
               "4000 steps from N = 500); 2 threads: discs in parallel (4 steps per launch).", "",
-              "| N | 1 thread, unsorted | 1 thread | 2 threads | speed-up 2/1 | LAMMPS 1 rank | "
-              "LAMMPS / ours unsorted | LAMMPS / ours (1 thread) | LAMMPS / ours (2 threads) |",
-              "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+              "CPU ns: the process's CPU time (ours: `time.process_time`; LAMMPS: its loop time × its own "
+              "'% CPU use'), the cost of one thread's work where the cores are oversubscribed; wall ns also "
+              "counts waiting for a core. The 2-thread column is wall time (its CPU time adds both threads).", "",
+              "| N | 1 thread, unsorted (CPU ns) | 1 thread (CPU ns) | LAMMPS 1 rank (CPU ns) | "
+              "LAMMPS / ours unsorted | LAMMPS / ours | 1 thread (wall ns) | 2 threads (wall ns) | "
+              "speed-up 2/1 (wall) | LAMMPS (wall ns) |",
+              "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+    nan = float("nan")
     for n in sizes:
-        u = scaling.get((n, "unsorted", 1), {}).get("ns", float("nan"))
+        u = scaling.get((n, "unsorted", 1), {}).get("cpu_ns", nan)
         a, b = scaling.get((n, "layer", 1), {}), scaling.get((n, "layer", 2), {})
         c = scaling.get((n, "lammps", 1), {"error": "LAMMPS not installed (apt-get install lammps)"})
-        fa, fb = a.get("ns", float("nan")), b.get("ns", float("nan"))
-        fc = c.get("ns", float("nan"))
+        fa, wa, wb = a.get("cpu_ns", nan), a.get("ns", nan), b.get("ns", nan)
+        fc, wc = c.get("cpu_ns", nan), c.get("ns", nan)
         lam = f"{fc:.0f}" if "ns" in c else c.get("error", "")[:60]
-        lines.append(f"| {n} | {u:.0f} | {fa:.0f} | {fb:.0f} | {fa / fb:.2f} | {lam} | {fc / u:.2f} | {fc / fa:.2f} | "
-                     f"{fc / fb:.2f} |")
+        lines.append(f"| {n} | {u:.0f} | {fa:.0f} | {lam} | {fc / u:.2f} | {fc / fa:.2f} | {wa:.0f} | {wb:.0f} | "
+                     f"{wa / wb:.2f} | {wc:.0f} |")
     if not args.only_lammps:
         lines += _crossover_lines(cross, small_sizes) + _launch_lines(launch)
     errors = [r for tab in (scaling, cross, launch) for r in tab.values() if "error" in r]
