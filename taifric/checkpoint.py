@@ -83,7 +83,10 @@ def load_checkpoint(path: str, t_end: float | None = None, average_from: float |
             changes["average_from"] = average_from
         protocol = dataclasses.replace(protocol, **changes)
     scenes = [Scene.from_parameters(p) for p in meta["scenes"]]
-    sim = Simulation(scenes, protocol, **meta["settings"])
+    settings = dict(meta["settings"])
+    if settings.pop("engine", None) == "layer":   # the many-disc engine (taifric.layer)
+        from .layer.simulation import LayerSimulation as Simulation
+    sim = Simulation(scenes, protocol, **settings)
     if sim.n_steps < meta["step"]:
         raise ParameterError("--t-end", "ends before the checkpoint", f">= {meta['time']}")
     _check_windows(sim, np.asarray(meta["stage_steps"], np.int64), int(meta["step"]),
@@ -166,12 +169,8 @@ def graceful_stop(sim, path: str | None):
         sim.writers.remove(stop)
     if received:
         name = signal.Signals(received[0]).name
-        if not hasattr(sim, "snapshot"):  # the many-disc engine keeps no checkpoints yet
-            print(f"taifric simulate: {name} at t = {sim.time:.6g}: stopped (the many-disc engine writes "
-                  "no checkpoint)", file=sys.stderr)
-        else:
-            target = path or "taifric-interrupted.npz"
-            save_checkpoint(sim, target)
-            print(f"taifric simulate: {name} at t = {sim.time:.6g}: checkpoint written to {target}; "
-                  f"continue with: taifric simulate --resume {target}", file=sys.stderr)
+        target = path or "taifric-interrupted.npz"
+        save_checkpoint(sim, target)
+        print(f"taifric simulate: {name} at t = {sim.time:.6g}: checkpoint written to {target}; "
+              f"continue with: taifric simulate --resume {target}", file=sys.stderr)
         raise SystemExit(130 if received[0] == signal.SIGINT else 143)

@@ -59,9 +59,14 @@ def test_api_snapshot_restore_with_records_and_events(tmp_path):
 def test_sigterm_writes_a_checkpoint_and_says_how_to_resume(tmp_path):
     ck = tmp_path / "sig.npz"
     proc = subprocess.Popen([sys.executable, "-m", "taifric.cli", "simulate", "--particles", "2",
-                             "--t-end", "100000", "--checkpoint", str(ck), "--checkpoint-every", "50000"],
+                             "--t-end", "100000", "--checkpoint", str(ck), "--checkpoint-every", "5"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV)
-    time.sleep(6)
+    # the first periodic checkpoint shows the run (and its signal handler) is under way; a fixed
+    # sleep raced the start-up on a loaded machine (the signal came before the handler)
+    deadline = time.monotonic() + 300
+    while not ck.exists() and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert ck.exists(), "no periodic checkpoint was written"
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 143
