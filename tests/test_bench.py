@@ -116,6 +116,21 @@ def test_workprecision_job_runs():
         assert len(r["traj"]["pos"]) == len(r["traj"]["times"]) >= 10
 
 
+@pytest.mark.parametrize("integrator, dt", [("verlet", 0.04 / 2 ** 6), ("rk4", 0.04 / 2 ** 5)])
+def test_refcheck_c_schemes_match_taifric(integrator, dt):
+    """The C series of the cost table (ref_model.c, plain schemes at fixed steps) integrates the
+    scene taifric does: the same <F> (measured: bitwise equal), so their costs compare like for like."""
+    from taifric.bench.peers import c_ref
+    if c_ref.load_model("c") is None:
+        pytest.skip(c_ref.last_error)
+    horizon = dict(threads=1, t_long=4.0, avg_from=2.0)
+    c = common.run_job("refcheck", dict(horizon, runs=[(integrator, dt)]))["rows"][0]
+    t = common.run_job("workprecision", dict(horizon, integrator=integrator, dts=[dt], t_traj=0.2,
+                                             record_every=0.04))["rows"][0]["long"]
+    assert c["status"] == t["status"] == "ok"
+    assert abs(c["F"] - t["F"]) <= 1e-12 * abs(t["F"])
+
+
 def test_bench_subcommand_registers():
     from taifric import bench_cli
     parser = argparse.ArgumentParser()

@@ -80,11 +80,17 @@ def work_precision(quick=False):
     for r in chk["rows"]:
         r["err_F"] = abs(r["F"] - F_ref) / abs(F_ref)
     ref_check["independent"] = chk
+    # float64 sweeps of the plain schemes go down to where the C peers go (the cost table asks
+    # each method for the dt that reaches 1e-6, and the plain schemes converge slowly)
+    deep = {"verlet": 12 if quick else 15, "rk4": 11 if quick else 13}
+    deep_dts = {i: sorted(set(dts[i] + [GRID_TOP / 2 ** k for k in range(1, deep[i] + 1)]), reverse=True)
+                for i in deep}
     series = []
     for prec in precisions:
         for integ in INTEGRATORS:
-            log(f"work-precision {integ} {prec}: {len(dts[integ])} time steps")
-            res = common.run_job("workprecision", dict(base, integrator=integ, dts=dts[integ], precision=prec))
+            sweep = deep_dts[integ] if prec == "f64" and integ in deep_dts else dts[integ]
+            log(f"work-precision {integ} {prec}: {len(sweep)} time steps")
+            res = common.run_job("workprecision", dict(base, integrator=integ, dts=sweep, precision=prec))
             for row in res["rows"]:
                 pt = dict(integrator=integ, precision=prec, dt=row["dt"])
                 tr, lg = row.get("traj", {}), row.get("long", {})
@@ -106,11 +112,9 @@ def work_precision(quick=False):
                     pt["F"] = lg["F"]
                     pt["V"] = lg["V"]
                 series.append(pt)
-    # the C peers at fixed steps: plain verlet and rk4 (ref.c) down to the dt where they converge,
-    # rk4-event (ref_model.c) on the engine's grid; <F> only (CPU time of the long run)
-    deep = {"verlet": 12 if quick else 15, "rk4": 11 if quick else 13}
-    c_runs = [(i, dt) for i in ("verlet", "rk4") for dt in sorted(set(dts[i] + [GRID_TOP / 2 ** k for k in
-                                                                               range(1, deep[i] + 1)]), reverse=True)]
+    # the C peers (ref_model.c) on the same grids: plain verlet and rk4 at fixed steps down to
+    # the dt where they converge, rk4-event on the engine's grid; <F> only (CPU time of the long run)
+    c_runs = [(i, dt) for i in ("verlet", "rk4") for dt in deep_dts[i]]
     c_runs += [("rk4-event", dt) for dt in dts["rk4-event"]]
     log(f"work-precision C peers: {len(c_runs)} runs")
     c_series = []
@@ -121,7 +125,8 @@ def work_precision(quick=False):
         c_series.append(pt)
     rec = recommend(series)
     cost = cost_to_accuracy(series, c_series, t_long)
-    md = wp_markdown(series, ref_check, rec, t_traj, t_long, avg_from) + cost_markdown(cost, t_long, avg_from, deep)
+    md = (wp_markdown(series, ref_check, rec, t_traj, t_long, avg_from)
+          + cost_markdown(cost, ref_check, t_long, avg_from, deep))
     return md, dict(points=series, c_points=c_series, cost=cost, reference=ref_check, recommendation=rec,
                     horizon=dict(t_traj=t_traj, t_long=t_long, avg_from=avg_from))
 
@@ -161,7 +166,7 @@ def cost_to_accuracy(series, c_series, t_long):
     return out
 
 
-def cost_markdown(cost, t_long, avg_from, deep):
+def cost_markdown(cost, ref, t_long, avg_from, deep):
     rows = []
     for name, row in cost.items():
         cells = [name]
@@ -173,16 +178,22 @@ def cost_markdown(cost, t_long, avg_from, deep):
             else:
                 cells.append(f"{d['cpu_per_tu'] * 1e3:.3g} ms (dt {d['dt']:.3g})")
         rows.append(cells)
+    indep = "; ".join(f"C {r['integrator']} at dt = {r['dt']:.3g}: {r['err_F']:.1e}"
+                      for r in ref["independent"].get("rows", []))
     return "\n".join(["### What accuracy costs, per method", "",
                        "CPU time per simulated time unit (one replica, N = 1, one thread, kernels compiled) to reach "
-                       f"a relative <F> error <= 1e-3 ... 1e-6 over [{avg_from:g}, {t_long:g}] against the reference "
-                       "above, at the largest dt of the sweep that meets the level and at which every smaller dt "
-                       "meets it too. taifric: the engine's integrators (the rows of the table above); C: the peers "
-                       f"at fixed steps, plain verlet and rk4 (ref.c) down to dt = 0.04/2^{deep['verlet']} and "
-                       f"0.04/2^{deep['rk4']}, and the "
-                       "event-located rk4 (ref_model.c) on the engine's grid. 'not reached': no safe dt in the "
-                       "sweep (the best error seen and its dt in brackets). The C plain schemes at tiny dt are "
-                       "also the independent check of the reference.", "",
+                       f"a relative <F> error <= 1e-3 ... 1e-6 over [{avg_from:g}, {t_long:g}], at the largest dt of "
+                       "the sweep that meets the level and at which every smaller dt meets it too (a safe region, "
+                       "not a lucky point: the plain schemes' error is erratic, O(dt) at each contact onset and "
+                       "end). Error against the converged reference above: taifric rk4-event, float64, dt = "
+                       f"{ref['dt_fine']:.3g}, which differs from its run at dt = {ref['dt_coarse']:.3g} by "
+                       f"{ref['dF']:.1e} (relative), 50x below the finest level; the C plain schemes at tiny dt, an "
+                       f"independent check, approach it ({indep or 'not run'}). taifric: the engine's integrators "
+                       "(float64 rows of the table above); C: ref_model.c, the same model and contact rule, "
+                       "plain verlet and rk4 at fixed steps and the event-located rk4. The plain schemes (both "
+                       f"codes) are swept down to dt = 0.04/2^{deep['verlet']} (verlet) and 0.04/2^{deep['rk4']} "
+                       "(rk4), rk4-event on the engine's grid. 'not reached': no safe dt in the sweep (the best "
+                       "error seen and its dt in brackets).", "",
                        common.table(["method"] + [f"<F> error <= {lv:g}" for lv in COST_LEVELS], rows), ""])
 
 

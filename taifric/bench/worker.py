@@ -427,28 +427,23 @@ def job_anatomy(p):
 # ---------------------------------------------------------------------------- reference check
 def job_refcheck(p):
     """<F> of the N = 1 scene (h = 1.64, v = 0.02, docs/MODEL.md's start) over [avg_from, t_long] in C
-    at each (integrator, dt) of ``runs``: plain verlet / rk4 (ref.c) and rk4-event (ref_model.c),
-    with the CPU time of each run. An independent check of the rk4-event reference at tiny dt,
-    and the C series of the work-precision diagram. Needs no taifric Simulation."""
+    at each (integrator, dt) of ``runs``, all three schemes in ref_model.c (the whole model, the
+    same contact rule as taifric: plain verlet and rk4 at fixed steps, rk4-event with event
+    location), with the CPU time of each run. An independent check of the rk4-event reference
+    at tiny dt, and the C series of the work-precision diagram. Needs no taifric Simulation."""
     from .peers import c_ref
-    from .peers.scene import ModelProblem, PeerProblem, MODEL_ETA, MODEL_K, MODEL_MASS, MODEL_R1, MODEL_R2, MODEL_S
-    if c_ref.load("c") is None or c_ref.load_model("c") is None:
+    from .peers.scene import ModelProblem
+    if c_ref.load_model("c") is None:
         return dict(skipped=c_ref.last_error, rows=[])
     sc = common.SCENES[1]
     h, v = sc["height"], sc["velocity"]
     rows = []
     for integ, dt in p["runs"]:
         n_steps, n_window = int(round(p["t_long"] / dt)), int(round(p["avg_from"] / dt))
-        if integ == "rk4-event":
-            prob = ModelProblem("rk4-event", np.array([[[1.05, h / 2]]]), np.array([[[-0.05, -0.05]]]), dt,
-                                n_steps, n_window, h, v, 1.0)
-            run = lambda: c_ref.run_model(prob, 1, "c")
-        else:
-            par = np.array([MODEL_K, MODEL_ETA, MODEL_R1, MODEL_R2, MODEL_MASS, h, MODEL_S, v])
-            prob = PeerProblem(integ, np.array([[1.05, h / 2, -0.05, -0.05, 0.0, 0.0]]), par, dt, n_steps, n_window)
-            run = lambda: c_ref.run(prob, 1, "c")
+        prob = ModelProblem(integ, np.array([[[1.05, h / 2]]]), np.array([[[-0.05, -0.05]]]), dt,
+                            n_steps, n_window, h, v, 1.0)
         with common.Timer() as t:
-            st = run()
+            st = c_ref.run_model(prob, 1, "c")
         F = float(prob.F_mean(st)[0])
         rows.append(dict(integrator=integ, dt=dt, F=F, wall=t.wall, cpu=t.cpu,
                          status="ok" if math.isfinite(F) and abs(F) < 1e12 else "unstable"))
