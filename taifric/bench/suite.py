@@ -301,8 +301,9 @@ def plot_work_precision(data, out):
         pts = [p for p in data.get("c_points", []) if p["method"] == method and p["status"] == "ok"]
         if pts:
             e = np.maximum([p["err_F"] for p in pts], 1e-17)
-            axes[1, 0].loglog([p["cpu"] for p in pts], e, ":^", color=color, label=method, ms=4, alpha=0.7)
-            axes[1, 1].loglog([p["dt"] for p in pts], e, ":^", color=color, label=method, ms=4, alpha=0.7)
+            label = f"{method} (ref_model.c)"
+            axes[1, 0].loglog([p["cpu"] for p in pts], e, ":^", color=color, label=label, ms=4, alpha=0.7)
+            axes[1, 1].loglog([p["dt"] for p in pts], e, ":^", color=color, label=label, ms=4, alpha=0.7)
     h = data["horizon"]
     axes[0, 0].set_ylabel(f"trajectory error, t <= {h['t_traj']:g}")
     axes[1, 0].set_ylabel(f"<F> relative error, [{h['avg_from']:g}, {h['t_long']:g}]")
@@ -320,7 +321,7 @@ def plot_work_precision(data, out):
     axes[1, 1].legend(fontsize=7)
     fig.suptitle("taifric work-precision: N = 1, h = 1.64, v = 0.02 (reference: rk4-event f64, small dt)")
     fig.tight_layout()
-    fig.savefig(os.path.join(out, "work_precision.png"), dpi=110)
+    fig.savefig(os.path.join(out, "work_precision.png"), dpi=72)
     plt.close(fig)
 
 
