@@ -70,7 +70,7 @@ def atlas_citations(atlas):
         hc_txt = f", h_c2 = {hc[0]['h']:.3f} ± {hc[0]['err']:.3f}"
     out = {"5": f"{link} (N = 2, paper's law, all windows): F_0 > 0 at h = {fric(0.0) or 'none'} noise-free, "
                 f"at h = {fric(s0) or 'none'} with σ = {s0:g}{hc_txt}; answer to the lifetime question: "
-                f"{atlas['answer']}"
+                f"{_answer(atlas)}"
            if s0 is not None else f"{link}: no small-noise points"}
 
     def occ(block, h, v, cls, sig):
@@ -79,7 +79,19 @@ def atlas_citations(atlas):
                 return p["occupation"].get(cls, 0.0)
         return math.nan
 
-    def life(h, v, cls, sig):
+    def pooled(variant, h, v, sig):
+        """The atlas point pooled over the map and its follow-up runs (rule 7a), if any."""
+        for p in atlas.get("pooled", []):
+            if (p["family"], p["variant"], p["h"], p["v"], p["sigma"]) == ("N2", variant, h, v, sig):
+                return p
+        return None
+
+    def life(h, v, cls, sig, variant="paper"):
+        p = pooled(variant, h, v, sig)
+        l = p and p["lifetimes"].get(cls)
+        if l:
+            return (f"τ = {l['tau']:.3g} [{l['lo']:.3g}, {l['hi']:.3g}] t.u. ({l['exits']} exits, "
+                    f"{p['replicas']} replicas, {p['record']:.3g} t.u. pooled)")
         for block in ("N2-long", "N2"):
             for p in pts:
                 if (p["block"], p["variant"], p["h"], p["v"], p["sigma"]) == (block, "paper", h, v, sig):
@@ -89,6 +101,8 @@ def atlas_citations(atlas):
         return "no residence"
     if s0 is not None:
         o0, o1 = occ("N2", 1.46, 0.01, "1/3|2/3", 0.0), occ("N2", 1.46, 0.01, "1/3|2/3", s0)
+        if pooled("paper", 1.46, 0.01, s0):
+            o1 = pooled("paper", 1.46, 0.01, s0)["occupation"].get("1/3|2/3", 0.0)
         txt = (f"{link} (h = 1.46, v = 0.01): 1/3|2/3 in {o0:.0%} of windows noise-free, {o1:.0%} at σ = {s0:g}; "
                f"its lifetime at σ = {s0:g}: {life(1.46, 0.01, '1/3|2/3', s0)}")
         out["6"] = out["7"] = txt
@@ -99,15 +113,29 @@ def atlas_citations(atlas):
                    if (p["block"], p["h"], p["v"], p["sigma"]) == ("N10-L10", 1.3, 0.03, s10)]
             out["8"] = (f"{link} (N = 10, L = 10, h = 1.3, v = 0.03): 3/7|4/7 in {o0:.0%} of windows noise-free, "
                         f"{o1:.0%} at σ = {s10:g} (most windows: {top[0] if top else 'n/a'})")
-    out["10"] = f"{link}: no rotation variant in the atlas; its N = 2 paper-law rows (figs 5–7) are the nearest"
+    rot = pooled("rotation", 1.46, 0.01, s0) if s0 is not None else None
+    if rot:
+        out["10"] = (f"{link} (rotation variant, η_t = 0.1 η, h = 1.46, v = 0.01): 1/3|2/3 in "
+                     f"{rot['occupation'].get('1/3|2/3', 0.0):.0%} of windows at σ = {s0:g}; its lifetime: "
+                     f"{life(1.46, 0.01, '1/3|2/3', s0, 'rotation')}")
+    else:
+        out["10"] = f"{link}: no rotation variant in the atlas; its N = 2 paper-law rows (figs 5–7) are the nearest"
     return out
+
+
+def _answer(atlas):
+    """The atlas's answer (rules 1–7, map and follow-up pooled), with the map's own (rules 1–6)."""
+    if atlas.get("map_answer") and atlas["map_answer"] != atlas["answer"]:
+        return f"{atlas['answer']} (rules 1–7, map and follow-up runs pooled; by the map's rules 1–6 alone: " \
+               f"{atlas['map_answer']})"
+    return atlas["answer"]
 
 
 def _long_runs(atlas):
     lr = (atlas or {}).get("long_runs") or {}
     if not lr.get("points"):
         return ""
-    return (f" In its long runs ({lr['points']} points at small σ, 4 × 10^4 t.u. each) the most occupied collision "
+    return (f" In its long runs ({lr['points']} points at small σ, the map pooled with its follow-up runs) the most occupied collision "
             f"state has a mean lifetime of at most {lr['tau_max']:.3g} t.u. (95 % upper bound ≤ {lr['hi_max']:.3g}): "
             "the locked states are transients that the discs keep re-entering, and the friction is the average "
             "over that intermittent collision regime, not the property of one lasting state.")
