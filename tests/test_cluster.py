@@ -286,10 +286,12 @@ def test_scheduler_over_tls_with_dask_command_line_workers_gives_the_same_bits(t
 
 
 def test_an_interrupted_cluster_run_resumes_from_its_checkpoint_dir_with_the_same_bits(tmp_path):
-    argv = ["simulate", "--replicas", "4", "--perturb", "0.05", "--seed", "5", "--t-end", "5000"]
+    # long enough (8e6 steps a task) that the run cannot end between its first checkpoint and the
+    # signal: at 5000 t.u. engine v2 sometimes finished first (exit 0, a race, not a bug)
+    argv = ["simulate", "--replicas", "4", "--perturb", "0.05", "--seed", "5", "--t-end", "40000"]
     ckpt, out = tmp_path / "ckpt", tmp_path / "out.npz"
     run = subprocess.Popen([sys.executable, "-m", "taifric.cli", *argv, "--workers", "2", "--task-replicas", "1",
-                            "--checkpoint-dir", str(ckpt), "--checkpoint-every", "100", "--output", str(out)],
+                            "--checkpoint-dir", str(ckpt), "--checkpoint-every", "1000", "--output", str(out)],
                            cwd=ROOT, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     for _ in range(2400):
         if ckpt.exists() and any(p.name.startswith("task-") for p in ckpt.iterdir()) or run.poll() is not None:
