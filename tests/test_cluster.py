@@ -285,6 +285,14 @@ def test_scheduler_over_tls_with_dask_command_line_workers_gives_the_same_bits(t
     assert_same_bits(reference(SMALL), tf.load(str(out)))
 
 
+def _default_sigint():
+    """SIGINT as a shell gives it: a child inherits an ignored disposition and a blocked mask
+    (both survive exec; Python then keeps ignoring the signal). In the whole suite, though not
+    alone, the child ran to its end after the SIGINT (exit 0), twice; this rules both out."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+
+
 def test_an_interrupted_cluster_run_resumes_from_its_checkpoint_dir_with_the_same_bits(tmp_path):
     # long enough (8e6 steps a task) that the run cannot end between its first checkpoint and the
     # signal: at 5000 t.u. engine v2 sometimes finished first (exit 0, a race, not a bug)
@@ -292,7 +300,8 @@ def test_an_interrupted_cluster_run_resumes_from_its_checkpoint_dir_with_the_sam
     ckpt, out = tmp_path / "ckpt", tmp_path / "out.npz"
     run = subprocess.Popen([sys.executable, "-m", "taifric.cli", *argv, "--workers", "2", "--task-replicas", "1",
                             "--checkpoint-dir", str(ckpt), "--checkpoint-every", "1000", "--output", str(out)],
-                           cwd=ROOT, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                           cwd=ROOT, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                           preexec_fn=_default_sigint)
     for _ in range(2400):
         if ckpt.exists() and any(p.name.startswith("task-") for p in ckpt.iterdir()) or run.poll() is not None:
             break
