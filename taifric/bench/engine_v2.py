@@ -21,7 +21,7 @@ import sys
 import tempfile
 import time
 
-REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))  # the checkout root, as bench/lanes.py and bench/layer.py
 ROWS_N = (1, 2, 10)
 INTEGRATORS = ("rk4-event", "rk4", "verlet")
 REPLICAS = (8, 512)
