@@ -102,6 +102,9 @@ def add_parser(sub):
     n.add_argument("--integrator", default=None,
                    help="rk4-event | rk4 | verlet (default: rk4-event; verlet for many discs)")
     n.add_argument("--threads", type=_integer, default=None, help="CPU threads (default: all)")
+    n.add_argument("--lanes", default="auto",
+                   help="auto | on | off: W replicas per thread in SIMD lanes, the same bits (default auto: "
+                        "where measured faster)")
     n.add_argument("--arch", default="cpu", help="cpu | cuda")
     n.add_argument("--precision", default="f64", help="f64 | f32")
     n.add_argument("--json", action="store_true", help="print one JSON object")
@@ -167,7 +170,6 @@ def scenes_from_args(args, protocol=None):
 def _check_memory(points, args, protocol):
     from .integrators import DEFAULT_INTEGRATOR, check_integrator, default_dt
     from .layer import uses_layer_engine
-    from .layer.simulation import layer_memory_estimate
     from .simulation import check_memory, memory_estimate
 
     if args.integrator is not None:
@@ -175,6 +177,7 @@ def _check_memory(points, args, protocol):
     n_schedule = max(max(len(s.velocity), len(s.eta_t)) for s in points)
     stages = protocol.stages(n_schedule)
     if uses_layer_engine(points, args.integrator):
+        from .layer.simulation import layer_memory_estimate
         need = len(points) * layer_memory_estimate(points[0], args.replicas)
     else:
         integrator = args.integrator or DEFAULT_INTEGRATOR
@@ -194,6 +197,8 @@ _NEW_RUN_ONLY = ("particles", "height", "velocity", "box_length", "kt", "eta_t",
 
 def _check_options(args, parser_defaults):
     """Range checks that need no scene: checkpoint cadence, and options unused with --resume."""
+    from .lanes import check_mode
+    check_mode(args.lanes, "--lanes")
     if args.checkpoint_every is not None and not args.checkpoint_every > 0:
         raise ParameterError("--checkpoint-every", f"got {args.checkpoint_every!r}", "(0, inf) time units")
     if args.resume:
@@ -217,21 +222,22 @@ def run_command(args) -> int:
     runtime.init(args.arch, args.precision, args.threads)
     if args.resume:
         sim, meta = checkpoint.load_checkpoint(args.resume, t_end=args.t_end, average_from=args.average_from)
+        if hasattr(sim, "lanes"):  # the small engine (the many-disc engine has no lanes)
+            sim.lanes = args.lanes  # like --threads, a choice of this process (the bits are the same)
+            sim.use_features(sim.features)
         path = args.checkpoint or meta.get("checkpoint") or args.resume
         every = args.checkpoint_every or meta.get("checkpoint_every")
         check_output_path(path, "--checkpoint")
     else:
         sim = simulation_from_args(args)
         path, every = args.checkpoint, args.checkpoint_every
-        from .simulation import Simulation
-        if path and not isinstance(sim, Simulation):
-            raise ParameterError("--checkpoint", "not kept by the many-disc engine yet", "no --checkpoint")
-    writer = checkpoint.Checkpointer(sim, path, every, argv=sys.argv[1:]) if path and every else None
+    if path and every:
+        from .triggers import Periodic
+        sim.writers.append(checkpoint.Checkpointer(
+            path, trigger=Periodic(checkpoint.every_steps(sim, every)),
+            extra=dict(checkpoint=path, checkpoint_every=every, argv=sys.argv[1:])))
     with checkpoint.graceful_stop(sim, path):
-        result = sim.run(progress=args.progress, on_chunk=writer.maybe_write if writer else None,
-                         every_steps=writer.every_steps if writer else None)
-    if writer:
-        writer.write()
+        result = sim.run(progress=args.progress)
     return report(args, result)
 
 
@@ -249,7 +255,8 @@ def simulation_from_args(args):
                         stage_discard=args.stage_discard, average_from=args.average_from)
     from .layer import make_simulation  # the many-disc engine when the scenes need it
     return make_simulation(scenes_from_args(args, protocol), protocol, integrator=args.integrator, dt=args.dt,
-                           record=args.record, record_every=args.record_every, collisions=args.collisions)
+                           record=args.record, record_every=args.record_every, collisions=args.collisions,
+                           lanes=args.lanes)
 
 
 def report(args, result) -> int:

@@ -20,6 +20,7 @@ pytest.importorskip("distributed")
 from taifric import cluster  # noqa: E402
 from taifric.cli import build_parser  # noqa: E402
 from taifric.cli_simulate import simulation_from_args  # noqa: E402
+from taifric.writers import CustomWriter  # noqa: E402
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 ENV = dict(os.environ, PYTHONPATH=ROOT)  # dask workers started by hand import this taifric
@@ -136,12 +137,12 @@ def test_a_worker_killed_mid_run_is_recomputed_from_its_checkpoint_with_the_same
     proto = tf.Protocol(t_end=6000.0)  # ~1-3 s per replica on this machine
     lines, out, started = [], {}, threading.Event()
     sim = tf.Simulation(scenes, proto)  # here: Taichi compiles on the thread of ti.init only
+    sim.writers.append(CustomWriter(lambda p: started.set()))
 
     def go():
         try:
             out["result"] = cluster.run_simulation(sim, client, task_replicas=1, checkpoint_dir=str(tmp_path),
-                                                   checkpoint_every=500.0, on_chunk=lambda p: started.set(),
-                                                   log=lines.append)
+                                                   checkpoint_every=500.0, log=lines.append)
         except BaseException as exc:  # pragma: no cover - reported below
             out["error"] = exc
 
@@ -284,12 +285,23 @@ def test_scheduler_over_tls_with_dask_command_line_workers_gives_the_same_bits(t
     assert_same_bits(reference(SMALL), tf.load(str(out)))
 
 
+def _default_sigint():
+    """SIGINT as a shell gives it: a child inherits an ignored disposition and a blocked mask
+    (both survive exec; Python then keeps ignoring the signal). In the whole suite, though not
+    alone, the child ran to its end after the SIGINT (exit 0), twice; this rules both out."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+
+
 def test_an_interrupted_cluster_run_resumes_from_its_checkpoint_dir_with_the_same_bits(tmp_path):
-    argv = ["simulate", "--replicas", "4", "--perturb", "0.05", "--seed", "5", "--t-end", "5000"]
+    # long enough (8e6 steps a task) that the run cannot end between its first checkpoint and the
+    # signal: at 5000 t.u. engine v2 sometimes finished first (exit 0, a race, not a bug)
+    argv = ["simulate", "--replicas", "4", "--perturb", "0.05", "--seed", "5", "--t-end", "40000"]
     ckpt, out = tmp_path / "ckpt", tmp_path / "out.npz"
     run = subprocess.Popen([sys.executable, "-m", "taifric.cli", *argv, "--workers", "2", "--task-replicas", "1",
-                            "--checkpoint-dir", str(ckpt), "--checkpoint-every", "100", "--output", str(out)],
-                           cwd=ROOT, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            "--checkpoint-dir", str(ckpt), "--checkpoint-every", "1000", "--output", str(out)],
+                           cwd=ROOT, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                           preexec_fn=_default_sigint)
     for _ in range(2400):
         if ckpt.exists() and any(p.name.startswith("task-") for p in ckpt.iterdir()) or run.poll() is not None:
             break
