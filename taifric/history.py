@@ -23,6 +23,13 @@ before goes back to the ndarray (``retire_idle``); ``store`` writes every entry 
 end of the call. Only S_STATE (and Verlet's S_K1, carried between steps) go back: the other
 slots are rebuilt from S_STATE in every step.
 
+Every loop over entries runs at run time (``for e in range(...)``, not ``ti.static``): ``key``,
+``used`` and ``val`` are each one local array indexed at run time, which Taichi keeps as a
+stack array instead of splitting it into scalars, so a wall visit finds its entry with a
+short loop and reads or writes it by index. Unrolled (every entry its own scalars, cap-way
+compares at every visit) the kernel was about twice as large to compile and no faster
+(ARCHITECTURE.md, "State in registers").
+
 ``cap`` is the most semicircles of one wall a disc's lookup can list (the reach over the
 period, or the cell table's width, :func:`history_slots`). The entries held in one step are
 contacts touching within two steps of the current position, all in today's candidate list
@@ -64,20 +71,21 @@ def empty(m: ti.template()):
 
 
 @ti.func
-def _take(m: ti.template(), rep: ti.template(), e: ti.template(), key):
+def _take(m: ti.template(), rep: ti.template(), e, key):
     """Entry e takes contact ``key`` from the ndarray, as an idle contact: ξ (and Verlet's
     carried rate) loaded, the other rates 0, stage and end ξ equal to ξ."""
     xi = rep.xi[rep.r, Lo.S_STATE, key]
     for slot in ti.static(range(Lo.NSLOT)):
-        rep.hist.val[slot, e] = 0.0
-    for slot in ti.static((Lo.S_STATE, Lo.S_TMP, Lo.S_END)):
-        rep.hist.val[slot, e] = xi
-    if ti.static(m.verlet):
-        rep.hist.val[Lo.S_K1, e] = rep.xi[rep.r, Lo.S_K1, key]
+        if ti.static(slot in (Lo.S_STATE, Lo.S_TMP, Lo.S_END)):
+            rep.hist.val[slot, e] = xi
+        elif ti.static(m.verlet and slot == Lo.S_K1):
+            rep.hist.val[slot, e] = rep.xi[rep.r, Lo.S_K1, key]
+        else:
+            rep.hist.val[slot, e] = 0.0
 
 
 @ti.func
-def _give_back(m: ti.template(), rep: ti.template(), e: ti.template(), key):
+def _give_back(m: ti.template(), rep: ti.template(), e, key):
     rep.xi[rep.r, Lo.S_STATE, key] = rep.hist.val[Lo.S_STATE, e]
     if ti.static(m.verlet):
         rep.xi[rep.r, Lo.S_K1, key] = rep.hist.val[Lo.S_K1, e]
@@ -85,47 +93,41 @@ def _give_back(m: ti.template(), rep: ti.template(), e: ti.template(), key):
 
 @ti.func
 def wall_entry(m: ti.template(), rep: ti.template(), i: ti.template(), w: ti.template(), key):
-    """Which of (i, w)'s entries holds ``key`` (0 .. cap - 1), taking it in if none does;
-    -1 (and the overflow flag) if every entry is held by another contact."""
+    """The entry that holds wall contact ``key`` of (i, w), taking it into a free one of
+    (i, w)'s ``cap`` entries if none does; -1 (and the overflow flag) if all are held."""
     base = ti.static((i * 2 + w) * m.cap)
     found = -1
     free = -1
-    for q in ti.static(range(m.cap)):
-        if rep.hist.key[base + q] == key:
-            found = q
-        if rep.hist.key[base + q] < 0:
-            free = q
+    for e in range(base, base + m.cap):
+        held = rep.hist.key[e]
+        if held == key:
+            found = e
+        if held < 0:
+            free = e
     if found < 0:
         if free < 0:
             rep.hist.overflow = 1
         else:
             found = free
-            for q in ti.static(range(m.cap)):
-                if q == free:
-                    rep.hist.key[base + q] = key
-                    _take(m, rep, base + q, key)
+            rep.hist.key[free] = key
+            _take(m, rep, free, key)
     return found
 
 
 @ti.func
-def wall_get(m: ti.template(), rep: ti.template(), i: ti.template(), w: ti.template(), q, slot: ti.template()):
-    """val[slot] of (i, w)'s entry q (0 for q = -1); marks it touched in this step."""
-    base = ti.static((i * 2 + w) * m.cap)
+def wall_get(rep: ti.template(), e, slot: ti.template()):
+    """val[slot] of wall entry e (0 for e = -1); marks it touched in this step."""
     value = 0.0
-    for qq in ti.static(range(m.cap)):
-        if qq == q:
-            value = rep.hist.val[slot, base + qq]
-            rep.hist.used[base + qq] = 1
+    if e >= 0:
+        value = rep.hist.val[slot, e]
+        rep.hist.used[e] = 1
     return value
 
 
 @ti.func
-def wall_put(m: ti.template(), rep: ti.template(), i: ti.template(), w: ti.template(), q, slot: ti.template(),
-             value):
-    base = ti.static((i * 2 + w) * m.cap)
-    for qq in ti.static(range(m.cap)):
-        if qq == q:
-            rep.hist.val[slot, base + qq] = value
+def wall_put(rep: ti.template(), e, slot: ti.template(), value):
+    if e >= 0:
+        rep.hist.val[slot, e] = value
 
 
 def pair_entry(m, i: int, j: int) -> int:
@@ -137,16 +139,14 @@ def pair_entry(m, i: int, j: int) -> int:
 def reset(m: ti.template(), rep: ti.template(), key, first_pair):
     """ξ = 0 for contact ``key`` (a contact begins or ends), in its entry or in the ndarray."""
     held = False
-    for e in ti.static(range(m.history_walls)):
+    for e in range(m.history_walls):
         if rep.hist.key[e] == key:
             rep.hist.val[Lo.S_STATE, e] = 0.0
             held = True
     if ti.static(m.pairs):
-        for i in ti.static(range(m.n)):
-            for j in ti.static(range(i + 1, m.n)):
-                if key == first_pair + (pair_entry(m, i, j) - m.history_walls):
-                    rep.hist.val[Lo.S_STATE, pair_entry(m, i, j)] = 0.0
-                    held = True
+        if key >= first_pair:  # pair keys follow the wall keys, their entries the wall entries
+            rep.hist.val[Lo.S_STATE, m.history_walls + key - first_pair] = 0.0
+            held = True
     if not held:
         rep.xi[rep.r, Lo.S_STATE, key] = 0.0
 
@@ -154,9 +154,10 @@ def reset(m: ti.template(), rep: ti.template(), key, first_pair):
 @ti.func
 def retire_idle(m: ti.template(), rep: ti.template()):
     """Step start: entries no right-hand side touched in the step before go back to the ndarray."""
-    for e in ti.static(range(m.history_walls)):
-        if rep.hist.key[e] >= 0 and rep.hist.used[e] == 0:
-            _give_back(m, rep, e, rep.hist.key[e])
+    for e in range(m.history_walls):
+        held = rep.hist.key[e]
+        if held >= 0 and rep.hist.used[e] == 0:
+            _give_back(m, rep, e, held)
             rep.hist.key[e] = -1
         rep.hist.used[e] = 0
 
@@ -164,38 +165,39 @@ def retire_idle(m: ti.template(), rep: ti.template()):
 @ti.func
 def store(m: ti.template(), rep: ti.template(), first_pair):
     """End of the call: every entry back to the ndarray."""
-    for e in ti.static(range(m.history_walls)):
-        if rep.hist.key[e] >= 0:
-            _give_back(m, rep, e, rep.hist.key[e])
+    for e in range(m.history_walls):
+        held = rep.hist.key[e]
+        if held >= 0:
+            _give_back(m, rep, e, held)
     if ti.static(m.pairs):
-        for p in ti.static(range(m.history_entries - m.history_walls)):
-            _give_back(m, rep, m.history_walls + p, first_pair + p)
+        for e in range(m.history_walls, m.history_entries):
+            _give_back(m, rep, e, first_pair + e - m.history_walls)
 
 
 @ti.func
 def combine(m: ti.template(), rep: ti.template(), dst: ti.template(), base: ti.template(), coeff,
             k: ti.template()):
     """ξ[dst] = ξ[base] + coeff ξ[k] in every entry."""
-    for e in ti.static(range(m.history_entries)):
+    for e in range(m.history_entries):
         rep.hist.val[dst, e] = rep.hist.val[base, e] + coeff * rep.hist.val[k, e]
 
 
 @ti.func
 def copy(m: ti.template(), rep: ti.template(), dst: ti.template(), src: ti.template()):
-    for e in ti.static(range(m.history_entries)):
+    for e in range(m.history_entries):
         rep.hist.val[dst, e] = rep.hist.val[src, e]
 
 
 @ti.func
 def clear(m: ti.template(), rep: ti.template(), dst: ti.template()):
-    for e in ti.static(range(m.history_entries)):
+    for e in range(m.history_entries):
         rep.hist.val[dst, e] = 0.0
 
 
 @ti.func
 def rk4_end(m: ti.template(), rep: ti.template(), sixth):
     """ξ[S_END] = ξ + h/6 (k1 + 2 k2 + 2 k3 + k4), summed left to right."""
-    for e in ti.static(range(m.history_entries)):
+    for e in range(m.history_entries):
         rep.hist.val[Lo.S_END, e] = rep.hist.val[Lo.S_STATE, e] + sixth * (
             rep.hist.val[Lo.S_K1, e] + 2.0 * rep.hist.val[Lo.S_K2, e] + 2.0 * rep.hist.val[Lo.S_K3, e]
             + rep.hist.val[Lo.S_K4, e])
@@ -213,15 +215,15 @@ class _Preload(Visitor):
     @ti.func
     def wall(ctx: ti.template(), env: ti.template(), key, i: ti.template(), w: ti.template(), sep, radius_j):
         entry = wall_entry(env.m, env.rep, i, w, key)
-        wall_get(env.m, env.rep, i, w, entry, Lo.S_STATE)  # marked touched: kept through the first step
+        wall_get(env.rep, entry, Lo.S_STATE)  # marked touched: kept through the first step
 
 
 @ti.func
 def preload(m: ti.template(), geo: ti.template(), rep: ti.template(), y: ti.template(), first_pair):
     """Start of a call: the pairs and every candidate wall contact of y into entries."""
     if ti.static(m.pairs):
-        for p in ti.static(range(m.history_entries - m.history_walls)):
-            _take(m, rep, m.history_walls + p, first_pair + p)
+        for e in range(m.history_walls, m.history_entries):
+            _take(m, rep, e, first_pair + e - m.history_walls)
     unused = 0
     env = ti.static(_PreloadEnv(m, rep))
     scan_contacts(m, geo, y, _Preload, unused, env)

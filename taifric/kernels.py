@@ -15,6 +15,7 @@ engine, :mod:`taifric.kernels_v1` (state in ndarray slots, N a runtime number), 
 both give the same bits.
 """
 
+import contextlib
 import dataclasses
 import functools
 
@@ -143,17 +144,40 @@ def _registers_for(features: Features):
         kernel = kernel_for(state)
         if kernel is None:
             return _general(features)["advance"](state, step_begin, step_end, rec, rec_first)
-        kernel(*state.arrays(), rec, np.zeros((1, 4), state.y.dtype), *state.numbers(),
-               int(step_begin), int(step_end), int(rec_first), 0)
+        with _compile_settings(features):
+            kernel(*state.arrays(), rec, np.zeros((1, 4), state.y.dtype), *state.numbers(),
+                   int(step_begin), int(step_end), int(rec_first), 0)
 
     def probe(state, out):
         kernel = kernel_for(state)
         if kernel is None:
             return _general(features)["probe"](state, out)
         # the same kernel in its probe mode: one kernel to compile or load at start-up
-        kernel(*state.arrays(), np.zeros((1, 1, 1), state.y.dtype), out, *state.numbers(), 0, 0, 0, 1)
+        with _compile_settings(features):
+            kernel(*state.arrays(), np.zeros((1, 1, 1), state.y.dtype), out, *state.numbers(), 0, 0, 0, 1)
 
     return {"advance": advance, "probe": probe}
+
+
+@contextlib.contextmanager
+def _compile_settings(features: Features):
+    """Compile a tangential-spring kernel without Taichi's CFG optimisation (its
+    store-to-load forwarding and dead-store passes; LLVM's own optimisation stays on): those
+    passes took most of the cold compile (reaching-definition analysis over the history
+    entries' stores), measured 73 s -> 17 s of CPU for N = 2 rk4-event, at the same speed
+    and bits (ARCHITECTURE.md, "State in registers"). Only a launch that compiles reads the
+    setting; it is restored at once, so no other kernel sees it."""
+    if not features.tangential_spring:
+        yield
+        return
+    from taichi.lang import impl
+    cfg = impl.current_cfg()
+    saved = cfg.cfg_optimization
+    cfg.cfg_optimization = False
+    try:
+        yield
+    finally:
+        cfg.cfg_optimization = saved
 
 
 @functools.lru_cache(maxsize=None)

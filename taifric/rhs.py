@@ -148,14 +148,14 @@ def _visitor(m):
                 xi = 0.0
                 if ti.static(m.tangential_spring):
                     entry = history.wall_entry(m, env.rep, i, w, key)
-                    xi = history.wall_get(m, env.rep, i, w, entry, env.xi_src)
+                    xi = history.wall_get(env.rep, entry, env.xi_src)
                 f, slip, ft, energy = contact_force(
                     m, sep / dist, overlap, vec2(env.wall_velocity * w, 0.0) - vel_i, radius_i, spin_i,
                     radius_j, 0.0, xi, env.rep.stiffness, env.rep.damping, env.rep.stiffness_t, env.damping_t)
                 acc.elastic += energy
                 acc.deepest = ti.max(acc.deepest, overlap)
                 if ti.static(m.tangential_spring):
-                    history.wall_put(m, env.rep, i, w, entry, env.xi_dst, slip)
+                    history.wall_put(env.rep, entry, env.xi_dst, slip)
                 if ti.static(m.tangential and m.rotation):
                     acc.torque += lever_arm(radius_i, overlap, m.contact_lever) * ft
                 acc.force += f
