@@ -323,3 +323,23 @@ def test_c_peers_are_skipped_with_a_one_line_note_without_a_compiler(tmp_path):
     for name in ("C -O3", "C model (ref_model.c)"):
         assert row[name] == {"skipped": "no C compiler (cc, gcc, clang) on PATH"}
     assert row["NumPy"]["dF"] <= TOL
+
+
+@pytest.mark.parametrize("integrator", ["rk4", "verlet"])
+def test_runtime_loop_prototype_gives_the_c_models_bits(integrator):
+    """bench/proto_runtime.py (particle loops at run time, one kernel for any N <= 16) integrates
+    N discs with walls and pairs operation for operation as ref_model.c: bitwise equal final
+    states for N = 3 and 5 (the pairs meet), so its ns compare like for like."""
+    from taifric.bench import proto_runtime
+    from taifric.bench.peers.scene import ModelProblem
+    if c_ref.load_model("c") is None:
+        pytest.skip(c_ref.last_error)
+    rng = np.random.default_rng(3)
+    for n in (3, 5):
+        x = 1.0 + (np.arange(n) + 0.5) * 0.9 + rng.uniform(-0.05, 0.05, (2, n))
+        positions = np.stack([x, 0.65 + rng.uniform(-0.05, 0.05, (2, n))], axis=2)
+        velocities = rng.uniform(-0.5, 0.5, (2, n, 2))
+        problem = ModelProblem(integrator, positions, velocities, 2e-3, 600, 300, 1.3, 0.03, float(n))
+        final = proto_runtime.run(problem)
+        assert np.all(np.isfinite(final))
+        assert np.array_equal(final, c_ref.run_model(problem))

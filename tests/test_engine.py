@@ -15,7 +15,8 @@ import taifric as tf
 from taifric import kernels
 from taifric import layout as Lo
 
-ALL_RECORDS = ("F", "N", "X", "wall_velocity", "pull", "energy", "position", "velocity", "angle", "spin", "gap")
+ALL_RECORDS = ("F", "N", "X", "wall_velocity", "pull", "energy", "position", "velocity", "angle", "spin", "gap",
+               "contacts", "contact_load")
 
 
 def _pair(scenes, protocol, general_walls=False, **kw):

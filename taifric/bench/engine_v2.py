@@ -182,10 +182,11 @@ def startup(repeat: int):
     return best, min(whole), bare
 
 
-def _spawn(args, env=None):
+def _spawn(args, env=None, module="taifric.bench.engine_v2"):
+    """The last stdout line (JSON) of ``python -m module args`` run from the checkout root."""
     full = dict(os.environ, PYTHONPATH=REPO + os.pathsep + os.environ.get("PYTHONPATH", ""))
     full.update(env or {})
-    p = subprocess.run([sys.executable, "-m", "taifric.bench.engine_v2"] + args, capture_output=True, text=True,
+    p = subprocess.run([sys.executable, "-m", module] + args, capture_output=True, text=True,
                        env=full, cwd=REPO, timeout=3600)
     if p.returncode != 0:
         raise RuntimeError(p.stderr[-3000:])
