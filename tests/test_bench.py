@@ -96,8 +96,9 @@ def test_peers_job_runs_in_a_worker(integrator, n, dt):
     (rk4-event, N = 2: the C model with the perturbed starts of the ensemble) gives taifric's <F>."""
     res = common.run_job("peers", dict(threads=1, integrator=integrator, dt=dt, particles=n, replicas=[2], budget=200,
                                        min_steps=100, numpy_max_R=2, numpy_budget=100, repeat=1,
-                                       peers=["C -O3", "NumPy", "C model (ref_model.c)"]))  # no JIT compiles
-    row = res["rows"][0]
+                                       peers=["C -O3", "NumPy", "C model (ref_model.c)", "taifric former engine"]))
+    row = res["rows"][0]  # no JIT compiles (Numba, Warp, JAX); the former engine: one Taichi kernel
+    assert row["taifric former engine"]["dF"] == 0.0  # the same bits as the register engine
     assert row["taifric"]["ns"] > 0
     if integrator == "rk4-event" and c_ref.load_model() is not None:
         assert "dF" in row["C model (ref_model.c)"]

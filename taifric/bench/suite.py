@@ -389,7 +389,9 @@ def scaling(quick=False, integrator="rk4-event", dt=None):
     rounds = 1 if quick else 4
     Ns = [1] if quick else [1, 2, 10]
     Rs = [8] if quick else [8, 64, 512]
-    p = dict(integrator=integrator, dt=dt, particles=Ns, replicas=Rs, budget=2e4 if quick else 4e5,
+    # 4e6 particle-steps a run (about 1 s on one thread): shorter runs (4e5 before) measured the
+    # launch and the thread pool's wake-up as much as the stepping (R = 512 ran 781 steps)
+    p = dict(integrator=integrator, dt=dt, particles=Ns, replicas=Rs, budget=2e4 if quick else 4e6,
              min_steps=50 if quick else 200, repeat=1)
     best = {}
     for k in range(rounds):
@@ -444,7 +446,7 @@ def compile_time(quick=False):
 
 
 # ============================================================================ peers
-PEER_NAMES = ["C -O3", "C model (ref_model.c)", "C -O3 -march=native", "C SIMD lanes (native)", "Numba",
+PEER_NAMES = ["taifric lanes", "taifric former engine", "C -O3", "C model (ref_model.c)", "C -O3 -march=native", "C SIMD lanes (native)", "Numba",
               "Warp (CPU)", "JAX (jit + vmap)", "taichi register-local prototype", "NumPy"]
 #: the engine's default dt with pair contacts (taifric.integrators.DEFAULT_DT_WITH_PAIRS)
 ENGINE_DT_PAIRS = {"rk4-event": 2.5e-3, "rk4": 5e-4, "verlet": 2.5e-4}
@@ -505,7 +507,11 @@ def peers_markdown(res):
                     "same integrator and dt (the engine's defaults), in one process, interleaved (taifric, C, ..., "
                     "taifric, C, ...) and best of the repeats. Entries: ns per particle-step and taifric's time over "
                     "the peer's (> 1: taifric is slower). taifric is timed as its kernel work (`Simulation.advance` "
-                    "to the end); building the Result afterwards (Python, ~23 µs per replica) is not counted. One "
+                    "to the end); building the Result afterwards (Python, ~23 µs per replica) is not counted. 'taifric': "
+                    "the scalar register engine (lanes off); 'taifric lanes': the same run with lanes='on' (W replicas "
+                    "per thread in SIMD lanes, taifric.lanes; the same bits); 'taifric former engine': kernels_v1, the "
+                    "engine before the register rewrite (state in ndarray slots; today the general path above "
+                    "MAX_COMPILED_PARTICLES, so its N = 10 rows are the default engine). One "
                     "thread: CPU time (per core; a shared machine deschedules processes, CPU time does not count "
                     "that); two threads: wall clock. 'C model' is ref_model.c: the whole model (pairs, tangential, "
                     "the event-located RK4 with the engine's event rule), written from MODEL.md, scalar, OpenMP over "

@@ -76,6 +76,38 @@ def _peer_list(p, integ, n):
     return peers
 
 
+#: taifric itself in other forms, timed beside the default engine (columns of the peers table)
+ENGINE_VARIANTS = ("taifric lanes", "taifric former engine")
+
+
+def _engine_variants(p, tf, integ, n, R):
+    """{variant name: None, or why it does not serve this row} for ENGINE_VARIANTS."""
+    from taifric import lanes
+    out = {}
+    for name in ENGINE_VARIANTS:
+        if p.get("peers") is not None and name not in p["peers"]:
+            continue
+        if name == "taifric lanes":
+            why = lanes.unsupported(_sim(tf, n, R, integ, p["dt"], 4).features)
+            out[name] = f"lanes do not serve it ({why})" if why else None
+        else:
+            out[name] = None
+    return out
+
+
+def _engine_variant(make, name):
+    """A Simulation from ``make(**kw)`` in one of the forms: "taifric" (the scalar register
+    engine, lanes off), or one of ENGINE_VARIANTS."""
+    from taifric import kernels
+    if name == "taifric lanes":
+        return make(lanes="on")
+    sim = make(lanes="off")
+    if name == "taifric former engine":  # kernels_v1, the engine before the register rewrite
+        g = kernels._general(sim.features)
+        sim._advance, sim._probe = g["advance"], g["probe"]
+    return sim
+
+
 def job_peers(p):
     """taifric and every peer on one scene (N = 1, 2 or 10), same problem, side by side.
 
@@ -95,7 +127,7 @@ def job_peers(p):
     rows = []
     for R in p["replicas"]:
         n_steps = common.steps_for(p["budget"], R, n, p["min_steps"])
-        sim_factory = lambda ns=n_steps: _sim(tf, n, R, integ, dt, ns)
+        sim_factory = lambda ns=n_steps, **kw: _sim(tf, n, R, integ, dt, ns, **kw)
         base = sim_factory()
         row = dict(R=R, N=n, n_steps=base.n_steps)
         tasks = {}
@@ -112,14 +144,22 @@ def job_peers(p):
                     continue
                 q = make[kind](_sim(tf, n, R, integ, dt, common.steps_for(p["numpy_budget"], R, n, 200)))
             tasks[name] = (q, fn)
-        best = {name: [math.inf, math.inf, None] for name in ["taifric"] + list(tasks)}
+        variants = _engine_variants(p, tf, integ, n, R)
+        for name, why in variants.items():
+            if why:
+                row[name] = dict(skipped=why)
+        variants = [name for name, why in variants.items() if not why]
+        best = {name: [math.inf, math.inf, None] for name in ["taifric"] + variants + list(tasks)}
         for k in range(repeat):
-            run = _Kernel(sim_factory())
-            with common.Timer() as t:
-                run()
-            res = run.result()
-            b = best["taifric"]
-            b[0], b[1], b[2] = min(b[0], t.wall), min(b[1], t.cpu), np.asarray(res.F_mean, float)
+            for name in ["taifric"] + variants:
+                run = _Kernel(_engine_variant(sim_factory, name))
+                if k == 0 and name != "taifric":
+                    _Kernel(_engine_variant(lambda **kw: sim_factory(4, **kw), name))()  # compile
+                with common.Timer() as t:
+                    run()
+                res = run.result()
+                b = best[name]
+                b[0], b[1], b[2] = min(b[0], t.wall), min(b[1], t.cpu), np.asarray(res.F_mean, float)
             for name, (q, fn) in tasks.items():
                 if k == 0:
                     fn(q)  # warm: JIT compiles (Numba, Warp, JAX, Taichi), page-in
