@@ -143,20 +143,13 @@ def _threads() -> int:
     return max(1, int(getattr(impl.current_cfg(), "cpu_max_num_threads", 1)))
 
 
-class _light_optimisation:
+def _light_optimisation():
     """Compile a lanes kernel without Taichi's own IR optimisation passes (LLVM's stay on).
     Measured on the W-wide scalarised code: cold compile 34 s -> 5 s (W = 4, verlet, N = 1),
     W = 8 did not finish in 4 min with them; still the scalar engine's bits. Only the first
     launch compiles; the setting is restored at once, so no other kernel sees it."""
-
-    def __enter__(self):
-        from taichi.lang import impl
-        self.cfg = impl.current_cfg()
-        self.saved = self.cfg.advanced_optimization
-        self.cfg.advanced_optimization = False
-
-    def __exit__(self, *exc):
-        self.cfg.advanced_optimization = self.saved
+    from .runtime import ir_passes
+    return ir_passes(False)
 
 
 # ---------------------------------------------------------------------------- compile-time model

@@ -43,6 +43,7 @@ def init(arch: str = "cpu", precision: str = "f64", threads: int | None = None, 
     # (benchmarks only).
     kwargs = dict(default_fp=ti.f64 if precision == "f64" else ti.f32,
                   fast_math=os.environ.get("TAIFRIC_FAST_MATH", "0") == "1",
+                  advanced_optimization=not light_compile(),
                   log_level=ti.WARN if quiet else ti.INFO)
     if threads is not None:
         kwargs["cpu_max_num_threads"] = int(threads)
@@ -63,6 +64,47 @@ def init(arch: str = "cpu", precision: str = "f64", threads: int | None = None, 
         raise ParameterError("arch", "CUDA is not available on this machine", "cpu")
     _state.update(initialised=True, arch=arch, precision=precision,
                   threads=None if threads is None else int(threads))
+
+
+def light_compile() -> bool:
+    """TAIFRIC_LIGHT_COMPILE=1: compile without Taichi's own IR optimisation passes
+    (``advanced_optimization=False``; LLVM's -O passes stay). Measured on the register engine
+    (ARCHITECTURE.md, "Light compile"): cold compiles 4-7x faster and 2-3x less memory, the
+    same bits (tests/test_runtime.py compares against a default build), runs up to 30 % slower
+    (N = 2 rk4-event). The test suite sets it (tests/conftest.py); the default is off."""
+    value = os.environ.get("TAIFRIC_LIGHT_COMPILE", "0")
+    if value not in ("0", "1"):
+        raise ParameterError("TAIFRIC_LIGHT_COMPILE", f"got {value!r}", "0 (default) or 1")
+    return value == "1"
+
+
+class ir_passes:
+    """Compile (first launch) with Taichi's IR optimisation passes on or off, whatever
+    TAIFRIC_LIGHT_COMPILE says; the setting is restored at once, so no other kernel sees it.
+
+        with ir_passes(False): kernel(...)   # the lanes: the passes blow up on W-wide code
+        with ir_passes(True): kernel(...)    # the layer: Taichi 1.7 aborts in LLVM without them
+    """
+
+    def __init__(self, on: bool):
+        self.on = bool(on)
+
+    def __enter__(self):
+        from taichi.lang import impl
+        self.cfg = impl.current_cfg()
+        self.saved = self.cfg.advanced_optimization
+        self.cfg.advanced_optimization = self.on
+
+    def __exit__(self, *exc):
+        self.cfg.advanced_optimization = self.saved
+
+
+def with_ir_passes(kernel):
+    """``kernel`` launched under ``ir_passes(True)`` (same arguments, same result)."""
+    def launch(*args):
+        with ir_passes(True):
+            return kernel(*args)
+    return launch
 
 
 def available_cores() -> int:

@@ -4,6 +4,10 @@ import os
 import pytest
 
 os.environ.setdefault("MPLBACKEND", "Agg")
+# Kernels compile without Taichi's IR optimisation passes (4-7x faster cold compiles, the same
+# bits: tests/test_runtime.py::test_light_compile_gives_the_default_builds_bits checks that
+# against a default build); set before taifric.init, so subprocesses (CLI, workers) inherit it.
+os.environ.setdefault("TAIFRIC_LIGHT_COMPILE", "1")
 
 
 @pytest.fixture(scope="session", autouse=True)

@@ -134,7 +134,9 @@ def _executing(dask_worker):
 
 def test_a_worker_killed_mid_run_is_recomputed_from_its_checkpoint_with_the_same_bits(client, tmp_path):
     scenes = tf.replicate(tf.Scene(particles=1, height=1.64, velocity=0.02), 4, perturb=0.05, seed=11)
-    proto = tf.Protocol(t_end=6000.0)  # ~1-3 s per replica on this machine
+    # 60000 t.u. = 1.2e7 steps, ~2 s a replica with engine v2 (170 ns a step): at 6000 t.u. a task
+    # could end between its first checkpoint and the kill (no "recomputed" line; seen once cold)
+    proto = tf.Protocol(t_end=60000.0)
     lines, out, started = [], {}, threading.Event()
     sim = tf.Simulation(scenes, proto)  # here: Taichi compiles on the thread of ti.init only
     sim.writers.append(CustomWriter(lambda p: started.set()))
@@ -142,7 +144,7 @@ def test_a_worker_killed_mid_run_is_recomputed_from_its_checkpoint_with_the_same
     def go():
         try:
             out["result"] = cluster.run_simulation(sim, client, task_replicas=1, checkpoint_dir=str(tmp_path),
-                                                   checkpoint_every=500.0, log=lines.append)
+                                                   checkpoint_every=5000.0, log=lines.append)
         except BaseException as exc:  # pragma: no cover - reported below
             out["error"] = exc
 

@@ -1,4 +1,5 @@
 """Runtime: precision and threads are per process (subprocesses here)."""
+import os
 import subprocess
 import sys
 import textwrap
@@ -100,3 +101,40 @@ def test_the_remembered_sources_give_taichi_the_same_tree():
         for name, value in saved.items():
             setattr(kernel_impl, name, value)
     assert patched == plain + plain
+
+
+_BITS_SCRIPT = textwrap.dedent("""
+    import sys, numpy as np, taifric as tf
+    tf.init(threads=1)
+    one = tf.Scene(particles=1, height=1.64, velocity=0.02)  # the default integrator, rk4-event
+    two = tf.Scene(particles=2, height=1.46, velocity=0.02, box_length=2.0, kt=42.0, eta_t=8.39,
+                   rotation=True)
+    a = tf.Simulation([one], tf.Protocol(t_end=60.0)).run()
+    b = tf.Simulation([two, two.replace(velocity=0.03)], tf.Protocol(t_end=20.0), integrator="rk4").run()
+    np.save(sys.argv[1], np.concatenate([a.final_state.ravel(), b.final_state.ravel(),
+                                         np.ravel(a.F_mean), np.ravel(b.F_mean)]))
+""")
+
+
+def test_light_compile_gives_the_default_builds_bits(tmp_path):
+    """The suite compiles with TAIFRIC_LIGHT_COMPILE=1 (conftest.py): without Taichi's IR
+    optimisation passes. A build with them (the default a user gets) must give the same bits:
+    the default rk4-event with one disc, and rk4 with two discs, tangential history and rotation
+    (contact onsets and ends in both runs), final states and averages compared bitwise."""
+    out = {}
+    for light in ("1", "0"):
+        path = tmp_path / f"light{light}.npy"
+        env = dict(os.environ, TAIFRIC_LIGHT_COMPILE=light)
+        subprocess.run([sys.executable, "-c", _BITS_SCRIPT, str(path)], check=True, capture_output=True, env=env)
+        out[light] = np.load(path)
+    assert np.all(np.isfinite(out["0"]))
+    assert np.array_equal(out["1"], out["0"])
+
+
+def test_a_bad_light_compile_setting_is_one_line(tmp_path):
+    env = dict(os.environ, TAIFRIC_LIGHT_COMPILE="yes")
+    p = subprocess.run([sys.executable, "-m", "taifric", "simulate", "--t-end", "1"], capture_output=True,
+                       text=True, env=env)
+    assert p.returncode == 2
+    assert "TAIFRIC_LIGHT_COMPILE" in p.stderr and "0 (default) or 1" in p.stderr
+    assert "Traceback" not in p.stderr

@@ -44,6 +44,7 @@ import taichi as ti
 from ..contact import contact_force, lever_arm, spring_energy
 from ..drives import wall_acceleration
 from ..geometry import BOX_ORIGIN, minimum_image, wrap
+from ..runtime import with_ir_passes
 
 vec2 = ti.math.vec2
 
@@ -561,7 +562,10 @@ def build(features: LayerFeatures):
             out[r, i, 0] = force.x
             out[r, i, 1] = force.y
 
-    return {"prime": prime, "step": step, "advance": advance, "pair_forces": pair_forces}
+    # with Taichi's IR passes even under TAIFRIC_LIGHT_COMPILE=1: without them Taichi 1.7 aborts
+    # in LLVM's StoreInst assertion compiling pair_forces (measured; ARCHITECTURE "Light compile")
+    return {name: with_ir_passes(k) for name, k in
+            dict(prime=prime, step=step, advance=advance, pair_forces=pair_forces).items()}
 
 
 @functools.lru_cache(maxsize=None)
@@ -585,4 +589,4 @@ def all_pairs(clamp: bool = False):
                         force += f
             out[i, 0] = force.x
             out[i, 1] = force.y
-    return kernel
+    return with_ir_passes(kernel)
