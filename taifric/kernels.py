@@ -28,6 +28,7 @@ from .event_rk4 import rk4_event
 from .flags import Log, init_flags, sync_flags
 from .noise import kick_registers
 from .rhs import Replica, _visitor, contact_tally, derivative, tally_visitor
+from .runtime import compile_settings
 from .scan import Geometry, pair_separation, wall_keys, wall_table
 from .steppers import copy_xi, rk4, verlet
 
@@ -159,25 +160,15 @@ def _registers_for(features: Features):
     return {"advance": advance, "probe": probe}
 
 
-@contextlib.contextmanager
 def _compile_settings(features: Features):
-    """Compile a tangential-spring kernel without Taichi's CFG optimisation (its
-    store-to-load forwarding and dead-store passes; LLVM's own optimisation stays on): those
-    passes took most of the cold compile (reaching-definition analysis over the history
-    entries' stores), measured 73 s -> 17 s of CPU for N = 2 rk4-event, at the same speed
-    and bits (ARCHITECTURE.md, "State in registers"). Only a launch that compiles reads the
-    setting; it is restored at once, so no other kernel sees it."""
-    if not features.tangential_spring:
-        yield
-        return
-    from taichi.lang import impl
-    cfg = impl.current_cfg()
-    saved = cfg.cfg_optimization
-    cfg.cfg_optimization = False
-    try:
-        yield
-    finally:
-        cfg.cfg_optimization = saved
+    """A tangential-spring kernel compiles without Taichi's CFG optimisation (its
+    store-to-load forwarding and dead-store passes; LLVM's own optimisation stays on): they
+    took most of its cold compile (reaching-definition analysis over the history entries'
+    stores), measured 73 s -> 17-20 s of CPU for N = 2 rk4-event, the same bits, 2-10 %
+    slower (ARCHITECTURE.md, "State in registers"). Other kernels: as built."""
+    if features.tangential_spring:
+        return compile_settings(cfg_optimization=False)
+    return contextlib.nullcontext()
 
 
 @functools.lru_cache(maxsize=None)

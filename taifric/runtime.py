@@ -78,25 +78,36 @@ def light_compile() -> bool:
     return value == "1"
 
 
-class ir_passes:
+class compile_settings:
+    """Taichi compile options (``impl.current_cfg()`` attributes) for the launches inside: only
+    a first launch compiles and reads them; they are restored at once, so no other kernel
+    sees them. ``with compile_settings(cfg_optimization=False): kernel(...)``."""
+
+    def __init__(self, **options):
+        self.options = options
+
+    def __enter__(self):
+        from taichi.lang import impl
+        self.cfg = impl.current_cfg()
+        self.saved = {name: getattr(self.cfg, name) for name in self.options}
+        for name, value in self.options.items():
+            setattr(self.cfg, name, value)
+
+    def __exit__(self, *exc):
+        for name, value in self.saved.items():
+            setattr(self.cfg, name, value)
+
+
+class ir_passes(compile_settings):
     """Compile (first launch) with Taichi's IR optimisation passes on or off, whatever
-    TAIFRIC_LIGHT_COMPILE says; the setting is restored at once, so no other kernel sees it.
+    TAIFRIC_LIGHT_COMPILE says.
 
         with ir_passes(False): kernel(...)   # the lanes: the passes blow up on W-wide code
         with ir_passes(True): kernel(...)    # the layer: Taichi 1.7 aborts in LLVM without them
     """
 
     def __init__(self, on: bool):
-        self.on = bool(on)
-
-    def __enter__(self):
-        from taichi.lang import impl
-        self.cfg = impl.current_cfg()
-        self.saved = self.cfg.advanced_optimization
-        self.cfg.advanced_optimization = self.on
-
-    def __exit__(self, *exc):
-        self.cfg.advanced_optimization = self.saved
+        super().__init__(advanced_optimization=bool(on))
 
 
 def with_ir_passes(kernel):
