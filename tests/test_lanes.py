@@ -27,10 +27,10 @@ DRIVES = {"velocity": {}, "force": dict(force=0.05), "spring": dict(wall_mass=5.
 STATE_ARRAYS = ("y", "acc", "ist", "fst")
 
 
-def _scenes(n, drive, replicas, **kw):
+def _scenes(n, drive, replicas, velocity=0.05, **kw):
     base = 1.64 if n == 1 else 1.55
-    return [tf.Scene(particles=n, height=base - 0.02 * r, drive=drive, velocity=kw.pop("velocity", 0.05),
-                     **DRIVES[drive], **kw) for r in range(replicas)]
+    return [tf.Scene(particles=n, height=base - 0.02 * r, drive=drive, velocity=velocity, **DRIVES[drive], **kw)
+            for r in range(replicas)]
 
 
 def _run(scenes, protocol, integrator, engine, width=None, **kw):
@@ -148,7 +148,7 @@ def _features(**kw):
     return dataclasses.replace(kernels.Features(integrator="verlet", drive="velocity"), **kw)
 
 
-@pytest.mark.parametrize("change", [dict(integrator="rk4-event"), dict(tangential=True), dict(collisions=True),
+@pytest.mark.parametrize("change", [dict(tangential=True), dict(collisions=True),
                                     dict(regular_walls=False), dict(particles=10, pairs=True),
                                     dict(replica_block=1)])
 def test_what_lanes_do_not_serve_falls_back_to_the_scalar_engine(change):
@@ -185,4 +185,132 @@ def test_a_bad_lanes_option_is_a_one_line_error():
 def test_the_lane_width_gives_every_thread_a_group():
     assert lanes.width_for(8, 1) == 8 and lanes.width_for(8, 2) == 4 and lanes.width_for(16, 2) == 8
     assert lanes.width_for(3, 1) == 4
+    event2 = kernels.Features(integrator="rk4-event", particles=2, pairs=True)
+    assert lanes.width_for(64, 1, event2) == 4 and lanes.width_for(64, 1, _features()) == 8
     assert lanes.candidates(np.array([[1.0, 0.5, 20, 0.975], [1.0, 0.5, 20, 1.0]])) == (2, 3)
+    # rk4-event: walls of so few semicircles that one step's candidates could share a key
+    assert not lanes.windows_alias(np.array([[1.0, 0.5, 1, 0.975], [1.0, 0.5, 1, 0.975]]), (2, 2))
+    assert lanes.windows_alias(np.array([[1.0, 0.5, 3, 0.975], [1.0, 0.5, 1, 1.6]]), (2, 4))
+
+
+# ---------------------------------------------------------------------------- rk4-event in lanes
+#: and the contact flags (ist holds the collision counts; `events` is a per-chunk buffer)
+EVENT_ARRAYS = STATE_ARRAYS + ("active",)
+#: chunks of this many steps: chunk starts fall inside contacts (the flags' sync at a chunk start)
+EVENT_CHUNK = 997
+
+
+def _event_run(scenes, protocol, engine, width=4, chunk=EVENT_CHUNK, **kw):
+    """A finished rk4-event Simulation advanced in chunks of ``chunk`` steps on the scalar
+    engine ("off") or the lanes ("on"); with the flags after every chunk."""
+    sim = tf.Simulation(scenes, protocol, integrator="rk4-event", lanes="off", **kw)
+    if engine == "on":
+        sim.lanes = "on"
+        sim._advance = lanes.build(sim.features, "on", width)["advance"]
+    flags = []
+    while sim.step < sim.n_steps:
+        sim.advance(sim.step + chunk)
+        flags.append(sim.active.copy())
+    return sim, flags
+
+
+def _event_scenes(n, replicas):
+    """N = 1: the velocity drive, a two-stage schedule, and a replica the guard stops (lane 2);
+    N = 2: the spring drive (pair contacts). The stage duration: 10 t.u."""
+    if n == 1:
+        scenes = _scenes(1, "velocity", replicas - 1, velocity=(0.05, 0.1))
+        scenes.insert(2, free_scene([[1.5, 1.0]], [[0.0, -300.0]], height=2.0, velocity=(0.05, 0.1)))
+        return scenes
+    return _scenes(2, "spring", replicas, velocity=0.1)
+
+
+@pytest.mark.parametrize("n", [1, 2])
+def test_rk4_event_lanes_give_the_scalar_engines_bits(n):
+    """Five replicas (a full lane group of 4 and a padded one), 4000 steps in chunks that start
+    inside contacts: contacts begin and end (flags go both ways, seen every 50 steps of the
+    scalar run), the lanes hand those steps to the scalar engine one lane at a time while the
+    others step masked, and every state, accumulator, flag, status, stop step and collision
+    count is the scalar engine's (advanced in other chunks: the bits do not depend on them)."""
+    scenes = _event_scenes(n, 5)
+    protocol = tf.Protocol(stage_duration=10.0) if n == 1 else tf.Protocol(t_end=10.0)
+    a, flags = _event_run(scenes, protocol, "off", chunk=50)
+    b, _ = _event_run(scenes, protocol, "on")
+    for name in EVENT_ARRAYS:
+        assert np.array_equal(getattr(a, name), getattr(b, name)), name
+    status = [int(x) for x in a.ist[:, Lo.I_STATUS]]
+    stopped = [2] if n == 1 else []  # the guard stopped that lane alone
+    assert [r for r in range(5) if status[r] != 0] == stopped
+    running = [r for r in range(5) if status[r] == 0]
+    onsets = sum(int(np.sum((f0 == 0) & (f1 == 1))) for f0, f1 in zip(flags, flags[1:]))
+    ends = sum(int(np.sum((f0 == 1) & (f1 == 0))) for f0, f1 in zip(flags, flags[1:]))
+    assert onsets > 0 and ends > 0
+    if n == 2:
+        assert np.all(a.ist[:, Lo.I_EVENTS_TOTAL] > 0)  # pair contacts began and ended (logged)
+    taken = np.array(b._advance.scalar_steps)[running]
+    assert np.all(taken > 0) and np.all(taken < a.n_steps // 20)  # rare, each lane on its own
+
+
+def test_an_rk4_event_replica_gives_the_same_bits_alone_in_any_lane_and_in_a_permuted_ensemble():
+    scenes = _event_scenes(1, 7)  # 7 = 4 + 3: the second group has a padding lane
+    proto = tf.Protocol(stage_duration=6.0)
+    ensemble, _ = _event_run(scenes, proto, "on")
+    order = [5, 0, 6, 2, 1, 4, 3]
+    permuted, _ = _event_run([scenes[k] for k in order], proto, "on")
+    for name in EVENT_ARRAYS:
+        assert np.array_equal(getattr(ensemble, name)[order], getattr(permuted, name)), name
+    for k in (0, 6):
+        alone, _ = _event_run([scenes[k]], proto, "on")  # one lane of four, three padding lanes
+        for name in EVENT_ARRAYS:
+            assert np.array_equal(getattr(ensemble, name)[k:k + 1], getattr(alone, name)), name
+
+
+_EVENT_THREAD_SCRIPT = textwrap.dedent("""
+    import sys, numpy as np, taifric as tf
+    from taifric import lanes
+    tf.init(threads=int(sys.argv[1]))
+    scenes = [tf.Scene(particles=1, height=1.64 - 0.02 * r, velocity=(0.05, 0.1)) for r in range(9)]
+    sim = tf.Simulation(scenes, tf.Protocol(stage_duration=6.0), integrator="rk4-event", lanes="off")
+    if sys.argv[3] == "on":
+        sim._advance = lanes.build(sim.features, "on", 4)["advance"]
+    sim.run()
+    np.save(sys.argv[2], np.concatenate([sim.y[:, 0].ravel(), sim.acc.ravel(), sim.active.ravel()]))
+""")
+
+
+def test_rk4_event_lanes_give_the_same_bits_on_one_and_two_threads(tmp_path):
+    """Nine replicas in three groups of 4 on 1 and 2 threads, and the scalar engine."""
+    outs = []
+    for threads, engine in ((1, "on"), (2, "on"), (1, "off")):
+        out = tmp_path / f"event{threads}{engine}.npy"
+        env = dict(os.environ, PYTHONPATH=os.pathsep.join(sys.path))
+        subprocess.run([sys.executable, "-c", _EVENT_THREAD_SCRIPT, str(threads), str(out), engine], check=True,
+                       capture_output=True, env=env)
+        outs.append(np.load(out))
+    assert np.array_equal(outs[0], outs[1])
+    assert np.array_equal(outs[0], outs[2])
+
+
+def test_an_rk4_event_checkpoint_resumed_through_the_lanes_gives_a_straight_runs_bits(tmp_path):
+    scenes = _event_scenes(2, 5)
+    proto = tf.Protocol(t_end=10.0, average_from=4.0)
+    straight, _ = _event_run(scenes, proto, "off")
+    sim = tf.Simulation(scenes, proto, integrator="rk4-event", lanes="on")
+    sim._advance = lanes.build(sim.features, "on", 4)["advance"]
+    sim.advance(2_345)  # inside the averaging window, mid-chunk
+    path = tmp_path / "event_lanes.npz"
+    save_checkpoint(sim, str(path))
+    resumed, _ = load_checkpoint(str(path))
+    assert resumed.lanes == "on"
+    resumed._advance = lanes.build(resumed.features, "on", 4)["advance"]
+    resumed.run()
+    for name in EVENT_ARRAYS:
+        assert np.array_equal(getattr(straight, name), getattr(resumed, name)), name
+
+
+@pytest.mark.validate
+def test_rk4_event_lanes_of_width_8_give_the_scalar_engines_bits():
+    scenes = _event_scenes(1, 9)  # W = 8: one full group and one of a single replica
+    a, _ = _event_run(scenes, tf.Protocol(stage_duration=10.0), "off")
+    b, _ = _event_run(scenes, tf.Protocol(stage_duration=10.0), "on", width=8)
+    for name in EVENT_ARRAYS:
+        assert np.array_equal(getattr(a, name), getattr(b, name)), name
