@@ -121,7 +121,7 @@ def windows_alias(tab_geom: np.ndarray, cands: tuple) -> bool:
 
 
 #: Widest lane group per (integrator, N) where W = 8 measured slower than W = 4
-#: (renders/bench/LANES.md: rk4-event N = 2, W = 8 216-232 ns against W = 4 125-129 ns).
+#: (renders/bench/LANES.md: rk4-event N = 2, W = 8 210-232 ns against W = 4 123-137 ns).
 MAX_WIDTH = {("rk4-event", 2): 4}
 
 
