@@ -178,7 +178,7 @@ def _check_memory(points, args, protocol):
     stages = protocol.stages(n_schedule)
     if uses_layer_engine(points, args.integrator):
         from .layer.simulation import layer_memory_estimate
-        need = len(points) * layer_memory_estimate(points[0], args.replicas)
+        need = len(points) * layer_memory_estimate(points[0], args.replicas, collisions=args.collisions)
     else:
         integrator = args.integrator or DEFAULT_INTEGRATOR
         dt = args.dt if args.dt is not None and args.dt > 0 else default_dt(integrator, points)

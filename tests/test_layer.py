@@ -42,9 +42,11 @@ def layer_scene(pos, vel, radii=None, height=10.0, box_length=12.0, **kw):
                     radii=None if radii is None else tuple(radii), **kw)
 
 
-def test_cell_list_pair_forces_equal_the_all_pairs_loop_across_the_periodic_boundary():
+@pytest.mark.parametrize("parallel", ["replicas", "discs"], ids=["half-lists", "full-lists"])
+def test_cell_list_pair_forces_equal_the_all_pairs_loop_across_the_periodic_boundary(parallel):
     pos, vel, radii = random_discs(100, 12.0, 10.0)
-    sim = LayerSimulation(layer_scene(pos, vel, radii), tf.Protocol(t_end=1.0))
+    sim = LayerSimulation(layer_scene(pos, vel, radii), tf.Protocol(t_end=1.0), parallel=parallel)
+    assert sim.features.half_list == (parallel == "replicas")
     lists = sim.pair_forces()[0]
     ref = np.zeros((len(pos), 2))
     K.all_pairs(False)(pos, vel, radii, ref, 12.0, tf.Scene().stiffness, tf.Scene().damping)
@@ -53,16 +55,19 @@ def test_cell_list_pair_forces_equal_the_all_pairs_loop_across_the_periodic_boun
                      and np.hypot((pos[i, 0] - pos[j, 0] + 6) % 12 - 6, pos[i, 1] - pos[j, 1]) < radii[i] + radii[j])
     assert straddling >= 2                       # the periodic boundary is crossed by real contacts
     assert np.count_nonzero(np.hypot(*ref.T)) > 60
-    # the same contacts summed in the same order (list sorted by j): equal to round-off (bitwise here)
+    # the same contacts summed in the same order (j ascending; a half list adds -f_ij to j in the
+    # order of i): equal to round-off (bitwise here)
     np.testing.assert_allclose(lists, ref, rtol=0, atol=1e-12 * np.abs(ref).max())
+    assert np.abs(lists.sum(axis=0)).max() < 1e-12 * np.abs(ref).max()     # Newton's third law
 
 
-def test_spatial_sorting_keeps_the_forces_and_every_output_in_the_discs_own_order():
+@pytest.mark.parametrize("parallel", ["replicas", "discs"], ids=["half-lists", "full-lists"])
+def test_spatial_sorting_keeps_the_forces_and_every_output_in_the_discs_own_order(parallel):
     pos, vel, radii = random_discs(100, 12.0, 10.0)
     scene = layer_scene(pos, vel, radii)
     ref = np.zeros((len(pos), 2))
     K.all_pairs(False)(pos, vel, radii, ref, 12.0, tf.Scene().stiffness, tf.Scene().damping)
-    sim = LayerSimulation(scene, tf.Protocol(t_end=1.0), sort_every=1000)
+    sim = LayerSimulation(scene, tf.Protocol(t_end=1.0), sort_every=1000, parallel=parallel)
     before = sim.state()
     sim.sort_discs()
     assert np.count_nonzero(sim.order != np.arange(len(pos))) > 80      # the slots really moved
@@ -71,7 +76,7 @@ def test_spatial_sorting_keeps_the_forces_and_every_output_in_the_discs_own_orde
         assert np.array_equal(after[key], before[key])                  # same state, same order outside
     # the lists were renamed and re-sorted: the forces are the same sums in another order
     np.testing.assert_allclose(sim.pair_forces()[0], ref, rtol=0, atol=1e-12 * np.abs(ref).max())
-    unsorted = LayerSimulation(scene, tf.Protocol(t_end=1.0), sort_every=0).run()
+    unsorted = LayerSimulation(scene, tf.Protocol(t_end=1.0), sort_every=0, parallel=parallel).run()
     res = sim.run()
     np.testing.assert_allclose(res.final_state, unsorted.final_state, rtol=0, atol=1e-9)
     assert not np.array_equal(sim.order, np.arange(len(pos)))
@@ -185,15 +190,37 @@ def test_the_engine_is_picked_by_size_and_the_small_engine_refuses_many_discs():
         tf.Scene(particles=3, box_length=3, polydispersity=0.7)
 
 
-@pytest.mark.parametrize("options", [{}, dict(kt=42.0, eta_t=8.39, rotation=True, normal_load=30.0)],
-                         ids=["normal", "tangential-loaded"])
-def test_discs_in_parallel_and_replicas_in_parallel_give_the_same_numbers_bit_for_bit(options):
-    scene = tf.Scene(particles=40, box_length=16, height=4.0, velocity=0.2, polydispersity=0.1, seed=3, **options)
+def test_full_lists_and_half_lists_give_the_same_numbers_bit_for_bit_with_normal_forces():
+    """Discs in parallel (full lists: each pair from both sides) and replicas in parallel (half
+    lists: each pair once, -f_ij added to j): every force sum runs in the same order (walls,
+    then the other disc's slot ascending) and f_ji = -f_ij bit for bit, so the runs are equal
+    bit for bit (sorted every 300 steps, a loaded wall)."""
+    scene = tf.Scene(particles=40, box_length=16, height=4.0, velocity=0.2, polydispersity=0.1, seed=3,
+                     normal_load=30.0)
+    protocol = tf.Protocol(t_end=0.5)
+    a = LayerSimulation(scene, protocol, parallel="discs", steps_per_launch=4, sort_every=300)
+    b = LayerSimulation(scene, protocol, parallel="replicas", sort_every=300)
+    assert not a.features.half_list and b.features.half_list
+    a, b = a.run(), b.run()
+    assert np.array_equal(a.final_state, b.final_state)
+    assert np.array_equal(a.F_mean, b.F_mean) and np.array_equal(a.N_mean, b.N_mean)
+    assert np.array_equal(a.observables["final_height"], b.observables["final_height"])
+
+
+def test_full_lists_and_half_lists_agree_to_round_off_with_tangential_forces():
+    """With K_t, η_t and rotation a half list computes a pair's slip u_t = (v_j - v_i)·t - r_i ω_i
+    - r_j ω_j once, a full list from each side (the two spins summed in the other order) and
+    keeps ξ on each side: the runs differ by round-off only (measured: 1e-16 absolute on the state,
+    3e-16 relative on ⟨F⟩ over this run; the tolerance leaves room for the growth of round-off)."""
+    scene = tf.Scene(particles=40, box_length=16, height=4.0, velocity=0.2, polydispersity=0.1, seed=3,
+                     kt=42.0, eta_t=8.39, rotation=True, normal_load=30.0)
     protocol = tf.Protocol(t_end=0.5)
     a = LayerSimulation(scene, protocol, parallel="discs", steps_per_launch=4, sort_every=300).run()
     b = LayerSimulation(scene, protocol, parallel="replicas", sort_every=300).run()
-    assert np.array_equal(a.final_state, b.final_state)
-    assert np.array_equal(a.F_mean, b.F_mean) and np.array_equal(a.N_mean, b.N_mean)
+    assert a.status == b.status == ["ok"]
+    np.testing.assert_allclose(b.final_state, a.final_state, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(b.F_mean, a.F_mean, rtol=1e-12)
+    np.testing.assert_allclose(b.N_mean, a.N_mean, rtol=1e-12)
 
 
 @pytest.mark.parametrize("options", [{}, dict(kt=42.0, eta_t=8.39, rotation=True, normal_load=30.0)],
@@ -205,7 +232,7 @@ def test_a_layer_checkpoint_resumes_bitwise(tmp_path, options):
     scene = tf.Scene(particles=60, box_length=16, height=5.0, velocity=0.2, polydispersity=0.1, seed=3, **options)
     protocol = tf.Protocol(t_end=1.5, stage_duration=0.5, stage_discard=0.1)
     kw = dict(sort_every=300, observe=("profiles", "coordination", "collisions"), record=("F", "position"),
-              record_every=0.05)
+              record_every=0.05, collisions=True)
     full = LayerSimulation(scene, protocol, **kw).run()
     first = LayerSimulation(scene, protocol, **kw)
     first.advance(2517)
@@ -219,6 +246,7 @@ def test_a_layer_checkpoint_resumes_bitwise(tmp_path, options):
         assert np.array_equal(res.series[q], full.series[q]), q
     for q in full.observables:
         assert np.array_equal(res.observables[q], full.observables[q], equal_nan=True), q
+    assert len(full.events[0]) >= 2 and np.array_equal(res.events[0], full.events[0])   # a packed layer: few
 
 
 def test_simulate_checkpoints_and_resumes_a_layer_from_the_command_line(tmp_path):
@@ -236,8 +264,6 @@ def test_simulate_checkpoints_and_resumes_a_layer_from_the_command_line(tmp_path
     assert resumed.returncode == 0, resumed.stderr
     a, b = json.loads(whole.stdout)["replicas"][0], json.loads(resumed.stdout)["replicas"][0]
     assert a["status"] == "ok" and a["V"] == b["V"] and a["F_mean"] == b["F_mean"] and a["N_mean"] == b["N_mean"]
-    bad = run(*common, "--t-end", "0.2", "--collisions")
-    assert bad.returncode == 2 and "collisions" in bad.stderr and "Traceback" not in bad.stderr
 
 
 def test_a_layer_result_with_observables_saves_loads_and_prints(tmp_path):
@@ -295,3 +321,106 @@ def test_recurring_blocks_are_averaged_over_whole_cycles():
     assert rec["lag"] == 5 and rec["cycles"] == 3
     assert rec["mean"] == pytest.approx(cycle.mean(), abs=2e-5) and rec["sem"] < 1e-5
     assert recurrence(np.random.default_rng(1).standard_normal(20)) is None
+
+
+# ---------------------------------------------------------------------------- the pair-event log
+def pair_index(a, b, n):
+    """The small engine's pair index of discs a < b: row order (0, 1), (0, 2), ..."""
+    return a * n - a * (a + 1) // 2 + (b - a - 1)
+
+
+def check_alternating(events):
+    """Per pair, begin and end alternate (the first may be an end: a contact of the start)."""
+    for p in np.unique(events[:, 1]):
+        signs = events[events[:, 1] == p, 2]
+        assert np.all(signs[1:] == -signs[:-1]), p
+    return {int(p) for p in np.unique(events[:, 1]) if events[events[:, 1] == p, 2][-1] == 1}
+
+
+def test_the_layer_log_is_the_small_engines_for_ten_discs():
+    """The same door as the small engine (Result.events: t, pair index, ±1, logged at the end of the
+    step that sees δ change sign): for N = 10 (a perturbed row in a wider channel, 26 events)
+    both engines give the same events, pair by pair; a time may differ by one step where an onset
+    lies within round-off of a step (the trajectories agree to 1e-5,
+    test_small_and_large_paths_give_the_same_trajectory_for_ten_discs; measured here: every time
+    equal to 1e-12, the times of W_TIME + h against the small engine's step count × h)."""
+    scene = tf.Scene(particles=10, box_length=10, height=2.0, velocity=1.0, perturb=0.2, seed=5)
+    protocol = tf.Protocol(t_end=5.0)
+    small = tf.Simulation(scene, protocol, integrator="verlet", collisions=True).run()
+    large = LayerSimulation(scene, protocol, collisions=True).run()
+    a, b = small.events[0], large.events[0]
+    assert len(a) > 20 and len(a) == len(b)
+    assert large.run["collisions"] and large.events_lost[0] == 0
+    assert np.array_equal(a[:, 1:], b[:, 1:])
+    assert np.all(np.abs(a[:, 0] - b[:, 0]) <= 1.01 * large.run["dt"])
+    assert np.mean(np.abs(a[:, 0] - b[:, 0]) < 1e-9) > 0.9
+
+
+def test_discs_and_replicas_log_the_same_events_in_the_discs_own_pairs():
+    """A gas of 60 discs without contacts at the start, sorted in memory every 200 steps: both
+    parallel modes log the same events (bitwise trajectories, each drain sorted by (t, pair)); per
+    pair begin and end alternate, the pairs left open are those touching at the end (from the
+    positions, in the discs' own order), and the begins in the window give the collision rate."""
+    pos, vel, radii = random_discs(60, 12.0, 10.0, min_gap=0.05, margin=1.0, seed=7)
+    scene = layer_scene(pos, 3 * vel, radii)
+    protocol = tf.Protocol(t_end=2.0, average_from=0.5)
+    runs = [LayerSimulation(scene, protocol, collisions=True, sort_every=200, parallel=p) for p in ("discs", "replicas")]
+    a, b = (sim.run() for sim in runs)
+    assert np.array_equal(a.events[0], b.events[0]) and np.array_equal(a.final_state, b.final_state)
+    ev = b.events[0]
+    assert np.count_nonzero(runs[1].order != np.arange(60)) > 40          # the slots were permuted
+    assert np.count_nonzero(ev[:, 2] == 1) > 20 and ev[0, 2] == 1
+    assert np.all(np.diff(ev[:, 0]) >= 0)
+    still_open = check_alternating(ev)
+    p = runs[1].state()["positions"][0]
+    d = p[:, None, :] - p[None, :, :]
+    d[..., 0] -= 12.0 * np.round(d[..., 0] / 12.0)
+    touching = np.hypot(d[..., 0], d[..., 1]) < radii[:, None] + radii[None, :]
+    assert still_open == {pair_index(i, j, 60) for i in range(60) for j in range(i + 1, 60) if touching[i, j]}
+    t0, t1 = b.stage_times[0, 1], b.stage_times[0, 2]
+    dt = b.run["dt"]
+    begins = np.count_nonzero((ev[:, 2] == 1) & (ev[:, 0] > t0 + dt / 2) & (ev[:, 0] < t1 + dt / 2))
+    assert b.observables["collision_rate"][0, 0] == pytest.approx(begins / ((t1 - t0) * 60), rel=1e-12)
+
+
+def test_a_full_log_counts_what_it_loses_and_max_events_is_validated():
+    pos, vel, radii = random_discs(60, 12.0, 10.0, min_gap=0.05, margin=1.0, seed=7)
+    scene = layer_scene(pos, 3 * vel, radii)
+    protocol = tf.Protocol(t_end=1.0)
+    whole = LayerSimulation(scene, protocol, collisions=True).run()
+    tiny = LayerSimulation(scene, protocol, collisions=True, max_events=1).run()
+    assert tiny.events_lost[0] > 0
+    assert len(tiny.events[0]) + tiny.events_lost[0] == len(whole.events[0])
+    assert np.array_equal(tiny.final_state, whole.final_state)
+    for bad in (0, 1.5, 1 << 27):
+        with pytest.raises(ParameterError, match="max_events") as err:
+            LayerSimulation(scene, protocol, collisions=True, max_events=bad)
+        assert "\n" not in str(err.value)
+
+
+def test_simulate_logs_a_layers_collisions_into_npz_and_json_and_resumes_them(tmp_path):
+    import json
+    import subprocess
+    import sys
+    common = ["--particles", "100", "--box-length", "30", "--height", "4", "--normal-load", "30", "--velocity",
+              "0.3", "--collisions", "--json"]
+    run = lambda *a: subprocess.run([sys.executable, "-m", "taifric.cli", "simulate", *a], capture_output=True,
+                                    text=True)
+    whole = run(*common, "--t-end", "0.4", "--output", str(tmp_path / "whole.npz"))
+    ck = str(tmp_path / "ck.npz")
+    half = run(*common, "--t-end", "0.2", "--checkpoint", ck, "--checkpoint-every", "0.1")
+    assert whole.returncode == 0 and half.returncode == 0, whole.stderr + half.stderr
+    resumed = run("--resume", ck, "--t-end", "0.4", "--json", "--output", str(tmp_path / "resumed.npz"))
+    assert resumed.returncode == 0, resumed.stderr
+    rep = json.loads(whole.stdout)["replicas"][0]
+    res = tf.load(str(tmp_path / "whole.npz"))
+    ev = res.events[0]
+    assert rep["collision_events"] == len(ev) > 20 and res.run["collisions"]
+    check_alternating(ev)
+    assert ev[:, 1].max() < 100 * 99 // 2
+    t0, t1 = res.stage_times[0, 1], res.stage_times[0, 2]
+    dt = res.run["dt"]
+    begins = np.count_nonzero((ev[:, 2] == 1) & (ev[:, 0] > t0 + dt / 2) & (ev[:, 0] < t1 + dt / 2))
+    assert rep["collision_rate"] == [pytest.approx(begins / ((t1 - t0) * 100), rel=1e-12)]
+    again = tf.load(str(tmp_path / "resumed.npz"))
+    assert np.array_equal(again.events[0], ev) and np.array_equal(again.final_state, res.final_state)

@@ -3,7 +3,11 @@ on 1 and 2 threads, the crossover with the small-N engine (one replica, Verlet),
 structure (steps per launch), and LAMMPS (``pair_style granular`` hooke + velocity damping, the
 same contact law, packing, dt, skin; one MPI rank) as an optional peer.
 
-    python3.11 -m taifric.bench.layer [--quick] [--out renders/bench/LAYER.md]
+    python3.11 -m taifric.bench.layer [--quick] [--out renders/bench/LAYER.md] [--baseline OLD_TREE]
+
+``--baseline OLD_TREE`` (a checkout of an older commit, e.g. ``git archive main | tar -x -C /tmp/old``)
+runs the same jobs with that tree's engine as well, interleaved with this one's: the "before"
+columns. ``--skins`` adds a table of the neighbour-list skin (ours and LAMMPS' at the same skin).
 
 Every configuration runs in its own process (Taichi is initialised once per process, with
 its thread count); the configurations of one table are interleaved and the best of
@@ -62,7 +66,7 @@ def worker(job: dict) -> dict:
         sim = Simulation(scene, protocol, integrator="verlet", dt=DT)
     else:
         from taifric.layer import LayerSimulation
-        sim = LayerSimulation(scene, protocol, dt=DT, steps_per_launch=job.get("spl", 4), skin=SKIN,
+        sim = LayerSimulation(scene, protocol, dt=DT, steps_per_launch=job.get("spl", 4), skin=job.get("skin", SKIN),
                               parallel=job.get("parallel"), sort_every=job.get("sort_every"))
     sim.advance(100)  # compile and warm
     best, best_cpu = math.inf, math.inf
@@ -73,8 +77,9 @@ def worker(job: dict) -> dict:
         best_cpu = min(best_cpu, time.process_time() - c0)
     # CPU time of this process (all its threads): on a shared, overloaded machine it is what
     # one thread's cost is; wall time also counts the time the process waited for a core
+    rebuilds = sim.state()["rebuilds"][0] if hasattr(sim, "state") else 0
     return dict(job, steps=steps, seconds=best, ns=best / steps / n * 1e9, cpu_ns=best_cpu / steps / n * 1e9,
-                mode=getattr(sim, "parallel", "replicas"))
+                mode=getattr(sim, "parallel", "replicas"), rebuilds=int(rebuilds))
 
 
 LAMMPS_INPUT = """units lj
@@ -128,7 +133,8 @@ def lammps_job(job: dict) -> dict:
                 f.write(f"{a} {vx:.17g} {vy:.17g} 0 0 0 0\n")
         with open(os.path.join(tmp, "in.layer"), "w") as f:
             f.write(LAMMPS_INPUT.format(data="layer.data", mass=4 * RADIUS ** 2, k=scene.stiffness,
-                                        eta=scene.damping, skin=SKIN * RADIUS, v=VELOCITY, dt=DT, steps=steps))
+                                        eta=scene.damping, skin=job.get("skin", SKIN) * RADIUS, v=VELOCITY, dt=DT,
+                                        steps=steps))
         best, best_cpu = math.inf, math.inf
         for _ in range(3):
             out = subprocess.run([exe, "-in", "in.layer", "-log", "none", "-screen", "log.txt"], cwd=tmp,
@@ -146,8 +152,11 @@ def lammps_job(job: dict) -> dict:
 
 
 def run_job(job: dict) -> dict:
+    """One worker process, in this checkout or (job["tree"]) another one's engine."""
+    tree = job.get("tree") or REPO
     cmd = [sys.executable, "-m", "taifric.bench.layer", "--worker", json.dumps(job)]
-    out = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True)
+    out = subprocess.run(cmd, cwd=tree, capture_output=True, text=True,
+                         env=dict(os.environ, PYTHONPATH=tree))
     if out.returncode != 0:
         return dict(job, error=out.stderr.strip().splitlines()[-1] if out.stderr.strip() else "failed")
     return json.loads(out.stdout.strip().splitlines()[-1])
@@ -155,7 +164,7 @@ def run_job(job: dict) -> dict:
 
 # ---------------------------------------------------------------------------- the tables
 def interleaved(jobs, repeat):
-    """Run every job ``repeat`` times, interleaved; keep the fastest of each."""
+    """Run every job ``repeat`` times, interleaved; keep the one of least CPU time."""
     best = {}
     for _ in range(repeat):
         for key, job in jobs:
@@ -164,7 +173,8 @@ def interleaved(jobs, repeat):
             if "error" in res:
                 best.setdefault(key, res)
                 continue
-            if key not in best or "error" in best[key] or res["ns"] < best[key]["ns"]:
+            # best of the repeats by CPU time (what the tables compare on this shared machine)
+            if key not in best or "error" in best[key] or res["cpu_ns"] < best[key]["cpu_ns"]:
                 best[key] = res
     return best
 
@@ -175,9 +185,11 @@ def main(argv=None):
     p.add_argument("--repeat", type=int, default=2)
     p.add_argument("--out", default=os.path.join(REPO, "renders", "bench", "LAYER.md"))
     p.add_argument("--worker", default=None, help=argparse.SUPPRESS)
-    p.add_argument("--only-lammps", action="store_true", help="only the first table (cost against N, LAMMPS)")
+    p.add_argument("--only-lammps", action="store_true", help="only the first tables (cost against N, LAMMPS, threads)")
     p.add_argument("--budget", type=float, default=None, help="particle-steps per timed block (default 2e6)")
     p.add_argument("--sizes", default=None, help="comma-separated N of the first table (default 100,...,10000)")
+    p.add_argument("--baseline", default=None, help="another checkout: its engine in the 'before' columns")
+    p.add_argument("--skins", default=None, help="comma-separated skins (units of r1) for a skin table at N = 1000, 10^4")
     args = p.parse_args(argv)
     if args.worker:
         print(json.dumps(worker(json.loads(args.worker))))
@@ -188,43 +200,42 @@ def main(argv=None):
         sizes = [int(x) for x in args.sizes.split(",")]
     small_sizes = [10, 64] if args.quick else [2, 5, 10, 20, 64, 300, 1000, 3000, 10000]
     have_lammps = shutil.which("lmp") or shutil.which("lmp_serial")
-    t0 = time.time()
+    base = os.path.abspath(args.baseline) if args.baseline else None
+    if base and not os.path.isfile(os.path.join(base, "taifric", "bench", "layer.py")):
+        p.error(f"--baseline: {base} is not a taifric checkout with taifric/bench/layer.py")
+    try:
+        skins = [float(x) for x in args.skins.split(",")] if args.skins else []
+    except ValueError:
+        p.error(f"--skins: {args.skins!r} is not a comma-separated list of numbers (units of r1, > 0)")
+    if any(not x > 0 for x in skins):
+        p.error(f"--skins: {args.skins!r}: every skin must be > 0 (units of r1)")
+    t0, load0 = time.time(), os.getloadavg()[0]
     jobs = []
     for n in sizes:
-        # 1 thread: without spatial sorting (the engine before it) and with the engine's default
-        jobs.append(((n, "unsorted", 1), dict(engine="layer", n=n, threads=1, budget=budget, parallel="replicas",
-                                              sort_every=0)))
-        for threads in (1, 2):
-            jobs.append(((n, "layer", threads), dict(engine="layer", n=n, threads=threads, budget=budget,
-                                                     parallel="discs" if threads == 2 else "replicas")))
+        common = dict(engine="layer", n=n, budget=budget)
+        for name, tree in (("before", base), ("now", None)):
+            if name == "before" and not base:
+                continue
+            jobs.append(((n, name, "replicas", 1), dict(common, threads=1, parallel="replicas", tree=tree)))
+            for threads in (1, 2):
+                jobs.append(((n, name, "discs", threads), dict(common, threads=threads, parallel="discs", tree=tree)))
         if have_lammps:
-            jobs.append(((n, "lammps", 1), dict(engine="lammps", n=n, threads=1, budget=budget)))
+            jobs.append(((n, "lammps", "", 1), dict(engine="lammps", n=n, threads=1, budget=budget)))
+    for n in ([1000, 10000] if skins else []):
+        for skin in skins:
+            jobs.append(((n, "skin", skin, 1), dict(engine="layer", n=n, budget=budget, threads=1, parallel="replicas",
+                                                    skin=skin)))
+            if have_lammps:
+                jobs.append(((n, "lammps-skin", skin, 1), dict(engine="lammps", n=n, threads=1, budget=budget,
+                                                               skin=skin)))
     scaling = interleaved(jobs, args.repeat)
     cross, launch = {}, {}
     if not args.only_lammps:
         cross, launch = _other_tables(args, budget, small_sizes)
-    lines = _header(args, t0)
-    lines += ["## Cost against N (many-disc engine) and LAMMPS", "",
-              "Ours: 1 thread (replicas in parallel: one task, its discs in turn) without spatial sorting "
-              "(`sort_every=0`, the engine before it) and with the default (sorted by cell every "
-              "4000 steps from N = 500); 2 threads: discs in parallel (4 steps per launch).", "",
-              "CPU ns: the process's CPU time (ours: `time.process_time`; LAMMPS: its loop time × its own "
-              "'% CPU use'), the cost of one thread's work where the cores are oversubscribed; wall ns also "
-              "counts waiting for a core. The 2-thread column is wall time (its CPU time adds both threads).", "",
-              "| N | 1 thread, unsorted (CPU ns) | 1 thread (CPU ns) | LAMMPS 1 rank (CPU ns) | "
-              "LAMMPS / ours unsorted | LAMMPS / ours | 1 thread (wall ns) | 2 threads (wall ns) | "
-              "speed-up 2/1 (wall) | LAMMPS (wall ns) |",
-              "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
-    nan = float("nan")
-    for n in sizes:
-        u = scaling.get((n, "unsorted", 1), {}).get("cpu_ns", nan)
-        a, b = scaling.get((n, "layer", 1), {}), scaling.get((n, "layer", 2), {})
-        c = scaling.get((n, "lammps", 1), {"error": "LAMMPS not installed (apt-get install lammps)"})
-        fa, wa, wb = a.get("cpu_ns", nan), a.get("ns", nan), b.get("ns", nan)
-        fc, wc = c.get("cpu_ns", nan), c.get("ns", nan)
-        lam = f"{fc:.0f}" if "ns" in c else c.get("error", "")[:60]
-        lines.append(f"| {n} | {u:.0f} | {fa:.0f} | {lam} | {fc / u:.2f} | {fc / fa:.2f} | {wa:.0f} | {wb:.0f} | "
-                     f"{wa / wb:.2f} | {wc:.0f} |")
+    lines = _header(args, t0, load0)
+    lines += _cost_lines(scaling, sizes, base, have_lammps) + _thread_lines(scaling, sizes, base)
+    if skins:
+        lines += _skin_lines(scaling, skins)
     if not args.only_lammps:
         lines += _crossover_lines(cross, small_sizes) + _launch_lines(launch)
     errors = [r for tab in (scaling, cross, launch) for r in tab.values() if "error" in r]
@@ -233,18 +244,81 @@ def main(argv=None):
     os.makedirs(os.path.dirname(args.out), exist_ok=True)
     with open(args.out, "w") as f:
         f.write("\n".join(lines) + "\n")
+    with open(os.path.splitext(args.out)[0] + ".json", "w") as f:
+        json.dump([dict(key=list(k), **v) for k, v in scaling.items()], f, indent=1)
     print("\n".join(lines))
     return 0
 
 
-def _header(args, t0):
+def _get(tab, key, field="cpu_ns"):
+    return tab.get(key, {}).get(field, float("nan"))
+
+
+def _cost_lines(scaling, sizes, base, have_lammps):
+    lines = ["## One core against LAMMPS", "",
+             "CPU ns per particle-step, one thread, replicas in parallel (the engine's choice for one replica "
+             "on the CPU): 'before' is the baseline tree's engine (full neighbour lists), 'now' this one's "
+             "(half lists). CPU time: ours `time.process_time` over the timed block, LAMMPS its loop time × its "
+             "own '% CPU use' (one MPI rank, OMP_NUM_THREADS=1).", ""]
+    head = "| N | " + ("before | " if base else "") + "now | LAMMPS | " + \
+        ("LAMMPS / before | " if base else "") + "LAMMPS / now | " + ("before / now | " if base else "") + \
+        "list rebuilds (now, whole run) |"
+    lines += [head, "|" + " --- |" * (head.count("|") - 1)]
+    for n in sizes:
+        b, a, c = _get(scaling, (n, "before", "replicas", 1)), _get(scaling, (n, "now", "replicas", 1)), \
+            _get(scaling, (n, "lammps", "", 1))
+        row = [str(n)] + ([f"{b:.1f}"] if base else []) + [f"{a:.1f}", f"{c:.1f}" if have_lammps else "absent"]
+        row += ([f"{c / b:.2f}"] if base else []) + [f"{c / a:.2f}"] + ([f"{b / a:.2f}"] if base else [])
+        row.append(str(scaling.get((n, "now", "replicas", 1), {}).get("rebuilds", "")))
+        lines.append("| " + " | ".join(row) + " |")
+    return lines
+
+
+def _thread_lines(scaling, sizes, base):
+    lines = ["", "## Two threads: discs in parallel", "",
+             "CPU ns per particle-step of the discs-in-parallel kernel (4 steps per launch) on 1 and on 2 "
+             "threads, each in its own process; on 2 threads the CPU time adds both threads. On a shared, "
+             "oversubscribed machine wall time mostly measures waiting for a core, so the scaling is given as "
+             "CPU time: ratio = CPU(2 threads) / CPU(1 thread), 1.0 if the second thread did no extra work "
+             "(barrier waits, spinning); the best wall speed-up two idle cores could give is then 2 / ratio. "
+             "Wall ns for reference only.", ""]
+    names = (("before", "now") if base else ("now",))
+    head = "| N | " + " | ".join(f"{m} 1 thread | {m} 2 threads | {m} ratio | {m} 2/ratio" for m in names) + \
+        " | now wall 1 thread | now wall 2 threads |"
+    lines += [head, "|" + " --- |" * (head.count("|") - 1)]
+    for n in sizes:
+        row = [str(n)]
+        for m in names:
+            one, two = _get(scaling, (n, m, "discs", 1)), _get(scaling, (n, m, "discs", 2))
+            row += [f"{one:.1f}", f"{two:.1f}", f"{two / one:.2f}", f"{2 * one / two:.2f}"]
+        row += [f"{_get(scaling, (n, 'now', 'discs', t), 'ns'):.0f}" for t in (1, 2)]
+        lines.append("| " + " | ".join(row) + " |")
+    return lines
+
+
+def _skin_lines(scaling, skins):
+    lines = ["", "## Neighbour-list skin (one thread, replicas in parallel; LAMMPS at the same skin)", "",
+             "| N | skin (r1) | ours (CPU ns) | list rebuilds | LAMMPS (CPU ns) | LAMMPS / ours |",
+             "| --- | --- | --- | --- | --- | --- |"]
+    for n in (1000, 10000):
+        for skin in skins:
+            a, c = _get(scaling, (n, "skin", skin, 1)), _get(scaling, (n, "lammps-skin", skin, 1))
+            rb = scaling.get((n, "skin", skin, 1), {}).get("rebuilds", "")
+            lines.append(f"| {n} | {skin} | {a:.1f} | {rb} | {c:.1f} | {c / a:.2f} |")
+    return lines
+
+
+def _header(args, t0, load0):
     return ["# Many-disc engine: ns per particle-step", "",
             f"Machine: {platform.processor() or platform.machine()}, {os.cpu_count()} CPU threads, shared with "
-            f"other agents' jobs (load average {os.getloadavg()[0]:.1f} at the end): absolute numbers are slow "
-            "and noisy; compare only the ratios, each table measured side by side (interleaved, best of "
-            f"{args.repeat}) in one run. Scene: N discs, L = N/4, h = 5, v = 0.05, r1 = 0.425, dt = {DT}, "
-            f"skin {SKIN} r1, same jittered-lattice packing and velocities for every engine. "
-            f"Total time {time.time() - t0:.0f} s. `python3.11 -m taifric.bench.layer`.", ""]
+            f"other agents' jobs (load average {load0:.1f} at the start, {os.getloadavg()[0]:.1f} at the end): "
+            "absolute numbers are slow and noisy; compare only the ratios, each table measured side by side "
+            f"(interleaved, best of {args.repeat}) in one run. Scene: N discs, L = N/4, h = 5, v = 0.05, "
+            f"r1 = 0.425, dt = {DT}, skin {SKIN} r1 unless stated, same jittered-lattice packing and velocities "
+            f"for every engine. Total time {time.time() - t0:.0f} s. `python3.11 -m taifric.bench.layer"
+            + (f" --baseline <tree>" if args.baseline else "") + (f" --skins {args.skins}" if args.skins else "")
+            + (" --only-lammps" if args.only_lammps else "") + (f" --sizes {args.sizes}" if args.sizes else "")
+            + (f" --budget {args.budget:g}" if args.budget else "") + f" --repeat {args.repeat}`.", ""]
 
 
 def _other_tables(args, budget, small_sizes):

@@ -2,6 +2,7 @@
 
     python3.11 -m taifric.layer.friction [--smoke] [--json renders/layer/friction.json]
     python3.11 -m taifric.layer.friction --report-only      # plot + markdown from the JSON
+    python3.11 -m taifric.layer.friction --poly             # + the polydisperse layer (3 seeds)
 
 One run per (thickness h0, load P per wall period, v): N = packing.capacity(L, h0) discs of
 r1 (frictionless unless asked: K_t = η_t = 0), the upper wall free in y under P L (mass 5),
@@ -78,14 +79,16 @@ def recurrence(block_means, discard: float = 0.2, tolerance: float = 0.1):
 
 
 def run_point(h0, pressure, v, box_length=30.0, t_end=1000.0, blocks=20, discard=0.2, seed=1, kt=0.0,
-              eta_t=0.0, rotation=False):
-    """One loaded, sheared layer: block statistics of F/L and μ, ⟨h⟩, collision rate, z."""
+              eta_t=0.0, rotation=False, particles=None, polydispersity=0.0):
+    """One loaded, sheared layer: block statistics of F/L and μ, ⟨h⟩, collision rate, z.
+    particles: default packing.capacity(L, h0) (monodisperse); h0 is the start height (the
+    load then sets h); polydispersity: radii uniform in r1 (1 ± p), drawn from ``seed``."""
     import taifric as tf
     from .packing import capacity
     from .simulation import LayerSimulation
-    n = capacity(box_length, h0, RADIUS)
+    n = capacity(box_length, h0, RADIUS) if particles is None else int(particles)
     scene = tf.Scene(particles=n, box_length=box_length, height=h0, seed=seed, normal_load=pressure * box_length,
-                     velocity=v, kt=kt, eta_t=eta_t, rotation=rotation)
+                     velocity=v, kt=kt, eta_t=eta_t, rotation=rotation, polydispersity=polydispersity)
     protocol = tf.Protocol(t_end=t_end, stage_duration=t_end / blocks, stage_discard=0.0)
     t0 = time.perf_counter()
     sim = LayerSimulation(scene, protocol, observe=("collisions", "height"), record=("height",),
@@ -96,6 +99,7 @@ def run_point(h0, pressure, v, box_length=30.0, t_end=1000.0, blocks=20, discard
     h = res.series["height"][0, :, 0]
     keep = res.times >= math.ceil(discard * blocks) * t_end / blocks
     return dict(h0=h0, pressure=pressure, v=v, particles=n, box_length=box_length, t_end=t_end, dt=sim.dt,
+                polydispersity=polydispersity, seed=seed,
                 status=res.status[0], F=block_statistics(F, discard), mu=block_statistics(mu, discard),
                 block_F=F.tolist(), height=float(h[keep].mean()), height_sd=float(h[keep].std()),
                 collision_rate=float(np.nanmean(res.observables["collision_rate"][0, int(math.ceil(discard * blocks)):])),
@@ -118,6 +122,32 @@ def plan(smoke: bool):
     return points
 
 
+#: the polydisperse layer: N = 136 (the monodisperse h0 = 4.5 layer's N) with radii within ±20 %,
+#: started at h0 = 6 (lattice sites are spaced for the largest disc: 136 fit only there), P = 2
+POLY = dict(particles=136, h0=6.0, pressure=2.0, polydispersity=0.2, seeds=(1, 2, 3),
+            t_end={0.01: 1000.0, 0.03: 500.0, 0.1: 300.0, 0.3: 300.0})
+
+
+def plan_poly(smoke: bool):
+    """[(v, seed, t_end)] of the polydisperse layer."""
+    if smoke:
+        return [(0.3, 1, 8.0)]
+    return [(v, seed, t) for v, t in POLY["t_end"].items() for seed in POLY["seeds"]]
+
+
+def point_key(d):
+    return (d["h0"], d["pressure"], d["v"], d["t_end"], d.get("polydispersity", 0.0), d.get("seed", 1))
+
+
+def seed_average(rows, key="F"):
+    """(mean, s.e.) over seeds of the runs' best estimates: the spread between seeds (each run's
+    own error is smaller than that spread when the packing matters)."""
+    vals = np.array([best_estimate(r, key)[0] for r in rows])
+    if len(vals) < 2:
+        return float(vals[0]), best_estimate(rows[0], key)[1]
+    return float(vals.mean()), float(vals.std(ddof=1) / math.sqrt(len(vals)))
+
+
 def best_estimate(point, key="F"):
     """(mean, s.e.) of F/L or μ: over whole recurrence cycles where the blocks recur (μ then as
     F / P: under the load ⟨N⟩/L = P), else the block statistics."""
@@ -136,14 +166,18 @@ def report(points, png, md, note=""):
     fig, axes = plt.subplots(1, 2, figsize=(8.4, 3.4), dpi=90)
     groups = {}
     for p in points:
-        groups.setdefault((p["h0"], p["pressure"]), []).append(p)
-    for (h0, P), rows in sorted(groups.items()):
-        rows = sorted(rows, key=lambda r: r["v"])
-        v = np.array([r["v"] for r in rows])
+        groups.setdefault((p["h0"], p["pressure"], p.get("polydispersity", 0.0)), []).append(p)
+    for (h0, P, poly), rows in sorted(groups.items()):
+        by_v = {}
+        for r in rows:
+            by_v.setdefault(r["v"], []).append(r)
+        v = np.array(sorted(by_v))
         for ax, key in ((axes[0], "F"), (axes[1], "mu")):
-            y, e = np.transpose([best_estimate(r, key) for r in rows])
-            ax.errorbar(v, y, yerr=2 * e, fmt="o-", ms=3, capsize=2,
-                        label=f"h0 = {h0:g}, N = {rows[0]['particles']}, P = {P:g}/period")
+            y, e = np.transpose([seed_average(by_v[x], key) for x in v])
+            label = (f"h0 = {h0:g}, N = {rows[0]['particles']}, P = {P:g}/period" if not poly else
+                     f"±{poly * 100:.0f} % radii, N = {rows[0]['particles']}, P = {P:g}, "
+                     f"{len({r.get('seed', 1) for r in rows})} seeds")
+            ax.errorbar(v, y, yerr=2 * e, fmt="s--" if poly else "o-", ms=3, capsize=2, label=label)
     for ax, lab in zip(axes, ("⟨F⟩ / L", "μ = ⟨F⟩ / ⟨N⟩")):
         ax.set_xscale("log")
         ax.set_yscale("log")
@@ -154,18 +188,40 @@ def report(points, png, md, note=""):
     fig.tight_layout()
     fig.savefig(png)
     plt.close(fig)
-    lines = ["| h0 | N | P/period | v | t | ⟨F⟩/L ± s.e. (blocks) | recurring blocks: lag, cycles, ⟨F⟩/L ± s.e. | "
+    lines = ["| h0 | N | radii | seed | P/period | v | t | ⟨F⟩/L ± s.e. (blocks) | recurring blocks: lag, cycles, ⟨F⟩/L ± s.e. | "
              "μ ± s.e. | halves (F/L) | z of halves | ⟨h⟩ ± sd | collisions per disc per time | status |",
-             "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
-    for p in sorted(points, key=lambda r: (r["pressure"] != 2.0, r["h0"], r["pressure"], r["v"])):
+             "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+    for p in sorted(points, key=lambda r: (r.get("polydispersity", 0.0), r["pressure"] != 2.0, r["h0"], r["pressure"],
+                                           r["v"], r.get("seed", 1))):
         F, mu = p["F"], p["mu"]
         rec = recurrence(p["block_F"]) if "block_F" in p else None
         cyc = (f"{rec['lag']}, {rec['cycles']}, {rec['mean']:.4f} ± {rec['sem']:.4f}" if rec and rec["lag"] > 1
                else "–")
-        lines.append(f"| {p['h0']:g} | {p['particles']} | {p['pressure']:g} | {p['v']:g} | {p['t_end']:g} | "
+        poly = p.get("polydispersity", 0.0)
+        lines.append(f"| {p['h0']:g} | {p['particles']} | {'±%.0f %%' % (100 * poly) if poly else 'r1'} | "
+                     f"{p.get('seed', 1)} | {p['pressure']:g} | {p['v']:g} | {p['t_end']:g} | "
                      f"{F['mean']:.4f} ± {F['sem']:.4f} | {cyc} | {mu['mean']:.4f} ± {mu['sem']:.4f} | "
                      f"{F['first_half']:.4f} / {F['second_half']:.4f} | {F['halves_z']:+.1f} | "
                      f"{p['height']:.3f} ± {p['height_sd']:.3f} | {p['collision_rate']:.3g} | {p['status']} |")
+    poly_rows = [p for p in points if p.get("polydispersity", 0.0)]
+    if poly_rows:
+        lines += ["", "Polydisperse layer, seed averages (s.e. from the spread between seeds), beside the "
+                  "monodisperse layer of the same N and load:", "",
+                  "| v | seeds | ±20 % radii: ⟨F⟩/L ± s.e. | μ ± s.e. | ⟨h⟩ | monodisperse N = 136: ⟨F⟩/L ± s.e. |",
+                  "| --- | --- | --- | --- | --- | --- |"]
+        mono = {p["v"]: p for p in points if not p.get("polydispersity", 0.0) and p["particles"] == POLY["particles"]
+                and p["pressure"] == POLY["pressure"]}
+        by_v = {}
+        for p in poly_rows:
+            by_v.setdefault(p["v"], []).append(p)
+        for v in sorted(by_v):
+            rows = by_v[v]
+            F, eF = seed_average(rows, "F")
+            mu, emu = seed_average(rows, "mu")
+            m = mono.get(v)
+            ref = "%.4f ± %.4f" % best_estimate(m, "F") if m else "–"
+            lines.append(f"| {v:g} | {len(rows)} | {F:.4f} ± {eF:.4f} | {mu:.4f} ± {emu:.4f} | "
+                         f"{np.mean([r['height'] for r in rows]):.3f} | {ref} |")
     with open(md, "w") as f:
         f.write("# Sheared, loaded layer: ⟨F⟩ against v with block errors (`python3.11 -m taifric.layer.friction`)\n\n"
                 + note + "\n\n" + "\n".join(lines) + "\n")
@@ -179,6 +235,7 @@ def main(argv=None):
     p.add_argument("--json", default=os.path.join(here, "friction_study.json"))
     p.add_argument("--threads", type=int, default=1)
     p.add_argument("--report-only", action="store_true")
+    p.add_argument("--poly", action="store_true", help="also the polydisperse layer (POLY: 3 seeds, 4 velocities)")
     args = p.parse_args(argv)
     done = []
     if os.path.exists(args.json):
@@ -187,20 +244,27 @@ def main(argv=None):
     if not args.report_only:
         import taifric as tf
         tf.init(threads=args.threads)
-        have = {(d["h0"], d["pressure"], d["v"], d["t_end"]) for d in done}
-        for h0, P, v, t_end in plan(args.smoke):
-            if (h0, P, v, t_end) in have:
+        have = {point_key(d) for d in done}
+        todo = [dict(h0=h0, pressure=P, v=v, t_end=t_end) for h0, P, v, t_end in plan(args.smoke)]
+        if args.poly:
+            todo += [dict(h0=POLY["h0"], pressure=POLY["pressure"], v=v, t_end=t_end, seed=seed,
+                          polydispersity=POLY["polydispersity"], particles=POLY["particles"])
+                     for v, seed, t_end in plan_poly(args.smoke)]
+        for point in todo:
+            if point_key(point) in have:
                 continue
-            row = run_point(h0, P, v, t_end=t_end, blocks=8 if args.smoke else 20)
+            row = run_point(blocks=8 if args.smoke else 20, **point)
             done.append(row)
             with open(args.json + ".tmp", "w") as f:
                 json.dump(done, f, indent=1)
             os.replace(args.json + ".tmp", args.json)
-            print(f"h0={h0} P={P} v={v}: F/L = {row['F']['mean']:.4f} ± {row['F']['sem']:.4f} "
+            print(f"{point}: F/L = {row['F']['mean']:.4f} ± {row['F']['sem']:.4f} "
                   f"(halves z {row['F']['halves_z']:+.1f}) {row['seconds']:.0f} s", flush=True)
     base = os.path.splitext(args.json)[0]
     total = sum(d["seconds"] for d in done)
-    note = (f"L = 30 wall periods, N = packing.capacity(30, h0) frictionless discs of r1 = {RADIUS} (K_t = η_t = 0), "
+    note = (f"L = 30 wall periods, N = packing.capacity(30, h0) frictionless discs of r1 = {RADIUS} (K_t = η_t = 0; "
+            f"the polydisperse rows: N = {POLY['particles']}, radii uniform in r1 (1 ± {POLY['polydispersity']}) "
+            f"from the seed, started at h0 = {POLY['h0']:g}), "
             f"upper wall under P·L (mass 5), dt = {done[0]['dt'] if done else 0:.3g}; each run cut into 20 equal "
             f"blocks, the first 4 dropped as the transient; s.e. from the spread of the 16 block means; "
             f"'halves' = mean of blocks 5-12 / 13-20. {total / 60:.0f} min of one shared core.")

@@ -1,39 +1,53 @@
-"""Kernels of the many-disc engine: discs in parallel inside a replica, velocity Verlet.
+"""Kernels of the many-disc engine: velocity Verlet with cell + neighbour lists.
 
 ``build(LayerFeatures)`` returns compiled kernels (cached per features):
 
-- ``step``: ``steps_per_launch`` time steps of every running replica (one launch);
+- ``advance``: ``n_steps`` steps, replicas in parallel (one task per replica, its discs in
+  turn, the time loop inside): half neighbour lists (``half_list``);
+- ``step``: ``steps_per_launch`` time steps, discs in parallel inside a replica (one launch):
+  full neighbour lists;
 - ``prime``: builds the neighbour lists and the forces of the start state (before step 0
   and after every change of stage);
-- ``pair_forces``: the pair forces alone from the neighbour list (tests compare them with
-  the O(N²) loop of :func:`all_pairs`).
+- ``pair_forces``: the pair forces alone from the neighbour list, changing nothing (tests
+  compare them with the O(N²) loop of :func:`all_pairs`).
 
-One step (for each replica r; each block is one parallel loop over discs or replicas, in
-this order, so that no disc reads in a loop what another writes in it):
+One step (for each replica r):
 
     A  (discs)    v½ = v + ½h a;  x += h v½;  v_pred = v½ + ½h a;  θ, ω the same; disc 0 moves
                   the upper wall the same way (X, and H under a load) and P += h v;
-                  if a rebuild is due: the disc goes into its cell (atomic slot)
+                  if a rebuild is due: the disc goes into its cell (atomic slot);
+                  half lists: the wall forces on the disc start its force sums
     L  (discs, only if a rebuild is due)  neighbour list of each disc: every j within
-                  r_i + r_j + skin in the 3 × 3 cells (periodic in x), sorted by j; ξ, u_t
-                  and contact flags carried over from the previous list
+                  r_i + r_j + skin in the 3 × 3 cells (periodic in x), sorted by j (half
+                  lists: j > i only); ξ, u_t and contact flags carried over from the previous list
     F  (discs)    forces at the new positions with v_pred (contact.contact_force; walls by
                   the floor() rule of the small-N engine, pairs from the list); a = F/m;
                   v = v½ + ½h a; ξ ← ξ + h u_t while touching, ξ = 0 once a contact ends;
                   guard flags; the displacement after the next drift (stored per disc)
     G  (replicas) F = Σ upper-wall f_x, N = -Σ f_y, the deepest overlap and the largest
-                  displacement (serial: the same at any thread count); wall acceleration (drives.wall_acceleration, and (N - P)/M in y
-                  under a load); ∫F dt, ∫N dt by the trapezoid rule; guard status; a
-                  rebuild is due when some disc will have moved more than skin/2
+                  displacement (serial: the same at any thread count); wall acceleration
+                  (drives.wall_acceleration, and (N - P)/M in y under a load); ∫F dt, ∫N dt by
+                  the trapezoid rule; guard status; a rebuild is due when some disc will have
+                  moved more than skin/2
 
-``step`` runs these as parallel loops over discs (``steps_per_launch`` steps per launch: large N);
-``advance`` runs the same functions with one task per replica and the time loop inside (small N,
-or many replicas: no launch per step). Both give the same numbers bit for bit.
+Two list kinds, both with every sum in a fixed order (so a run is bitwise the same on any
+number of threads):
 
-Forces on i are summed over its own contacts (a full neighbour list: each pair is
-evaluated twice, once from each side, with negated inputs, so f_ji = -f_ij bit for bit and
-no atomics are needed). Every sum is in a fixed order (list sorted by j, serial wall sums),
-so a run is bitwise the same on any number of threads.
+- full lists (``step``, discs in parallel): the forces on i are summed over its own list,
+  walls first, then j ascending; each pair is evaluated twice, once from each side with
+  negated inputs, and no disc writes another's sums (no atomics on forces). Two parallel
+  loops per step (threads meet twice): A with the G of the step before done by the task of
+  disc 0, then L and F in one loop (a disc's list is read only by itself); one more loop per
+  launch closes its last step (``step``'s docstring says how the flags are kept per step parity).
+- half lists (``advance``, one replica at a time): each pair once, in the list of its lower
+  slot i; f_ij is added to i's sum and -f_ij to j's (Newton's third law, as LAMMPS' half
+  lists). Disc i's sums are started with its wall forces in A, receive the pairs (k, i) of
+  every k < i when k is evaluated, then its own pairs (i, j > i) in j order: the same order
+  as the full list, so without tangential forces (where f_ji = -f_ij bit for bit) both kinds
+  give the same numbers bit for bit; with tangential forces the slip of a pair is computed
+  once rather than from each side (r_i ω_i + r_j ω_j summed in one order) and the two
+  kinds agree to round-off (tested). During a step ps[AX, AY, CN, AL] hold the running sums
+  (force, pair contacts, torque); between steps the accelerations.
 """
 
 import dataclasses
@@ -47,25 +61,32 @@ from ..geometry import BOX_ORIGIN, minimum_image, wrap
 
 vec2 = ti.math.vec2
 
-# per-disc floats ps[r, i, :]: state, predicted velocities, accelerations, list origin,
-# upper-wall force, elastic energy, and the body (radius, mass, moment of inertia)
-# (what a neighbour reads comes first: one cache line)
-(PX, PY, VPX, VPY, RAD, OMP, VX, VY, AX, AY, TH, OM, AL, XB, YB, FWX, FWY, EL,
- MASS, INER, D2, DEEP) = range(22)
-NPS = 22
-# per-replica floats wall[r, :]: the upper wall and bookkeeping, then the parameters
+# per-disc floats ps[r, i, :]: what a neighbour reads (and, with half lists, adds to) comes
+# first: position, predicted velocity, radius, predicted spin, then the sums AX, AY (force,
+# then acceleration), CN (pair contacts), AL (torque, then angular acceleration); then the state,
+# the list origin, the upper-wall force, elastic energy, the body, displacement and overlap
+(PX, PY, VPX, VPY, RAD, OMP, AX, AY, CN, AL, VX, VY, TH, OM, XB, YB, FWX, FWY, EL,
+ MASS, INER, D2, DEEP) = range(23)
+NPS = 23
+# per-replica floats wall[r, :]: the upper wall and bookkeeping, then the parameters;
+# W_D2 + p: the largest displacement² of a step of parity p (discs in parallel: atomic max)
 (W_X, W_V, W_VP, W_A, W_P, W_H, W_HV, W_HVP, W_HA, W_F, W_N, W_IF, W_IN, W_FMAX, W_FMIN,
- W_MAXD2, W_DEEP, W_STOP, W_STOPV, W_TIME) = range(20)
-NW = 20
+ W_D2, W_D2_ODD, W_DEEP, W_STOP, W_STOPV, W_TIME) = range(21)
+NW = 21
 (P_K, P_ETA, P_KT, P_OFFSET, P_FORCE, P_MASS, P_SPRING, P_LOAD, P_V, P_ETAT,
  P_PERIOD0, P_RADIUS0, P_REACH0, P_PERIOD1, P_RADIUS1, P_REACH1) = range(NW, NW + 16)
 NWALL = NW + 16
-# per-replica integers ctl[r, :]
-C_STATUS, C_BAD, C_REBUILD, C_REBUILDS, C_BEGINS, C_WINDOW = range(6)
-NC = 6
+# per-replica integers ctl[r, :]; C_EVENTS: pair events logged since the log was last drained.
+# Replicas in parallel: C_BAD collects the guard's flags (sticky), the cell buffer 0 is used.
+# Discs in parallel: a step of parity p = (C_PARITY + k) % 2 (k-th step of a launch) flags into
+# C_BAD + p, bins into the cell buffer p, whose C_DIRTY + p says it must be cleared (step kernel)
+(C_STATUS, C_BAD, C_BAD_ODD, C_REBUILD, C_REBUILDS, C_BEGINS, C_WINDOW, C_EVENTS, C_PARITY, C_DIRTY,
+ C_DIRTY_ODD) = range(11)
+NC = 11
+# pair-event log ev[r, e, :] (``collisions``): time, the two memory slots (lower first), +1 begin / -1 end
+EV_T, EV_I, EV_J, EV_SIGN = range(4)
 # neighbour lists nb[b, r, i, :] (b = 0 the list, b = 1 the previous one while rebuilding):
 # K entries 2 j + flag (flag: touching, with ``track``), then the count, then pair contacts now
-# statuses (0..3 as in taifric.layout)
 STATUS_OK, STATUS_NONFINITE, STATUS_OVERLAP, STATUS_ESCAPED, STATUS_CROWDED = 0, 1, 2, 3, 4
 STATUS_NAMES = {0: "ok", 1: "non-finite state (NaN or Inf)", 2: "overlap deeper than the limit",
                 3: "a particle left the channel (y < 0 or y > h: tunnelled through a wall)",
@@ -89,6 +110,8 @@ class LayerFeatures:
     clamp: bool = False
     contact_lever: bool = False
     track: bool = False             # contact flags: count contacts that begin (collision rate)
+    collisions: bool = False        # log pair events (begin / end) into ev (needs track)
+    half_list: bool = False         # half lists (advance, replicas in parallel); else full (step)
     steps_per_launch: int = 1
     max_neighbours: int = 16
     cell_capacity: int = 16
@@ -103,7 +126,9 @@ def build(features: LayerFeatures):
     ROT = features.rotation
     CLAMP = features.clamp
     CPOINT = features.contact_lever
-    TRACK = features.track
+    TRACK = features.track or features.collisions
+    LOG = features.collisions
+    HALF = features.half_list
     SPL = features.steps_per_launch
     K = features.max_neighbours
     CAP = features.cell_capacity
@@ -125,15 +150,16 @@ def build(features: LayerFeatures):
     # ------------------------------------------------------------------ neighbour lists
     @ti.func
     def bin_disc(ps: ti.template(), nb: ti.template(), nx_: ti.template(), cells: ti.template(),
-                 ctl: ti.template(), r, i, box_length, cell_x, nx, cell_y, ny):
-        """Put disc i in its cell (slot by atomic count) and keep its list as the previous one."""
+                 ctl: ti.template(), r, i, box_length, cell_x, nx, cell_y, ny, cb, bad_slot):
+        """Put disc i in its cell of the buffer starting at cell cb (slot by atomic count) and keep
+        its list as the previous one."""
         cx, cy = cell_of(ps, r, i, box_length, cell_x, nx, cell_y, ny)
-        c = cy * nx + cx
+        c = cb + cy * nx + cx
         slot = ti.atomic_add(cells[r, c, 0], 1)
         if slot < CAP:
             cells[r, c, 1 + slot] = i
         else:
-            ti.atomic_max(ctl[r, C_BAD], STATUS_CROWDED)
+            ti.atomic_max(ctl[r, bad_slot], STATUS_CROWDED)
         ps[r, i, XB] = ps[r, i, PX]
         ps[r, i, YB] = ps[r, i, PY]
         count = nb[0, r, i, COUNT]
@@ -147,10 +173,10 @@ def build(features: LayerFeatures):
 
     @ti.func
     def list_disc(ps: ti.template(), nb: ti.template(), nx_: ti.template(), cells: ti.template(),
-                  ctl: ti.template(), r, i, box_length, cell_x, nx, cell_y, ny, skin):
+                  ctl: ti.template(), r, i, box_length, cell_x, nx, cell_y, ny, skin, cb, bad_slot):
         """Neighbour list of disc i: every j within r_i + r_j + skin in the 3 x 3 cells around it
-        (periodic in x; fewer columns when the box has fewer than 3), sorted by j; ξ, u_t and
-        contact flags carried over from the previous list."""
+        (periodic in x; fewer columns when the box has fewer than 3), j > i only for a half list,
+        sorted by j; ξ, u_t and contact flags carried over from the previous list."""
         cx, cy = cell_of(ps, r, i, box_length, cell_x, nx, cell_y, ny)
         span = ti.min(nx, 3)
         start = -1 if nx >= 3 else 0
@@ -159,16 +185,19 @@ def build(features: LayerFeatures):
             yy = cy + oy
             if 0 <= yy < ny:
                 for ox in range(span):
-                    c = yy * nx + (cx + start + ox + nx) % nx
+                    c = cb + yy * nx + (cx + start + ox + nx) % nx
                     for m in range(ti.min(cells[r, c, 0], CAP)):
                         j = cells[r, c, 1 + m]
-                        if j != i:
+                        keep = j != i
+                        if ti.static(HALF):
+                            keep = j > i
+                        if keep:
                             reach = ps[r, i, RAD] + ps[r, j, RAD] + skin
                             if separation(ps, r, i, j, box_length).norm_sqr() < reach * reach:
                                 if count < K:
                                     nb[0, r, i, count] = 2 * j
                                 else:
-                                    ti.atomic_max(ctl[r, C_BAD], STATUS_CROWDED)
+                                    ti.atomic_max(ctl[r, bad_slot], STATUS_CROWDED)
                                 count += 1
         count = ti.min(count, K)
         for a in range(1, count):  # insertion sort: the order of every force sum is fixed
@@ -194,17 +223,12 @@ def build(features: LayerFeatures):
                     if found:
                         nb[0, r, i, a] = 2 * j + nb[1, r, i, p] % 2
 
-    # ------------------------------------------------------------------ forces on one disc
+    # ------------------------------------------------------------------ forces
     @ti.func
-    def disc_forces(ps: ti.template(), nb: ti.template(), nx_: ti.template(), wx: ti.template(),
-                    wall: ti.template(), ctl: ti.template(), r, i, box_length, h_xi, walls: ti.template()):
-        """Force and torque on disc i at its position and predicted velocity (contact.contact_force).
-
-        ξ of a touching contact advances by h_xi u_t (u_t of the previous evaluation) and is
-        stored with the new u_t; a contact that does not touch gets ξ = u_t = 0 (the contact
-        ends, as in the small-N engine). Returns (force, torque, upper-wall force on i,
-        elastic energy, deepest overlap).
-        """
+    def wall_contacts(ps: ti.template(), wx: ti.template(), wall: ti.template(), r, i, h_xi, update: ti.template()):
+        """Forces of both walls on disc i at its position and predicted velocity; with
+        ``update`` the wall-contact history (ξ by semicircle) advances by h_xi u_t. Returns
+        (force, torque, upper-wall force, elastic energy, deepest overlap)."""
         radius_i = ps[r, i, RAD]
         pos_i = vec2(ps[r, i, PX], ps[r, i, PY])
         vel_i = vec2(ps[r, i, VPX], ps[r, i, VPY])
@@ -220,112 +244,234 @@ def build(features: LayerFeatures):
         upper = vec2(0.0, 0.0)
         elastic = 0.0
         deepest = 0.0
-        if ti.static(walls):
-            for w in ti.static(range(2)):
-                shift = 0.0
-                centre_y = 0.0
-                wall_velocity = vec2(0.0, 0.0)
-                if ti.static(w == 1):
-                    shift = wall[r, P_OFFSET] + wall[r, W_X]
-                    centre_y = wall[r, W_H]
-                    wall_velocity = vec2(wall[r, W_VP], wall[r, W_HVP])
-                u = pos_i.x - BOX_ORIGIN - shift
-                # a disc farther than r_i + r_w from the wall's centre line touches none of it
-                count = 0
-                first = 0
-                period = wall[r, P_PERIOD0 + 3 * w]
-                radius_w = wall[r, P_RADIUS0 + 3 * w]
-                reach = wall[r, P_REACH0 + 3 * w]
-                if ti.abs(pos_i.y - centre_y) < radius_i + radius_w:
-                    # the same floor() rule as the small-N engine's regular walls
-                    first = ti.cast(ti.ceil((u - reach) / period), ti.i32)
-                    count = ti.cast(ti.floor((u + reach) / period), ti.i32) - first + 1
-                old_key = ti.Vector([0.0] * MW)
-                old_xi = ti.Vector([0.0] * MW)
-                old_slip = ti.Vector([0.0] * MW)
-                if ti.static(TANG):
-                    for s in ti.static(range(MW)):
-                        old_key[s] = wx[r, i, w, s, 0]
-                        old_xi[s] = wx[r, i, w, s, 1]
-                        old_slip[s] = wx[r, i, w, s, 2]
-                for q in ti.static(range(MW)):
-                    key = NO_KEY
-                    xi_new = 0.0
-                    slip_new = 0.0
-                    if q < count:
-                        j = first + q
-                        key = ti.cast(j, ti.f64)
-                        sep = vec2(u - j * period, pos_i.y - centre_y)
-                        dist = sep.norm()
-                        overlap = radius_i + radius_w - dist
-                        if overlap > 0.0:
-                            xi_used = 0.0
-                            if ti.static(TANG):
-                                for s in ti.static(range(MW)):
-                                    if old_key[s] == key:
-                                        xi_used = old_xi[s] + h_xi * old_slip[s]
-                            f, slip, ft = contact_force(sep / dist, overlap, wall_velocity - vel_i, radius_i,
-                                                        spin_i, radius_w, 0.0, xi_used, stiffness, damping,
-                                                        stiffness_t, damping_t, CLAMP, TANG)
-                            force += f
-                            if ti.static(w == 1):
-                                upper += f
-                            elastic += spring_energy(overlap, stiffness)
-                            deepest = ti.max(deepest, overlap)
-                            if ti.static(TANG):
-                                xi_new = xi_used
-                                slip_new = slip
-                                elastic += spring_energy(xi_used, stiffness_t)
-                                if ti.static(ROT):
-                                    torque += lever_arm(radius_i, overlap, CPOINT) * ft
-                    if ti.static(TANG):
-                        wx[r, i, w, q, 0] = key
-                        wx[r, i, w, q, 1] = xi_new
-                        wx[r, i, w, q, 2] = slip_new
-        contacts = 0
-        for a in range(nb[0, r, i, COUNT]):
-            j = nb[0, r, i, a] // 2
-            radius_j = ps[r, j, RAD]
-            sep = separation(ps, r, i, j, box_length)
-            touch = radius_i + radius_j
-            dist2 = sep.norm_sqr()
-            if dist2 < touch * touch:
-                dist = ti.sqrt(dist2)
-                overlap = touch - dist
-                xi_used = 0.0
-                if ti.static(TANG):
-                    xi_used = nx_[0, r, i, a, 0] + h_xi * nx_[0, r, i, a, 1]
-                spin_j = 0.0
-                if ti.static(ROT):
-                    spin_j = ps[r, j, OMP]
-                f, slip, ft = contact_force(sep / dist, overlap, vec2(ps[r, j, VPX], ps[r, j, VPY]) - vel_i,
-                                            radius_i, spin_i, radius_j, spin_j, xi_used, stiffness, damping,
-                                            stiffness_t, damping_t, CLAMP, TANG)
-                force += f
-                elastic += 0.5 * spring_energy(overlap, stiffness)  # each pair is seen from both sides
-                deepest = ti.max(deepest, overlap)
-                contacts += 1
-                if ti.static(TANG):
-                    nx_[0, r, i, a, 0] = xi_used
-                    nx_[0, r, i, a, 1] = slip
-                    elastic += 0.5 * spring_energy(xi_used, stiffness_t)
-                    if ti.static(ROT):
-                        torque += lever_arm(radius_i, overlap, CPOINT) * ft
-                if ti.static(TRACK):
-                    if nb[0, r, i, a] % 2 == 0 and j > i:
-                        ti.atomic_add(ctl[r, C_BEGINS], 1)
-                    nb[0, r, i, a] = 2 * j + 1
-            else:
-                if ti.static(TANG):
-                    nx_[0, r, i, a, 0] = 0.0
-                    nx_[0, r, i, a, 1] = 0.0
-                if ti.static(TRACK):
-                    nb[0, r, i, a] = 2 * j
-        nb[0, r, i, CONTACTS] = contacts
+        for w in ti.static(range(2)):
+            shift = 0.0
+            centre_y = 0.0
+            wall_velocity = vec2(0.0, 0.0)
+            if ti.static(w == 1):
+                shift = wall[r, P_OFFSET] + wall[r, W_X]
+                centre_y = wall[r, W_H]
+                wall_velocity = vec2(wall[r, W_VP], wall[r, W_HVP])
+            u = pos_i.x - BOX_ORIGIN - shift
+            # a disc farther than r_i + r_w from the wall's centre line touches none of it
+            count = 0
+            first = 0
+            period = wall[r, P_PERIOD0 + 3 * w]
+            radius_w = wall[r, P_RADIUS0 + 3 * w]
+            reach = wall[r, P_REACH0 + 3 * w]
+            if ti.abs(pos_i.y - centre_y) < radius_i + radius_w:
+                # the same floor() rule as the small-N engine's regular walls
+                first = ti.cast(ti.ceil((u - reach) / period), ti.i32)
+                count = ti.cast(ti.floor((u + reach) / period), ti.i32) - first + 1
+            old_key = ti.Vector([0.0] * MW)
+            old_xi = ti.Vector([0.0] * MW)
+            old_slip = ti.Vector([0.0] * MW)
+            if ti.static(TANG):
+                for s in ti.static(range(MW)):
+                    old_key[s] = wx[r, i, w, s, 0]
+                    old_xi[s] = wx[r, i, w, s, 1]
+                    old_slip[s] = wx[r, i, w, s, 2]
+            for q in ti.static(range(MW)):
+                key = NO_KEY
+                xi_new = 0.0
+                slip_new = 0.0
+                if q < count:
+                    j = first + q
+                    key = ti.cast(j, ti.f64)
+                    sep = vec2(u - j * period, pos_i.y - centre_y)
+                    dist = sep.norm()
+                    overlap = radius_i + radius_w - dist
+                    if overlap > 0.0:
+                        xi_used = 0.0
+                        if ti.static(TANG):
+                            for s in ti.static(range(MW)):
+                                if old_key[s] == key:
+                                    xi_used = old_xi[s] + h_xi * old_slip[s]
+                        f, slip, ft = contact_force(sep / dist, overlap, wall_velocity - vel_i, radius_i,
+                                                    spin_i, radius_w, 0.0, xi_used, stiffness, damping,
+                                                    stiffness_t, damping_t, CLAMP, TANG)
+                        force += f
+                        if ti.static(w == 1):
+                            upper += f
+                        elastic += spring_energy(overlap, stiffness)
+                        deepest = ti.max(deepest, overlap)
+                        if ti.static(TANG):
+                            xi_new = xi_used
+                            slip_new = slip
+                            elastic += spring_energy(xi_used, stiffness_t)
+                            if ti.static(ROT):
+                                torque += lever_arm(radius_i, overlap, CPOINT) * ft
+                if ti.static(TANG and update):
+                    wx[r, i, w, q, 0] = key
+                    wx[r, i, w, q, 1] = xi_new
+                    wx[r, i, w, q, 2] = slip_new
         return force, torque, upper, elastic, deepest
 
     @ti.func
-    def store_forces(ps: ti.template(), wall: ti.template(), r, i, force, torque, upper, elastic, deepest):
+    def log_event(ctl: ti.template(), ev: ti.template(), wall: ti.template(), r, i, j, sign, h_xi):
+        """Append (t, i, j, sign) to the replica's pair-event log (t of the positions evaluated:
+        the step's end, t + h_xi); counted even when the log is full (Python counts the lost)."""
+        e = ti.atomic_add(ctl[r, C_EVENTS], 1)
+        if e < ev.shape[1]:
+            ev[r, e, EV_T] = wall[r, W_TIME] + h_xi
+            ev[r, e, EV_I] = i
+            ev[r, e, EV_J] = j
+            ev[r, e, EV_SIGN] = sign
+
+    @ti.func
+    def pair_contact(ps: ti.template(), nb: ti.template(), nx_: ti.template(), wall: ti.template(),
+                     r, i, a, j, box_length, h_xi):
+        """Entry a (disc j) of i's list: (touching, force on i, slip u_t, ξ used, f_t, overlap)."""
+        radius_i = ps[r, i, RAD]
+        radius_j = ps[r, j, RAD]
+        sep = separation(ps, r, i, j, box_length)
+        touch = radius_i + radius_j
+        dist2 = sep.norm_sqr()
+        hit = dist2 < touch * touch
+        f = vec2(0.0, 0.0)
+        slip = 0.0
+        ft = 0.0
+        xi_used = 0.0
+        overlap = 0.0
+        if hit:
+            dist = ti.sqrt(dist2)
+            overlap = touch - dist
+            if ti.static(TANG):
+                xi_used = nx_[0, r, i, a, 0] + h_xi * nx_[0, r, i, a, 1]
+            spin_i = 0.0
+            spin_j = 0.0
+            if ti.static(ROT):
+                spin_i = ps[r, i, OMP]
+                spin_j = ps[r, j, OMP]
+            f, slip, ft = contact_force(sep / dist, overlap,
+                                        vec2(ps[r, j, VPX] - ps[r, i, VPX], ps[r, j, VPY] - ps[r, i, VPY]),
+                                        radius_i, spin_i, radius_j, spin_j, xi_used, wall[r, P_K], wall[r, P_ETA],
+                                        wall[r, P_KT], wall[r, P_ETAT], CLAMP, TANG)
+        return hit, f, slip, xi_used, ft, overlap
+
+    @ti.func
+    def pair_history(nb: ti.template(), nx_: ti.template(), ctl: ti.template(), ev: ti.template(),
+                     wall: ti.template(), r, i, a, j, hit, slip, xi_used, h_xi, counted):
+        """After entry a of i's list was evaluated: ξ, u_t stored (or zeroed once apart), the
+        contact flag updated; a contact that begins is counted (C_BEGINS) and, like one that
+        ends, logged, from the side ``counted`` (the lower slot) only."""
+        if ti.static(TANG):
+            nx_[0, r, i, a, 0] = xi_used if hit else 0.0
+            nx_[0, r, i, a, 1] = slip if hit else 0.0
+        if ti.static(TRACK):
+            was = nb[0, r, i, a] % 2
+            now = 1 if hit else 0
+            if now != was:
+                nb[0, r, i, a] = 2 * j + now
+                if counted:
+                    if now == 1:
+                        ti.atomic_add(ctl[r, C_BEGINS], 1)
+                    if ti.static(LOG):
+                        log_event(ctl, ev, wall, r, i, j, 2 * now - 1, h_xi)
+
+    @ti.func
+    def full_pairs(ps: ti.template(), nb: ti.template(), nx_: ti.template(), ctl: ti.template(), ev: ti.template(),
+                   wall: ti.template(), r, i, box_length, h_xi, update: ti.template(), force0, torque0, elastic0):
+        """Pair forces on disc i from its full list (j ascending), added to force0, torque0,
+        elastic0 (its walls', so that the sums run in the half lists' order). Returns (force,
+        torque, elastic energy (half of each pair's: each pair is seen from both sides),
+        deepest overlap, contacts)."""
+        force = force0
+        torque = torque0
+        elastic = elastic0
+        deepest = 0.0
+        contacts = 0
+        for a in range(nb[0, r, i, COUNT]):
+            j = nb[0, r, i, a] // 2
+            hit, f, slip, xi_used, ft, overlap = pair_contact(ps, nb, nx_, wall, r, i, a, j, box_length, h_xi)
+            if hit:
+                force += f
+                elastic += 0.5 * spring_energy(overlap, wall[r, P_K])
+                deepest = ti.max(deepest, overlap)
+                contacts += 1
+                if ti.static(TANG):
+                    elastic += 0.5 * spring_energy(xi_used, wall[r, P_KT])
+                    if ti.static(ROT):
+                        torque += lever_arm(ps[r, i, RAD], overlap, CPOINT) * ft
+            if ti.static(update):
+                pair_history(nb, nx_, ctl, ev, wall, r, i, a, j, hit, slip, xi_used, h_xi, j > i)
+        return force, torque, elastic, deepest, contacts
+
+    @ti.func
+    def half_pairs(ps: ti.template(), nb: ti.template(), nx_: ti.template(), ctl: ti.template(), ev: ti.template(),
+                   wall: ti.template(), sums: ti.template(), r, i, box_length, h_xi, C0: ti.template(),
+                   update: ti.template()):
+        """Pairs of i's half list (j > i, ascending): f_ij added to i's sums, -f_ij (and the
+        torque of j's side, a contact) to j's, in sums[r, ·, C0 + (0: f_x, 1: f_y, 2: contacts,
+        3: torque)]. i's sums must already hold its walls and every pair (k < i, i). Returns
+        i's complete (force, torque, contacts) and its pairs' (elastic energy, deepest overlap)."""
+        force = vec2(sums[r, i, C0], sums[r, i, C0 + 1])
+        contacts = sums[r, i, C0 + 2]
+        torque = sums[r, i, C0 + 3]
+        elastic = 0.0
+        deepest = 0.0
+        for a in range(nb[0, r, i, COUNT]):
+            j = nb[0, r, i, a] // 2
+            hit, f, slip, xi_used, ft, overlap = pair_contact(ps, nb, nx_, wall, r, i, a, j, box_length, h_xi)
+            if hit:
+                force += f
+                sums[r, j, C0] -= f.x
+                sums[r, j, C0 + 1] -= f.y
+                sums[r, j, C0 + 2] += 1.0
+                contacts += 1.0
+                elastic += spring_energy(overlap, wall[r, P_K])
+                deepest = ti.max(deepest, overlap)
+                if ti.static(TANG):
+                    elastic += spring_energy(xi_used, wall[r, P_KT])
+                    if ti.static(ROT):
+                        # f_t on j is -f_t t: the same sign of torque (both surfaces pushed back)
+                        torque += lever_arm(ps[r, i, RAD], overlap, CPOINT) * ft
+                        sums[r, j, C0 + 3] += lever_arm(ps[r, j, RAD], overlap, CPOINT) * ft
+            if ti.static(update):
+                pair_history(nb, nx_, ctl, ev, wall, r, i, a, j, hit, slip, xi_used, h_xi, 1)
+        return force, torque, ti.cast(contacts, ti.i32), elastic, deepest
+
+    @ti.func
+    def disc_forces(ps: ti.template(), nb: ti.template(), nx_: ti.template(), wx: ti.template(),
+                    wall: ti.template(), ctl: ti.template(), ev: ti.template(), r, i, box_length, h_xi):
+        """Full lists: force and torque on disc i (walls, then its list), ξ advanced by h_xi u_t
+        (u_t of the previous evaluation). Returns (force, torque, upper-wall force, elastic
+        energy, deepest overlap) and stores the pair contacts."""
+        force, torque, upper, elastic, deepest = wall_contacts(ps, wx, wall, r, i, h_xi, True)
+        f, t, e, d, contacts = full_pairs(ps, nb, nx_, ctl, ev, wall, r, i, box_length, h_xi, True, force, torque,
+                                          elastic)
+        nb[0, r, i, CONTACTS] = contacts
+        return f, t, upper, e, ti.max(deepest, d)
+
+    @ti.func
+    def seed_sums(ps: ti.template(), wx: ti.template(), wall: ti.template(), r, i, h_xi):
+        """Half lists: disc i's sums start with its wall forces (the full list's order: walls
+        first); the upper-wall force, the walls' elastic energy and deepest overlap stored.
+        Returns the upper-wall force."""
+        force, torque, upper, elastic, deepest = wall_contacts(ps, wx, wall, r, i, h_xi, True)
+        ps[r, i, AX] = force.x
+        ps[r, i, AY] = force.y
+        ps[r, i, CN] = 0.0
+        ps[r, i, AL] = torque
+        ps[r, i, FWX] = upper.x
+        ps[r, i, FWY] = upper.y
+        ps[r, i, EL] = elastic
+        ps[r, i, DEEP] = deepest
+        return upper
+
+    @ti.func
+    def close_sums(ps: ti.template(), nb: ti.template(), nx_: ti.template(), ctl: ti.template(), ev: ti.template(),
+                   wall: ti.template(), r, i, box_length, h_xi):
+        """Half lists: disc i's own pairs added to its sums (seed_sums, and every k < i done).
+        Returns (force, torque, upper-wall force, elastic energy, deepest overlap)."""
+        force, torque, contacts, elastic, deepest = half_pairs(ps, nb, nx_, ctl, ev, wall, ps, r, i, box_length,
+                                                               h_xi, AX, True)
+        nb[0, r, i, CONTACTS] = contacts
+        return (force, torque, vec2(ps[r, i, FWX], ps[r, i, FWY]), ps[r, i, EL] + elastic,
+                ti.max(ps[r, i, DEEP], deepest))
+
+    @ti.func
+    def store_forces(ps: ti.template(), r, i, force, torque, upper, elastic, deepest):
         ps[r, i, AX] = force.x / ps[r, i, MASS]
         ps[r, i, AY] = force.y / ps[r, i, MASS]
         ps[r, i, AL] = 0.0
@@ -337,21 +483,19 @@ def build(features: LayerFeatures):
         ps[r, i, DEEP] = deepest
 
     @ti.func
-    def wall_forces(ps: ti.template(), wall: ti.template(), n, r):
-        """F = Σ f_x and N = -Σ f_y of the upper wall's contacts (serial: a fixed order); also
-        the deepest overlap and the largest displacement since the list build (no atomics)."""
+    def wall_sums(ps: ti.template(), n, r):
+        """F = Σ f_x and N = -Σ f_y of the upper wall's contacts, the deepest overlap and the
+        largest displacement (serial: a fixed order; no atomics)."""
         F = 0.0
         N = 0.0
-        deep = wall[r, W_DEEP]
+        deep = 0.0
         d2 = 0.0
         for i in range(n):
             F += ps[r, i, FWX]
             N -= ps[r, i, FWY]
             deep = ti.max(deep, ps[r, i, DEEP])
             d2 = ti.max(d2, ps[r, i, D2])
-        wall[r, W_DEEP] = deep
-        wall[r, W_MAXD2] = d2
-        return F, N
+        return F, N, deep, d2
 
     @ti.func
     def wall_accelerations(wall: ti.template(), r, F, N):
@@ -361,45 +505,61 @@ def build(features: LayerFeatures):
             wall[r, W_HA] = (N - wall[r, P_LOAD]) / wall[r, P_MASS]
 
     @ti.func
-    def clear_cells(cells: ti.template(), r):
-        for c in range(cells.shape[1]):
+    def clear_cells(cells: ti.template(), r, first, count):
+        for c in range(first, first + count):
             cells[r, c, 0] = 0
 
     # ------------------------------------------------------------------ kernels
     Arr = ti.types.ndarray()
 
     @ti.kernel
-    def prime(ps: Arr, nb: Arr, nx_: Arr, wx: Arr, cells: Arr, wall: Arr, ctl: Arr,
+    def prime(ps: Arr, nb: Arr, nx_: Arr, wx: Arr, cells: Arr, wall: Arr, ctl: Arr, ev: Arr,
               box_length: float, cell_x: float, nx: ti.i32, cell_y: float, ny: ti.i32, skin: float):
         """Neighbour lists and forces (accelerations, F, N) of the current state (Verlet's refresh)."""
         R = ps.shape[0]
         n = ps.shape[1]
         for r in range(R):
-            clear_cells(cells, r)
+            clear_cells(cells, r, 0, cells.shape[1])
             wall[r, W_VP] = wall[r, W_V]
             wall[r, W_HVP] = wall[r, W_HV]
         for r, i in ti.ndrange(R, n):
             ps[r, i, VPX] = ps[r, i, VX]
             ps[r, i, VPY] = ps[r, i, VY]
             ps[r, i, OMP] = ps[r, i, OM]
-            bin_disc(ps, nb, nx_, cells, ctl, r, i, box_length, cell_x, nx, cell_y, ny)
+            bin_disc(ps, nb, nx_, cells, ctl, r, i, box_length, cell_x, nx, cell_y, ny, 0, C_BAD)
         for r, i in ti.ndrange(R, n):
-            list_disc(ps, nb, nx_, cells, ctl, r, i, box_length, cell_x, nx, cell_y, ny, skin)
-        for r, i in ti.ndrange(R, n):
-            force, torque, upper, elastic, deepest = disc_forces(ps, nb, nx_, wx, wall, ctl, r, i, box_length,
-                                                                 0.0, True)
-            store_forces(ps, wall, r, i, force, torque, upper, elastic, deepest)
+            list_disc(ps, nb, nx_, cells, ctl, r, i, box_length, cell_x, nx, cell_y, ny, skin, 0, C_BAD)
+        if ti.static(HALF):
+            for r in range(R):   # serial in each replica: pairs add to higher slots' sums
+                for i in range(n):
+                    seed_sums(ps, wx, wall, r, i, 0.0)
+                for i in range(n):
+                    force, torque, upper, elastic, deepest = close_sums(ps, nb, nx_, ctl, ev, wall, r, i,
+                                                                        box_length, 0.0)
+                    store_forces(ps, r, i, force, torque, upper, elastic, deepest)
+        else:
+            for r, i in ti.ndrange(R, n):
+                force, torque, upper, elastic, deepest = disc_forces(ps, nb, nx_, wx, wall, ctl, ev, r, i,
+                                                                     box_length, 0.0)
+                store_forces(ps, r, i, force, torque, upper, elastic, deepest)
         for r in range(R):
-            F, N = wall_forces(ps, wall, n, r)
+            F, N, deep, _ = wall_sums(ps, n, r)
             wall[r, W_F] = F
             wall[r, W_N] = N
+            wall[r, W_DEEP] = ti.max(wall[r, W_DEEP], deep)
             wall_accelerations(wall, r, F, N)
+            # fresh lists; every cell buffer clear; the discs kernel's displacement slots empty
+            clear_cells(cells, r, 0, cells.shape[1])
             ctl[r, C_REBUILD] = 0
-            wall[r, W_MAXD2] = 0.0
+            ctl[r, C_DIRTY] = 0
+            ctl[r, C_DIRTY_ODD] = 0
+            wall[r, W_D2] = 0.0
+            wall[r, W_D2_ODD] = 0.0
 
     @ti.func
     def drift_disc(ps: ti.template(), nb: ti.template(), nx_: ti.template(), cells: ti.template(),
-                   wall: ti.template(), ctl: ti.template(), r, i, h, box_length, cell_x, nx, cell_y, ny):
+                   wall: ti.template(), ctl: ti.template(), r, i, h, box_length, cell_x, nx, cell_y, ny, rebuild,
+                   cb, bad_slot):
         """A: half-kick and drift of disc i (disc 0 also moves the wall); binning if a rebuild is due."""
         if i == 0:
             if ti.static(DYNAMIC):
@@ -435,16 +595,14 @@ def build(features: LayerFeatures):
             ps[r, i, TH] += h * half_spin
             ps[r, i, OM] = half_spin
             ps[r, i, OMP] = half_spin + 0.5 * h * ps[r, i, AL]
-        if ctl[r, C_REBUILD] == 1:
-            bin_disc(ps, nb, nx_, cells, ctl, r, i, box_length, cell_x, nx, cell_y, ny)
+        if rebuild:
+            bin_disc(ps, nb, nx_, cells, ctl, r, i, box_length, cell_x, nx, cell_y, ny, cb, bad_slot)
 
     @ti.func
-    def kick_disc(ps: ti.template(), nb: ti.template(), nx_: ti.template(), wx: ti.template(),
-                  wall: ti.template(), ctl: ti.template(), r, i, h, box_length, overlap_limit, finite_bound):
-        """F: forces at the new position with the predicted velocities; second half-kick; guard
-        flags; the displacement after the next drift, from the list's origin."""
-        force, torque, upper, elastic, deepest = disc_forces(ps, nb, nx_, wx, wall, ctl, r, i, box_length, h, True)
-        # the same arithmetic as store_forces + v += h/2 a, from locals
+    def kick(ps: ti.template(), wall: ti.template(), ctl: ti.template(), r, i, h, overlap_limit, finite_bound,
+             force, torque, upper, elastic, deepest, bad_slot):
+        """F, given disc i's forces at the new position: second half-kick; guard flags; the
+        displacement after the next drift, from the list's origin. Returns (deepest, its square)."""
         acc = vec2(force.x / ps[r, i, MASS], force.y / ps[r, i, MASS])
         v = vec2(ps[r, i, VX], ps[r, i, VY]) + 0.5 * h * acc
         x = vec2(ps[r, i, PX], ps[r, i, PY])
@@ -463,8 +621,9 @@ def build(features: LayerFeatures):
         if bad == 0 and (x.y < 0.0 or x.y > wall[r, W_H]):
             bad = STATUS_ESCAPED
         if bad != 0:
-            ti.atomic_max(ctl[r, C_BAD], bad)
+            ti.atomic_max(ctl[r, bad_slot], bad)
         moved = h * (v + 0.5 * h * acc) + x - base
+        d2 = moved.norm_sqr()
         ps[r, i, AX] = acc.x
         ps[r, i, AY] = acc.y
         ps[r, i, AL] = alpha
@@ -475,15 +634,18 @@ def build(features: LayerFeatures):
         ps[r, i, FWY] = upper.y
         ps[r, i, EL] = elastic
         ps[r, i, DEEP] = deepest
-        ps[r, i, D2] = moved.norm_sqr()
+        ps[r, i, D2] = d2
+        return deepest, d2
 
     @ti.func
-    def close_step(ps: ti.template(), cells: ti.template(), wall: ti.template(), ctl: ti.template(), r, n, h,
-                   half_skin2):
-        """G: wall forces and kick, integrals, guard; is a rebuild due at the next step?"""
+    def close_step(cells: ti.template(), wall: ti.template(), ctl: ti.template(), r, h, half_skin2, F, N, deep, d2,
+                   bad_slot, parity_next, discs: ti.template()):
+        """G, given the step's wall sums: wall kick, integrals, guard; is a rebuild due at the next
+        step? (Replicas: its cell buffer 0 is cleared now. Discs: the buffer of the next step's
+        parity is marked to be cleared after it was used, by the list loop of the step after.)"""
         F_old = wall[r, W_F]
         N_old = wall[r, W_N]
-        F, N = wall_forces(ps, wall, n, r)
+        wall[r, W_DEEP] = ti.max(wall[r, W_DEEP], deep)
         wall[r, W_F] = F
         wall[r, W_N] = N
         wall_accelerations(wall, r, F, N)
@@ -498,68 +660,151 @@ def build(features: LayerFeatures):
             wall[r, W_FMIN] = ti.min(wall[r, W_FMIN], F)
         wall[r, W_TIME] += h
         ctl[r, C_REBUILD] = 0
-        if wall[r, W_MAXD2] > half_skin2:
+        if ti.static(discs):
+            ctl[r, C_DIRTY + parity_next] = 0
+        if d2 > half_skin2:
             ctl[r, C_REBUILD] = 1
             ctl[r, C_REBUILDS] += 1
-            clear_cells(cells, r)
-        wall[r, W_MAXD2] = 0.0
-        if ctl[r, C_BAD] != 0:
-            ctl[r, C_STATUS] = ctl[r, C_BAD]
+            if ti.static(discs):
+                ctl[r, C_DIRTY + parity_next] = 1
+            else:
+                clear_cells(cells, r, 0, cells.shape[1] // 2)
+        if ctl[r, bad_slot] != 0:
+            ctl[r, C_STATUS] = ctl[r, bad_slot]
             wall[r, W_STOP] = wall[r, W_TIME]
             wall[r, W_STOPV] = wall[r, W_DEEP]
 
-    @ti.kernel
-    def step(ps: Arr, nb: Arr, nx_: Arr, wx: Arr, cells: Arr, wall: Arr, ctl: Arr,
-             box_length: float, cell_x: float, nx: ti.i32, cell_y: float, ny: ti.i32, skin: float,
-             dt: float, overlap_limit: float, finite_bound: float):
-        """``steps_per_launch`` steps, discs in parallel: four parallel loops per step (module docstring)."""
-        R = ps.shape[0]
-        n = ps.shape[1]
-        for _ in ti.static(range(SPL)):
-            for r, i in ti.ndrange(R, n):
-                if ctl[r, C_STATUS] == STATUS_OK:
-                    drift_disc(ps, nb, nx_, cells, wall, ctl, r, i, dt, box_length, cell_x, nx, cell_y, ny)
-            for r, i in ti.ndrange(R, n):
-                if ctl[r, C_REBUILD] == 1 and ctl[r, C_STATUS] == STATUS_OK:
-                    list_disc(ps, nb, nx_, cells, ctl, r, i, box_length, cell_x, nx, cell_y, ny, skin)
-            for r, i in ti.ndrange(R, n):
-                if ctl[r, C_STATUS] == STATUS_OK:
-                    kick_disc(ps, nb, nx_, wx, wall, ctl, r, i, dt, box_length, overlap_limit, finite_bound)
-            for r in range(R):
-                if ctl[r, C_STATUS] == STATUS_OK:
-                    close_step(ps, cells, wall, ctl, r, n, dt, 0.25 * skin * skin)
+    @ti.func
+    def finish_step(ps: ti.template(), cells: ti.template(), wall: ti.template(), ctl: ti.template(), r, n, h,
+                    half_skin2, parity):
+        """Discs in parallel: G of the step of this parity (by one task), from the per-disc wall
+        forces and overlaps (serial sums) and the step's displacement slot."""
+        F, N, deep, _ = wall_sums(ps, n, r)
+        close_step(cells, wall, ctl, r, h, half_skin2, F, N, deep, wall[r, W_D2 + parity], C_BAD + parity,
+                   1 - parity, True)
 
     @ti.kernel
-    def advance(ps: Arr, nb: Arr, nx_: Arr, wx: Arr, cells: Arr, wall: Arr, ctl: Arr,
-                box_length: float, cell_x: float, nx: ti.i32, cell_y: float, ny: ti.i32, skin: float,
-                dt: float, overlap_limit: float, finite_bound: float, n_steps: ti.i32):
-        """``n_steps`` steps, replicas in parallel (one task each, its discs in turn): the same
-        per-disc functions in the same order as ``step``, so the same numbers bit for bit; no
-        launch per step (small N, or many replicas)."""
+    def step(ps: Arr, nb: Arr, nx_: Arr, wx: Arr, cells: Arr, wall: Arr, ctl: Arr, ev: Arr,
+             box_length: float, cell_x: float, nx: ti.i32, cell_y: float, ny: ti.i32, skin: float,
+             dt: float, overlap_limit: float, finite_bound: float):
+        """``steps_per_launch`` steps, discs in parallel, full lists: two parallel loops per step
+        and one per launch.
+
+        Loop 1 of step s (parity p; q = 1 - p the previous step's): the task of disc 0 first
+        closes step s - 1 (G: serial wall sums, the wall's kick, integrals, the guard, which may
+        stop the replica), then moves the wall; every disc drifts and, when the largest
+        displacement² of step s - 1 (W_D2 + q, an atomic max: the same at any thread count)
+        exceeds (skin/2)², goes into the cell buffer p. A disc that reads the replica's status
+        while G writes it sees either "stopped" or the flags C_BAD + q that stop it, so every disc
+        of a stopped replica stands still. Loop 2: task 0 empties the slots of parity q for step
+        s + 1; each disc builds its list (if due: L and F of a disc in one iteration, since a
+        disc's list is read by itself only), its forces and kick, and empties its share of the
+        cell buffer q if that was used (C_DIRTY + q). After the last step one loop per replica
+        closes it. The arithmetic is that of ``advance`` in the same order.
+        """
+        ti.static_assert(not HALF, "discs in parallel need full lists")
         R = ps.shape[0]
         n = ps.shape[1]
+        C = nx * ny
+        half_skin2 = 0.25 * skin * skin
+        for k in ti.static(range(SPL)):
+            for r, i in ti.ndrange(R, n):
+                if ctl[r, C_STATUS] == STATUS_OK:
+                    p = (ctl[r, C_PARITY] + k) % 2
+                    q = 1 - p
+                    if ti.static(k > 0):
+                        if i == 0:
+                            finish_step(ps, cells, wall, ctl, r, n, dt, half_skin2, q)
+                    if ctl[r, C_BAD + q] == 0:
+                        drift_disc(ps, nb, nx_, cells, wall, ctl, r, i, dt, box_length, cell_x, nx, cell_y, ny,
+                                   wall[r, W_D2 + q] > half_skin2, p * C, C_BAD + p)
+            for r, i in ti.ndrange(R, n):
+                if ctl[r, C_STATUS] == STATUS_OK:
+                    p = (ctl[r, C_PARITY] + k) % 2
+                    q = 1 - p
+                    if i == 0:
+                        ctl[r, C_BAD + q] = 0
+                        wall[r, W_D2 + q] = 0.0
+                    if ctl[r, C_REBUILD] == 1:
+                        list_disc(ps, nb, nx_, cells, ctl, r, i, box_length, cell_x, nx, cell_y, ny, skin, p * C,
+                                  C_BAD + p)
+                    force, torque, upper, elastic, deepest = disc_forces(ps, nb, nx_, wx, wall, ctl, ev, r, i,
+                                                                         box_length, dt)
+                    _, d2 = kick(ps, wall, ctl, r, i, dt, overlap_limit, finite_bound, force, torque, upper, elastic,
+                                 deepest, C_BAD + p)
+                    ti.atomic_max(wall[r, W_D2 + p], d2)
+                    if ctl[r, C_DIRTY + q] == 1:
+                        c = i
+                        while c < C:
+                            cells[r, q * C + c, 0] = 0
+                            c += n
+        for r in range(R):
+            p = (ctl[r, C_PARITY] + SPL - 1) % 2
+            if ctl[r, C_STATUS] == STATUS_OK:
+                finish_step(ps, cells, wall, ctl, r, n, dt, half_skin2, p)
+            ctl[r, C_PARITY] = (p + 1) % 2
+
+    @ti.kernel
+    def advance(ps: Arr, nb: Arr, nx_: Arr, wx: Arr, cells: Arr, wall: Arr, ctl: Arr, ev: Arr,
+                box_length: float, cell_x: float, nx: ti.i32, cell_y: float, ny: ti.i32, skin: float,
+                dt: float, overlap_limit: float, finite_bound: float, n_steps: ti.i32):
+        """``n_steps`` steps, replicas in parallel (one task each, its discs in turn), half
+        lists, cell buffer 0; no launch per step (small N, or many replicas). The wall sums F,
+        N are taken in the drift loop and the maxima in the kick loop (the same order as
+        ``wall_sums``)."""
+        ti.static_assert(HALF, "replicas in parallel use half lists")
+        R = ps.shape[0]
+        n = ps.shape[1]
+        half_skin2 = 0.25 * skin * skin
         ti.loop_config(block_dim=REPLICA_BLOCK)
         for it in range(R * REPLICA_BLOCK):
             if it % REPLICA_BLOCK == 0:
                 r = it // REPLICA_BLOCK
                 for _ in range(n_steps):
                     if ctl[r, C_STATUS] == STATUS_OK:
+                        F = 0.0
+                        N = 0.0
+                        rebuild = ctl[r, C_REBUILD] == 1
                         for i in range(n):
-                            drift_disc(ps, nb, nx_, cells, wall, ctl, r, i, dt, box_length, cell_x, nx, cell_y, ny)
-                        if ctl[r, C_REBUILD] == 1:
+                            drift_disc(ps, nb, nx_, cells, wall, ctl, r, i, dt, box_length, cell_x, nx, cell_y, ny,
+                                       rebuild, 0, C_BAD)
+                            upper = seed_sums(ps, wx, wall, r, i, dt)
+                            F += upper.x
+                            N -= upper.y
+                        if rebuild:
                             for i in range(n):
-                                list_disc(ps, nb, nx_, cells, ctl, r, i, box_length, cell_x, nx, cell_y, ny, skin)
+                                list_disc(ps, nb, nx_, cells, ctl, r, i, box_length, cell_x, nx, cell_y, ny, skin, 0,
+                                          C_BAD)
+                        deep = 0.0
+                        d2 = 0.0
                         for i in range(n):
-                            kick_disc(ps, nb, nx_, wx, wall, ctl, r, i, dt, box_length, overlap_limit, finite_bound)
-                        close_step(ps, cells, wall, ctl, r, n, dt, 0.25 * skin * skin)
+                            force, torque, upper, elastic, deepest = close_sums(ps, nb, nx_, ctl, ev, wall, r, i,
+                                                                                box_length, dt)
+                            dp, dd = kick(ps, wall, ctl, r, i, dt, overlap_limit, finite_bound, force, torque, upper,
+                                          elastic, deepest, C_BAD)
+                            deep = ti.max(deep, dp)
+                            d2 = ti.max(d2, dd)
+                        close_step(cells, wall, ctl, r, dt, half_skin2, F, N, deep, d2, C_BAD, 0, False)
 
     @ti.kernel
-    def pair_forces(ps: Arr, nb: Arr, nx_: Arr, wx: Arr, wall: Arr, ctl: Arr, out: Arr, box_length: float):
-        """out[r, i] = pair forces on disc i from its neighbour list (no walls, ξ as stored)."""
-        for r, i in ti.ndrange(ps.shape[0], ps.shape[1]):
-            force, _, _, _, _ = disc_forces(ps, nb, nx_, wx, wall, ctl, r, i, box_length, 0.0, False)
-            out[r, i, 0] = force.x
-            out[r, i, 1] = force.y
+    def pair_forces(ps: Arr, nb: Arr, nx_: Arr, wall: Arr, ctl: Arr, ev: Arr, out: Arr, box_length: float):
+        """out[r, i, 0:2] = pair forces on disc i from the neighbour lists (no walls, ξ as
+        stored); nothing else is written. Half lists: out[r, i, 2:4] are scratch (contacts, torque)."""
+        if ti.static(HALF):
+            for r in range(ps.shape[0]):
+                for i in range(ps.shape[1]):
+                    for c in ti.static(range(4)):
+                        out[r, i, c] = 0.0
+                for i in range(ps.shape[1]):
+                    force, _, _, _, _ = half_pairs(ps, nb, nx_, ctl, ev, wall, out, r, i, box_length, 0.0, 0, False)
+                    out[r, i, 0] = force.x
+                    out[r, i, 1] = force.y
+        else:
+            for r, i in ti.ndrange(ps.shape[0], ps.shape[1]):
+                force, _, _, _, _ = full_pairs(ps, nb, nx_, ctl, ev, wall, r, i, box_length, 0.0, False,
+                                               vec2(0.0, 0.0), 0.0, 0.0)
+                out[r, i, 0] = force.x
+                out[r, i, 1] = force.y
 
     return {"prime": prime, "step": step, "advance": advance, "pair_forces": pair_forces}
 

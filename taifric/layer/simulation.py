@@ -51,6 +51,12 @@ SORT_FROM = 500
 #: N = 20, 0.55x at N = 3000): four parallel loops per step cost more than they split.
 DISCS_PARALLEL_FROM = 100_000
 PARALLEL = ("discs", "replicas")
+#: pair events (begin or end) each replica's log holds between two drains (``collisions``)
+DEFAULT_MAX_EVENTS = 1 << 16
+#: a bound, with a wide margin, on pair events per disc and step (a dense layer sheared at v ~ 1 has
+#: about 1e-3): with the log on, a launch is cut to max_events / (this n) steps so that the log
+#: does not overflow; events beyond it would be counted in ``events_lost``, never silently dropped
+EVENTS_PER_DISC_STEP = 0.02
 #: densest packing fraction of discs in the plane (hexagonal), for list and cell sizes
 _HEX = math.pi / (2 * math.sqrt(3))
 
@@ -93,6 +99,11 @@ class LayerSimulation:
     every ``record_every`` time units. observe: names from observables.OBSERVABLES, sampled
     every ``sample_every`` time units in each stage's window (default 100 samples per window).
     skin: neighbour-list skin in units of r1. steps_per_launch: steps per kernel launch.
+    collisions: log pair contact events (begin / end), as the small engine's ``collisions``
+    (``Result.events``: (t, pair index, ±1), t at the end of the step that saw the change);
+    max_events: events a replica holds between two drains. parallel: "replicas" (one task
+    per replica, half neighbour lists) or "discs" (parallel loops over discs, full lists);
+    the two agree bit for bit without tangential forces, to round-off with them.
     sort_every: reorder the discs in memory by cell at step 0 and every this many steps (0: never; default
     ``DEFAULT_SORT_EVERY`` from N = ``SORT_FROM`` on). Sorting changes only the order of the
     force sums (round-off); every output is in the discs' own order.
@@ -105,12 +116,10 @@ class LayerSimulation:
                  sample_every: Optional[float] = None, bins: int = DEFAULT_BINS,
                  skin: float = DEFAULT_SKIN, steps_per_launch: int = DEFAULT_STEPS_PER_LAUNCH,
                  overlap_limit: float = DEFAULT_OVERLAP_LIMIT, collisions: bool = False,
-                 parallel: Optional[str] = None, sort_every: Optional[int] = None):
+                 parallel: Optional[str] = None, sort_every: Optional[int] = None,
+                 max_events: int = DEFAULT_MAX_EVENTS):
         runtime.ensure_init()
         scenes = scene_list(scenes)
-        if collisions:
-            raise ParameterError("collisions", "the pair event log is not kept for many discs",
-                                 "observe=('collisions',) for the collision rate")
         _same(scenes, ("particles", "drive", "rotation", "clamp", "lever", "box_length", "wall_period",
                        "upper_wall_period", "particle_radius", "wall_radius", "radii", "polydispersity"))
         if len({s.normal_load is None for s in scenes}) > 1:
@@ -146,7 +155,13 @@ class LayerSimulation:
         if "height" in self.observe and first.normal_load is None:
             raise ParameterError("observe", "height is measured only under a normal load",
                                  "normal_load > 0, or leave height out")
-        self.collisions = False
+        self.collisions = bool(collisions)
+        if int(max_events) != max_events or not 1 <= max_events <= 1 << 26:
+            raise ParameterError("max_events", f"got {max_events!r}", "integers 1..2^26 (events per replica held "
+                                 "between two drains of the log)")
+        self.max_events = int(max_events) if self.collisions else 1
+        if self.collisions and "collisions" not in self.observe:
+            self.observe = self.observe + ("collisions",)   # the rate comes with the log
         self.radii = radii
         self.n = first.particles
         self.box_length = first.length
@@ -190,7 +205,8 @@ class LayerSimulation:
         self.features = K.LayerFeatures(
             drive=first.drive, load=first.normal_load is not None, tangential=tangential,
             rotation=bool(first.rotation), clamp=bool(first.clamp), contact_lever=first.lever == "contact",
-            track="collisions" in self.observe, steps_per_launch=self.steps_per_launch,
+            track="collisions" in self.observe, collisions=self.collisions, half_list=parallel == "replicas",
+            steps_per_launch=self.steps_per_launch,
             max_neighbours=self.max_neighbours, cell_capacity=self.cell_capacity)
         self._kernels = K.build(self.features)
         self._single = K.build(K.LayerFeatures(**{**self.features.__dict__, "steps_per_launch": 1}))
@@ -202,10 +218,12 @@ class LayerSimulation:
                              observe=list(self.observe),
                              sample_every=self.sample_every * self.dt if self.sample_every else None,
                              bins=int(bins), skin=float(skin), steps_per_launch=self.steps_per_launch,
-                             overlap_limit=float(overlap_limit), parallel=self.parallel, sort_every=self.sort_every)
+                             overlap_limit=float(overlap_limit), parallel=self.parallel, sort_every=self.sort_every,
+                             collisions=self.collisions, max_events=self.max_events)
         self._prime()
         ctl = self.a_ctl.to_numpy()
         ctl[:, K.C_BEGINS] = 0  # contacts of the start are not collisions
+        ctl[:, K.C_EVENTS] = 0
         self.a_ctl.from_numpy(ctl)
         deep = self.wall[:, K.W_DEEP]
         limit = overlap_limit * self.r_min
@@ -270,10 +288,15 @@ class LayerSimulation:
             wx = np.zeros((R, n, 2, MW, 3), fp)
             wx[..., 0] = K.NO_KEY
             self.a_wx.from_numpy(wx)
-        self.a_cells = ti.ndarray(ti.i32, (R, C, self.cell_capacity + 1))
+        # two cell buffers: discs in parallel bin a step into the buffer of its parity (kernels.step)
+        self.a_cells = ti.ndarray(ti.i32, (R, 2 * C, self.cell_capacity + 1))
         self.a_wall = ti.ndarray(f, (R, K.NWALL))
         self.a_wall.from_numpy(wall.astype(fp))
         self.a_ctl = ti.ndarray(ti.i32, (R, K.NC))
+        self.a_ev = ti.ndarray(f, (R, self.max_events, 4))   # pair events of the launch (collisions)
+        #: the log so far, per replica: arrays [E, 3] (t, pair index, +1 begin / -1 end), as the small engine's
+        self._event_chunks = [[] for _ in range(R)]
+        self.events_lost = np.zeros(R, np.int64)
         for a in (self.a_nb, self.a_cells, self.a_ctl):
             a.fill(0)
         if not tang:
@@ -309,7 +332,7 @@ class LayerSimulation:
         self._last_observed = -1
 
     def _args(self):
-        return (self.a_ps, self.a_nb, self.a_nx, self.a_wx, self.a_cells, self.a_wall, self.a_ctl,
+        return (self.a_ps, self.a_nb, self.a_nx, self.a_wx, self.a_cells, self.a_wall, self.a_ctl, self.a_ev,
                 self.box_length, self.cell_x, self.n_cells_x, self.cell_y, self.n_cells_y, self.skin)
 
     def _prime(self):
@@ -347,8 +370,9 @@ class LayerSimulation:
             self.acc[:, k, 3] = np.where(ok, wall[:, K.W_FMIN], np.nan)
             self.acc[:, k, 4:4 + self.n] = self.x_window
             self.acc[:, k, 4 + self.n:] = np.where(ok[:, None], (ps[:, :, K.PX] - self.x_window) / t, np.nan)
-            self.collision_rate[:, k] = np.where(ok, (ctl[:, K.C_BEGINS] - self.begins_window) / (t * self.n),
-                                                 np.nan)
+            if self.features.track:   # counted only when asked (observe "collisions", or the log): NaN otherwise
+                self.collision_rate[:, k] = np.where(ok, (ctl[:, K.C_BEGINS] - self.begins_window) / (t * self.n),
+                                                     np.nan)
             ctl[:, K.C_WINDOW] = 0
         self.a_wall.from_numpy(wall)
         self.a_ctl.from_numpy(ctl)
@@ -432,12 +456,41 @@ class LayerSimulation:
     def _contacts(self):
         return self._slots_to_discs(self.a_nb.to_numpy()[0, :, :, self.max_neighbours + 1])
 
+    def _drain_events(self):
+        """Move the kernels' pair events into the log: memory slots -> the discs' own pair index
+        (row order (0, 1), (0, 2), ..., as the small engine's), each drain sorted by (t, pair,
+        sign) so that the log does not depend on the slot order or the parallel mode."""
+        if not self.collisions:
+            return
+        ctl = self.a_ctl.to_numpy()
+        counts = ctl[:, K.C_EVENTS].astype(np.int64)
+        if not counts.any():
+            return
+        ev = self.a_ev.to_numpy()
+        n = self.n
+        for r in np.nonzero(counts)[0]:
+            kept = int(min(counts[r], self.max_events))
+            e = ev[r, :kept].astype(np.float64)
+            a = self.order[r, e[:, K.EV_I].astype(np.int64)]
+            b = self.order[r, e[:, K.EV_J].astype(np.int64)]
+            lo, hi = np.minimum(a, b), np.maximum(a, b)
+            rows = np.stack([e[:, K.EV_T], lo * n - lo * (lo + 1) // 2 + (hi - lo - 1), e[:, K.EV_SIGN]], axis=1)
+            self._event_chunks[r].append(rows[np.lexsort((rows[:, 2], rows[:, 1], rows[:, 0]))])
+            self.events_lost[r] += counts[r] - kept
+        ctl[:, K.C_EVENTS] = 0
+        self.a_ctl.from_numpy(ctl)
+
+    def collision_events(self) -> list:
+        """Pair events so far, one [E, 3] array per replica: (t, pair index, +1 begin / -1 end)."""
+        return [np.concatenate(log) if log else np.zeros((0, 3)) for log in self._event_chunks]
+
     def sort_discs(self):
         """Reorder every replica's discs in memory by cell (x-major: column cx, then row cy; ties
         kept in the present order), with their neighbour lists (indices renamed, each list sorted
-        by the new indices, its ξ and u_t carried along) and wall-contact history. The state is
-        unchanged; only the order of later force sums differs (round-off). Each replica by its
-        own state alone: replicas stay independent."""
+        by the new indices, its ξ and u_t carried along; a half list's pair goes to its new lower
+        slot) and wall-contact history. The state is unchanged; only the order of later force
+        sums differs (round-off). Each replica by its own state alone: replicas stay independent."""
+        self._drain_events()   # the log maps slots to discs through the order before the sort
         ps = self.a_ps.to_numpy()
         nb = self.a_nb.to_numpy()
         nx = self.a_nx.to_numpy() if self.features.tangential else None
@@ -453,25 +506,64 @@ class LayerSimulation:
         renamed = np.empty_like(slot)
         renamed[rows, slot] = np.arange(n)[None, :]                           # old slot -> new slot
         ps = ps[rows, slot]
-        lists = nb[0][rows, slot]                                             # [R, N, K + 2]
-        count = lists[:, :, Kn]
-        entries = lists[:, :, :Kn]
-        used = np.arange(Kn)[None, None, :] < count[:, :, None]
-        j = np.where(used, entries // 2, 0)
-        new_j = renamed[rows[:, :, None], j]
-        key = np.where(used, new_j, np.iinfo(np.int32).max)
-        by = np.argsort(key, axis=2, kind="stable")
-        entries = np.where(used, 2 * new_j + entries % 2, 0)
-        lists[:, :, :Kn] = np.take_along_axis(entries, by, axis=2)
-        nb[0] = lists
+        if self.features.half_list:
+            contacts = nb[0, :, :, Kn + 1][rows, slot]                        # pair contacts per disc
+            self._rename_half_lists(nb, nx, renamed)
+            nb[0, :, :, Kn + 1] = contacts
+        else:
+            lists = nb[0][rows, slot]                                         # [R, N, K + 2]
+            count = lists[:, :, Kn]
+            entries = lists[:, :, :Kn]
+            used = np.arange(Kn)[None, None, :] < count[:, :, None]
+            j = np.where(used, entries // 2, 0)
+            new_j = renamed[rows[:, :, None], j]
+            key = np.where(used, new_j, np.iinfo(np.int32).max)
+            by = np.argsort(key, axis=2, kind="stable")
+            entries = np.where(used, 2 * new_j + entries % 2, 0)
+            lists[:, :, :Kn] = np.take_along_axis(entries, by, axis=2)
+            nb[0] = lists
+            if nx is not None:
+                hist = nx[0][rows, slot]                                      # [R, N, K, 2]
+                nx[0] = np.take_along_axis(hist, by[..., None], axis=2)
         self.a_nb.from_numpy(nb)
         self.a_ps.from_numpy(ps)
         if nx is not None:
-            hist = nx[0][rows, slot]                                          # [R, N, K, 2]
-            nx[0] = np.take_along_axis(hist, by[..., None], axis=2)
             self.a_nx.from_numpy(nx)
             self.a_wx.from_numpy(wx[rows, slot])
         self.order = self.order[rows, slot]
+
+    def _rename_half_lists(self, nb, nx, renamed):
+        """Half lists after a sort (in place): every pair (i, j > i) renamed to its new slots and
+        filed under the lower one, each list sorted by the higher; ξ, u_t (a pair's scalars, the
+        same seen from either side) and the contact flag go along. A list that would overflow
+        stops its replica (status crowded; not expected: a half list holds at most the full one)."""
+        Kn = self.max_neighbours
+        R, n = nb.shape[1], nb.shape[2]
+        count = nb[0, :, :, Kn]
+        used = np.arange(Kn)[None, None, :] < count[:, :, None]
+        r_old, i_old, a_old = np.nonzero(used)
+        entry = nb[0, r_old, i_old, a_old]
+        a_new, b_new = renamed[r_old, i_old], renamed[r_old, entry // 2]
+        lo, hi = np.minimum(a_new, b_new), np.maximum(a_new, b_new)
+        by = np.lexsort((hi, lo, r_old))
+        r_of, lo, hi, flag = r_old[by], lo[by], hi[by], (entry % 2)[by]
+        group = r_of * n + lo
+        new_count = np.bincount(group, minlength=R * n).reshape(R, n)
+        first = np.concatenate([[0], np.cumsum(new_count.ravel())[:-1]])
+        rank = np.arange(len(group)) - first[group]
+        fits = rank < Kn
+        if not fits.all():
+            ctl = self.a_ctl.to_numpy()
+            ctl[np.unique(r_of[~fits]), K.C_BAD] = K.STATUS_CROWDED
+            self.a_ctl.from_numpy(ctl)
+        lists = np.zeros_like(nb[0])
+        lists[r_of[fits], lo[fits], rank[fits]] = 2 * hi[fits] + flag[fits]
+        lists[:, :, Kn] = np.minimum(new_count, Kn)
+        if nx is not None:
+            hist = np.zeros_like(nx[0])
+            hist[r_of[fits], lo[fits], rank[fits]] = nx[0][r_old, i_old, a_old][by][fits]
+            nx[0] = hist
+        nb[0] = lists
 
     def advance(self, to_step: int):
         """Advance every replica to ``to_step``: stage changes, windows, records and samples on the way."""
@@ -492,17 +584,26 @@ class LayerSimulation:
                 self.sort_discs()
             target = int(min(self._next_event(), to_step))
             args = self._args() + (self.dt, limit, finite)
+            most = max(1, int(self.max_events / (EVENTS_PER_DISC_STEP * self.n))) if self.collisions else 1 << 30
             while self.step < target and self.parallel == "replicas":
-                count = min(target - self.step, 1 << 30)
+                count = min(target - self.step, most)
                 self._kernels["advance"](*args, count)
                 self.step += count
+                self._drain_events()
+            since_drain = 0
             while self.step < target:
                 if target - self.step >= self.steps_per_launch:
                     self._kernels["step"](*args)
                     self.step += self.steps_per_launch
+                    since_drain += self.steps_per_launch
                 else:
                     self._single["step"](*args)
                     self.step += 1
+                    since_drain += 1
+                if self.collisions and since_drain + self.steps_per_launch > most:
+                    self._drain_events()
+                    since_drain = 0
+            self._drain_events()
             if self.step == self.stage_steps[k, 2]:
                 self._window(k, False)
         if self.step == self.n_steps:
@@ -535,7 +636,7 @@ class LayerSimulation:
     #: arrays of a snapshot (taifric.checkpoint writes them by these names)
     STATE_ARRAYS = ("layer_ps", "layer_nb", "layer_nx", "layer_wx", "layer_cells", "layer_wall", "layer_ctl",
                      "layer_acc", "layer_x_window", "layer_begins_window", "layer_collision_rate", "layer_order",
-                     "layer_counters", "layer_sampler")
+                     "layer_counters", "layer_sampler", "layer_events_lost")
 
     @property
     def n_rec_cols(self) -> int:
@@ -559,7 +660,7 @@ class LayerSimulation:
                     layer_x_window=self.x_window.copy(), layer_begins_window=self.begins_window.copy(),
                     layer_collision_rate=self.collision_rate.copy(), layer_order=self.order.copy(),
                     layer_counters=np.array([self.stage, self._last_observed, self._sorted_at], np.int64),
-                    layer_sampler=sampler)
+                    layer_sampler=sampler, layer_events_lost=self.events_lost.copy())
         if self._record_times:
             rows = [np.concatenate([self._records[q][k] for q in self.record_names], axis=1)
                     for k in range(len(self._record_times))]
@@ -569,7 +670,7 @@ class LayerSimulation:
             records, record_steps = np.zeros((R, 0, self.n_rec_cols)), np.zeros(0, np.int64)
         from ..simulation import Snapshot
         return Snapshot(step=self.step, arrays=snap, record_steps=record_steps, records=records,
-                        events=[np.zeros((0, 3)) for _ in range(R)])
+                        events=self.collision_events())
 
     def restore(self, snapshot):
         """Continue from :meth:`snapshot` (a ``taifric.simulation.Snapshot`` of a run of the
@@ -597,6 +698,8 @@ class LayerSimulation:
             self.sampler.samples[...] = sampler[:, :, 2 * b]
             self.sampler.contacts[...] = sampler[:, :, 2 * b + 1]
         self.step = int(snapshot.step)
+        self.events_lost = np.array(snap.get("layer_events_lost", np.zeros(len(self.scenes))), np.int64)
+        self._event_chunks = [[np.asarray(e, np.float64)] if len(e) else [] for e in snapshot.events]
         self._records = {q: [] for q in self.record_names}
         self._record_times = []
         if len(snapshot.record_steps):
@@ -616,6 +719,8 @@ class LayerSimulation:
         accelerations [R, N, 2], pair contacts per disc [R, N], wall [R, NW], status [R]."""
         ps = self._discs().astype(np.float64)
         ctl = self.a_ctl.to_numpy()
+        # elastic: each disc's share of the contact energy (walls; a pair's half with full lists, all of
+        # it in the lower memory slot with half lists): only the sum over discs means something
         return dict(positions=ps[:, :, [K.PX, K.PY]], velocities=ps[:, :, [K.VX, K.VY]], angles=ps[:, :, K.TH],
                     spins=ps[:, :, K.OM], accelerations=ps[:, :, [K.AX, K.AY]],
                     contacts=self._contacts(), wall=self.a_wall.to_numpy(),
@@ -623,10 +728,10 @@ class LayerSimulation:
 
     def pair_forces(self) -> np.ndarray:
         """Pair forces on every disc [R, N, 2] from the neighbour lists (no walls)."""
-        out = np.zeros((len(self.scenes), self.n, 2), self.fp)
-        self._kernels["pair_forces"](self.a_ps, self.a_nb, self.a_nx, self.a_wx, self.a_wall, self.a_ctl, out,
+        out = np.zeros((len(self.scenes), self.n, 4), self.fp)
+        self._kernels["pair_forces"](self.a_ps, self.a_nb, self.a_nx, self.a_wall, self.a_ctl, self.a_ev, out,
                                      self.box_length)
-        return self._slots_to_discs(out)
+        return self._slots_to_discs(out[:, :, :2])
 
     def result(self):
         from ..results import Result
@@ -657,15 +762,15 @@ class LayerSimulation:
         return Result(
             parameters=[s.parameters() for s in self.scenes],
             run=dict(dt=float(self.dt), integrator="verlet", engine="layer", n_steps=int(self.n_steps), steps_done=int(self.step),
-                     record=list(self.record_names), record_every=self.rec_every * self.dt, collisions=False,
+                     record=list(self.record_names), record_every=self.rec_every * self.dt, collisions=self.collisions,
                      overlap_limit=self.overlap_limit, skin=self.skin, steps_per_launch=self.steps_per_launch, parallel=self.parallel,
                      sort_every=self.sort_every,
                      observe=list(self.observe), precision="f64" if self.fp is np.float64 else "f32"),
             stage_times=np.array(self.stage_times, float), stage_velocity=self.sched[:, :, 0].copy(),
             stage_eta_t=self.sched[:, :, 1].copy(), stage_F_mean=F, stage_N_mean=N, stage_mu=mu,
             stage_F_max=acc[:, :, 2], stage_F_min=acc[:, :, 3], stage_V=acc[:, :, 4 + n:],
-            times=times, series=series, events=[np.zeros((0, 3)) for _ in range(R)],
-            events_lost=np.zeros(R, np.int64), max_overlap=wall[:, K.W_DEEP].copy(), status=status,
+            times=times, series=series, events=self.collision_events(),
+            events_lost=self.events_lost.copy(), max_overlap=wall[:, K.W_DEEP].copy(), status=status,
             stop_time=np.where(ok, np.nan, wall[:, K.W_STOP]), final_state=final, observables=observables,
             version=_version())
 
@@ -675,13 +780,14 @@ def _version():
     return __version__
 
 
-def layer_memory_estimate(scene: Scene, replicas: int, skin: float = DEFAULT_SKIN) -> int:
-    """Bytes a many-disc run of ``replicas`` copies of ``scene`` needs (state, lists, cells;
-    records not counted), checked before anything is allocated."""
+def layer_memory_estimate(scene: Scene, replicas: int, skin: float = DEFAULT_SKIN, collisions: bool = False) -> int:
+    """Bytes a many-disc run of ``replicas`` copies of ``scene`` needs (state, lists, cells, the
+    pair-event buffer with ``collisions``; records and the drained log not counted), checked
+    before anything is allocated."""
     n = scene.particles
     r_min = float(scene.radii_array().min())
     reach = 2 * scene.largest_radius + skin * scene.particle_radius + r_min
     k = int(math.ceil(_HEX * (reach / r_min) ** 2 * 1.15)) + 4
     tangential = scene.kt > 0 or max(scene.eta_t) > 0
-    per_disc = K.NPS * 8 * 3 + 2 * k * 4 + (2 * k * 2 * 8 + 2 * K.WALL_SLOTS * 3 * 8 if tangential else 0) + 64
-    return int(replicas) * (n * per_disc + 4096)
+    per_disc = K.NPS * 8 * 3 + 2 * k * 4 + (2 * k * 2 * 8 + 2 * K.WALL_SLOTS * 3 * 8 if tangential else 0) + 128
+    return int(replicas) * (n * per_disc + 4096 + (DEFAULT_MAX_EVENTS * 4 * 8 if collisions else 0))
