@@ -424,3 +424,18 @@ def test_simulate_logs_a_layers_collisions_into_npz_and_json_and_resumes_them(tm
     assert rep["collision_rate"] == [pytest.approx(begins / ((t1 - t0) * 100), rel=1e-12)]
     again = tf.load(str(tmp_path / "resumed.npz"))
     assert np.array_equal(again.events[0], ev) and np.array_equal(again.final_state, res.final_state)
+
+
+def test_seed_averages_take_the_spread_between_seeds():
+    from taifric.layer.friction import plan_poly, point_key, seed_average
+    rows = [dict(F=dict(mean=m, sem=0.001), mu=dict(mean=m / 2, sem=0.0005), seed=s, t_end=100.0)
+            for s, m in enumerate((1.0, 1.2, 1.4))]
+    mean, sem = seed_average(rows, "F")
+    assert mean == pytest.approx(1.2, rel=1e-14) and sem == pytest.approx(0.2 / np.sqrt(3), rel=1e-12)
+    longer = dict(rows[0], t_end=200.0, F=dict(mean=1.6, sem=0.001))   # seed 0 rerun longer: replaces it
+    assert seed_average(rows + [longer], "F")[0] == pytest.approx(1.4, rel=1e-14)
+    assert seed_average(rows[:1], "mu") == (0.5, 0.0005)          # one seed: that run's own error
+    plan = plan_poly(False)
+    assert len(plan) == 12 and len({(v, s) for v, s, _ in plan}) == 12
+    old = dict(h0=4.5, pressure=2.0, v=0.1, t_end=300.0)           # a row written before seeds were kept
+    assert point_key(old) == (4.5, 2.0, 0.1, 300.0, 0.0, 1)

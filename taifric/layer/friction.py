@@ -2,7 +2,7 @@
 
     python3.11 -m taifric.layer.friction [--smoke] [--json renders/layer/friction.json]
     python3.11 -m taifric.layer.friction --report-only      # plot + markdown from the JSON
-    python3.11 -m taifric.layer.friction --poly             # + the polydisperse layer (3 seeds)
+    python3.11 -m taifric.layer.friction --poly             # only the polydisperse layer (3 seeds)
 
 One run per (thickness h0, load P per wall period, v): N = packing.capacity(L, h0) discs of
 r1 (frictionless unless asked: K_t = η_t = 0), the upper wall free in y under P L (mass 5),
@@ -141,7 +141,14 @@ def point_key(d):
 
 def seed_average(rows, key="F"):
     """(mean, s.e.) over seeds of the runs' best estimates: the spread between seeds (each run's
-    own error is smaller than that spread when the packing matters)."""
+    own error is smaller than that spread when the packing matters). Several runs of one seed
+    (a point rerun longer): the longest."""
+    longest = {}
+    for r in rows:
+        s = r.get("seed", 1)
+        if s not in longest or r["t_end"] > longest[s]["t_end"]:
+            longest[s] = r
+    rows = list(longest.values())
     vals = np.array([best_estimate(r, key)[0] for r in rows])
     if len(vals) < 2:
         return float(vals[0]), best_estimate(rows[0], key)[1]
@@ -209,8 +216,8 @@ def report(points, png, md, note=""):
                   "monodisperse layer of the same N and load:", "",
                   "| v | seeds | ±20 % radii: ⟨F⟩/L ± s.e. | μ ± s.e. | ⟨h⟩ | monodisperse N = 136: ⟨F⟩/L ± s.e. |",
                   "| --- | --- | --- | --- | --- | --- |"]
-        mono = {p["v"]: p for p in points if not p.get("polydispersity", 0.0) and p["particles"] == POLY["particles"]
-                and p["pressure"] == POLY["pressure"]}
+        mono = {p["v"]: p for p in sorted(points, key=lambda r: r["t_end"]) if not p.get("polydispersity", 0.0)
+                and p["particles"] == POLY["particles"] and p["pressure"] == POLY["pressure"]}
         by_v = {}
         for p in poly_rows:
             by_v.setdefault(p["v"], []).append(p)
@@ -235,7 +242,7 @@ def main(argv=None):
     p.add_argument("--json", default=os.path.join(here, "friction_study.json"))
     p.add_argument("--threads", type=int, default=1)
     p.add_argument("--report-only", action="store_true")
-    p.add_argument("--poly", action="store_true", help="also the polydisperse layer (POLY: 3 seeds, 4 velocities)")
+    p.add_argument("--poly", action="store_true", help="only the polydisperse layer (POLY: 3 seeds, 4 velocities)")
     args = p.parse_args(argv)
     done = []
     if os.path.exists(args.json):
@@ -247,7 +254,7 @@ def main(argv=None):
         have = {point_key(d) for d in done}
         todo = [dict(h0=h0, pressure=P, v=v, t_end=t_end) for h0, P, v, t_end in plan(args.smoke)]
         if args.poly:
-            todo += [dict(h0=POLY["h0"], pressure=POLY["pressure"], v=v, t_end=t_end, seed=seed,
+            todo = [dict(h0=POLY["h0"], pressure=POLY["pressure"], v=v, t_end=t_end, seed=seed,
                           polydispersity=POLY["polydispersity"], particles=POLY["particles"])
                      for v, seed, t_end in plan_poly(args.smoke)]
         for point in todo:
