@@ -693,8 +693,8 @@ def build(features: LayerFeatures):
         Loop 1 of step s (parity p; q = 1 - p the previous step's): the task of disc 0 first
         closes step s - 1 (G: serial wall sums, the wall's kick, integrals, the guard, which may
         stop the replica), then moves the wall; every disc drifts and, when the largest
-        displacement² of step s - 1 (W_D2 + q, an atomic max: the same at any thread count)
-        exceeds (skin/2)², goes into the cell buffer p. A disc that reads the replica's status
+        displacement² of step s - 1 (W_D2 + q: the atomic max of those above (skin/2)², the same at
+        any thread count) exceeds (skin/2)², goes into the cell buffer p. A disc that reads the replica's status
         while G writes it sees either "stopped" or the flags C_BAD + q that stop it, so every disc
         of a stopped replica stands still. Loop 2: task 0 empties the slots of parity q for step
         s + 1; each disc builds its list (if due: L and F of a disc in one iteration, since a
@@ -732,7 +732,8 @@ def build(features: LayerFeatures):
                                                                          box_length, dt)
                     _, d2 = kick(ps, wall, ctl, r, i, dt, overlap_limit, finite_bound, force, torque, upper, elastic,
                                  deepest, C_BAD + p)
-                    ti.atomic_max(wall[r, W_D2 + p], d2)
+                    if d2 > half_skin2:   # rare: an atomic (a full fence) per disc and step costs at large N
+                        ti.atomic_max(wall[r, W_D2 + p], d2)
                     if ctl[r, C_DIRTY + q] == 1:
                         c = i
                         while c < C:
