@@ -48,7 +48,8 @@ SORT_FROM = 500
 #: the CPU (always on CUDA); below it, and for several replicas, "replicas" (one task per replica,
 #: the time loop inside). Measured (taifric/bench/layer.py, renders/bench/LAYER.md, 2 shared cores):
 #: discs in parallel on 2 threads never beat one replica task on 1 thread up to N = 10^4 (0.02x at
-#: N = 20, 0.55x at N = 3000): four parallel loops per step cost more than they split.
+#: N = 20, 0.55x at N = 3000 with four parallel loops per step; now two, but full lists evaluate every
+#: pair twice: 71 against 29.5 CPU ns per particle-step on one thread at N = 3000, half lists).
 DISCS_PARALLEL_FROM = 100_000
 PARALLEL = ("discs", "replicas")
 #: pair events (begin or end) each replica's log holds between two drains (``collisions``)
