@@ -122,8 +122,9 @@ def scalar_lane(m: ti.template(), a: ti.template(), r, what: ti.template(), stag
     spring = a.params[r, Lo.P_SPRING]
     geo = ti.static(Geometry(a.tab_wall, a.tab_cells, a.tab_count, a.tab_geom, a.box_length, a.cell_width,
                              height, offset, radius, a.walls))
+    # no tangential history entries: the lanes serve normal forces only (lanes.unsupported)
     rep = ti.static(Replica(r, stiffness, damping, stiffness_t, external_force, wall_mass, spring, mass, inertia,
-                            a.xi, a.active))
+                            a.xi, a.active, 0))
     log = ti.static(Log(a.events, a.ist, r))
     y = load_replica(m, a.y, Lo.S_STATE, r)
     clean = True
