@@ -129,7 +129,7 @@ def scalar_lane(m: ti.template(), a: ti.template(), r, what: ti.template(), stag
     y = load_replica(m, a.y, Lo.S_STATE, r)
     clean = True
     if ti.static(what == SYNC):
-        sync_flags(m, geo, rep, log, y, Lo.S_STATE, s * a.dt, a.tolerance)
+        sync_flags(m, geo, rep, log, y, s * a.dt, a.tolerance)
     else:
         F, _, deep, _, clean = rk4_event(m, geo, rep, log, y, a.dt, s * a.dt, a.sched[r, stage, Lo.SCH_V],
                                          a.sched[r, stage, Lo.SCH_ETA_T], a.tolerance, synced)
