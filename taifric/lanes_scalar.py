@@ -22,7 +22,7 @@ from .event_rk4 import rk4_event
 from .flags import Log, sync_flags
 from .kernels import body_vectors, load_replica, store_replica
 from .rhs import Replica
-from .scan import Geometry, scan_contacts
+from .scan import Geometry, Visitor, scan_contacts
 
 #: what ``scalar_lane`` does: the chunk-start flag sync, or one event-located step
 SYNC, EVENT_STEP = 0, 1
@@ -58,31 +58,27 @@ class Arrays(NamedTuple):
 _Count = ti.types.struct(mismatch=ti.i32, flagged=ti.i32)
 
 
-class _Follow:
+@ti.func
+def _tally(ctx: ti.template(), touching, flag):
+    """Count a candidate whose flag is not δ > 0 (touching), and a flagged candidate."""
+    if touching != flag:
+        ctx.mismatch += 1
+    if flag != 0:
+        ctx.flagged += 1
+
+
+class _Follow(Visitor):
     """Visitor: count candidates whose flag is not δ > 0, and the flagged candidates."""
 
     @staticmethod
     @ti.func
     def wall(ctx: ti.template(), env: ti.template(), key, i: ti.template(), w: ti.template(), sep, radius_j):
-        flag = env.rep.active[env.rep.r, key]
-        if (1 if env.radius[i] + radius_j - sep.norm() > 0.0 else 0) != flag:
-            ctx.mismatch += 1
-        if flag != 0:
-            ctx.flagged += 1
-
-    @staticmethod
-    @ti.func
-    def after_walls(ctx: ti.template(), env: ti.template(), i: ti.template()):
-        pass
+        _tally(ctx, 1 if env.radius[i] + radius_j - sep.norm() > 0.0 else 0, env.rep.active[env.rep.r, key])
 
     @staticmethod
     @ti.func
     def pair(ctx: ti.template(), env: ti.template(), key, i: ti.template(), j: ti.template(), sep):
-        flag = env.rep.active[env.rep.r, key]
-        if (1 if env.radius[i] + env.radius[j] - sep.norm() > 0.0 else 0) != flag:
-            ctx.mismatch += 1
-        if flag != 0:
-            ctx.flagged += 1
+        _tally(ctx, 1 if env.radius[i] + env.radius[j] - sep.norm() > 0.0 else 0, env.rep.active[env.rep.r, key])
 
 
 class _FollowEnv(NamedTuple):
