@@ -588,6 +588,11 @@ def lanes_kernel(features: kernels.Features, width: int, candidates: tuple):
             y_arr[r, slot, q] = Y[q, l]
 
     @ti.func
+    def load_lane(y_arr: ti.template(), slot, r, Y: ti.template(), l: ti.template()):
+        for q in ti.static(range(m.size)):
+            Y[q, l] = y_arr[r, slot, q]
+
+    @ti.func
     def store_stage_sums(acc: ti.template(), r, stage, f_max, f_min, kinetic_x, kinetic_y, l: ti.template()):
         acc[r, stage, Lo.A_FMAX] = f_max[l]
         acc[r, stage, Lo.A_FMIN] = f_min[l]
@@ -620,8 +625,7 @@ def lanes_kernel(features: kernels.Features, width: int, candidates: tuple):
         follows_new = m.lane_int(0)
         for l in ti.static(range(W)):
             r = rows[l]
-            for q in ti.static(range(m.size)):
-                Y_new[q, l] = a.y[r, Lo.S_STATE, q]
+            load_lane(a.y, Lo.S_STATE, r, Y_new, l)
             F_new[l] = a.out[r, lanes_scalar.OUT_F]
             deep_new[l] = a.out[r, lanes_scalar.OUT_DEEP]
             clean_new[l] = ti.cast(a.out[r, lanes_scalar.OUT_CLEAN], ti.i32)
@@ -677,10 +681,9 @@ def lanes_kernel(features: kernels.Features, width: int, candidates: tuple):
                     deepest = m.lane(0.0)
                     for l in ti.static(range(W)):
                         r = rows[l]
-                        for q in ti.static(range(m.size)):
-                            Y[q, l] = y_arr[r, Lo.S_STATE, q]
-                            if ti.static(m.verlet):
-                                dY[q, l] = y_arr[r, Lo.S_K1, q]
+                        load_lane(y_arr, Lo.S_STATE, r, Y, l)
+                        if ti.static(m.verlet):
+                            load_lane(y_arr, Lo.S_K1, r, dY, l)
                         height[l] = params[r, Lo.P_HEIGHT]
                         offset[l] = params[r, Lo.P_OFFSET]
                         stiffness[l] = params[r, Lo.P_K]
