@@ -43,6 +43,15 @@ def warm(sim_factory):
     sim.advance(2)
 
 
+def use_former_engine(sim):
+    """``sim`` (a Simulation) switched to the former engine, kernels_v1 (the general path),
+    for side-by-side timings; returns ``sim``."""
+    from taifric import kernels
+    g = kernels._general(sim.features)
+    sim._advance, sim._probe = g["advance"], g["probe"]
+    return sim
+
+
 class Timer:
     """Wall-clock and process CPU time of a block (CPU/wall > 1 means several cores worked)."""
 

@@ -47,8 +47,7 @@ def _worker(threads: int, budget: float, repeat: int, ns=ROWS_N):
                     sim = tf.Simulation(common.scenes(n, R), common.protocol_for(n_steps, dt), dt=dt,
                                         integrator=integ)
                     if engine == "old":
-                        g = kernels._general(sim.features)
-                        sim._advance, sim._probe = g["advance"], g["probe"]
+                        common.use_former_engine(sim)
                     return sim
 
                 times = {"old": [], "new": [], "proto": []}
@@ -90,7 +89,6 @@ def _features_worker(budget: float, repeat: int):
     (ndarray slots in the former engine, local entries in the register engine) in both engines."""
     import taifric as tf
     from taifric.bench import common
-    from taifric import kernels
     tf.init(threads=1)
     variants = {"normal forces only": {}, "η_t (flags tracked)": dict(eta_t=8.0),
                 "K_t, η_t, rotation (ξ history)": dict(kt=42.0, eta_t=8.0, rotation=True)}
@@ -105,8 +103,7 @@ def _features_worker(budget: float, repeat: int):
                 sim = tf.Simulation(tf.replicate(scene.replace(perturb=1e-3, seed=5), 8),
                                     common.protocol_for(n_steps, dt), dt=dt, integrator=integ)
                 if engine == "old":
-                    g = kernels._general(sim.features)
-                    sim._advance, sim._probe = g["advance"], g["probe"]
+                    common.use_former_engine(sim)
                 return sim
 
             times = {"old": [], "new": []}

@@ -229,9 +229,7 @@ def _problem(n: int, integrator: str, replicas: int, n_steps: int):
                             tf.replicate(scene.replace(perturb=1e-3, seed=5), replicas),
                             common.protocol_for(n_steps, dt), dt=dt, integrator=integrator, lanes="off")
         if engine == "general":
-            from taifric import kernels
-            g = kernels._general(sim.features)
-            sim._advance, sim._probe = g["advance"], g["probe"]
+            common.use_former_engine(sim)
         return sim
 
     return make, model_problem_from_simulation(make("engine"))

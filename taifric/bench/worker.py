@@ -98,13 +98,11 @@ def _engine_variants(p, tf, integ, n, R):
 def _engine_variant(make, name):
     """A Simulation from ``make(**kw)`` in one of the forms: "taifric" (the scalar register
     engine, lanes off), or one of ENGINE_VARIANTS."""
-    from taifric import kernels
     if name == "taifric lanes":
         return make(lanes="on")
     sim = make(lanes="off")
     if name == "taifric former engine":  # kernels_v1, the engine before the register rewrite
-        g = kernels._general(sim.features)
-        sim._advance, sim._probe = g["advance"], g["probe"]
+        common.use_former_engine(sim)
     return sim
 
 
