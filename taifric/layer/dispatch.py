@@ -15,8 +15,8 @@ from ..scene import Scene
 
 #: Measured (taifric/bench/layer.py, renders/bench/LAYER.md, one replica, Verlet, side by side): the
 #: many-disc engine with replicas in parallel is 2.4-4.6x faster than the small-N engine already at
-#: N = 2-64. The small-N engine is kept below this N all the same: it has rk4-event, collision
-#: logs and checkpoints, which the many-disc engine has not (yet).
+#: N = 2-64. The small-N engine is kept below this N all the same: it has rk4-event (the
+#: event-located default) and replicas in SIMD lanes, which the many-disc engine has not.
 CROSSOVER_PARTICLES = 65
 
 
