@@ -64,6 +64,20 @@ def init(arch: str = "cpu", precision: str = "f64", threads: int | None = None, 
         raise ParameterError("arch", "CUDA is not available on this machine", "cpu")
     _state.update(initialised=True, arch=arch, precision=precision,
                   threads=None if threads is None else int(threads))
+    import atexit
+    atexit.register(_write_offline_cache)
+
+
+def _write_offline_cache():
+    """At exit, finalize Taichi's program: that is when Taichi 1.7 writes the kernels this
+    process compiled to its offline cache. Taichi leaves it to the C++ Program's destructor
+    at interpreter teardown, and since the lanes' rk4-event modules (d7105dd) that destructor
+    no longer ran there (measured: no cache file written, so every process compiled its
+    kernels again: a 10 t.u. ``taifric simulate`` took 7 s instead of 0.9 s)."""
+    from taichi.lang import impl
+    runtime = impl.get_runtime()
+    if runtime.prog is not None:
+        runtime.clear()
 
 
 def light_compile() -> bool:

@@ -138,3 +138,21 @@ def test_a_bad_light_compile_setting_is_one_line(tmp_path):
     assert p.returncode == 2
     assert "TAIFRIC_LIGHT_COMPILE" in p.stderr and "0 (default) or 1" in p.stderr
     assert "Traceback" not in p.stderr
+
+
+def test_a_run_leaves_its_kernels_in_the_offline_cache(tmp_path):
+    """The next process loads the kernels a run compiled instead of compiling them again:
+    after a short `taifric simulate` exits, Taichi's offline cache (here a fresh folder) holds
+    them, and a second identical run adds no kernel file (a cache hit)."""
+    env = dict(os.environ, TI_OFFLINE_CACHE_FILE_PATH=str(tmp_path / "ticache"))
+    cmd = [sys.executable, "-m", "taifric", "simulate", "--t-end", "1", "--json"]
+
+    def kernel_files():
+        folder = tmp_path / "ticache"
+        return sorted(p.name for p in folder.glob("*.tic")) if folder.exists() else []
+
+    subprocess.run(cmd, check=True, capture_output=True, env=env)
+    first = kernel_files()
+    assert first, "no kernel written to the offline cache"
+    subprocess.run(cmd, check=True, capture_output=True, env=env)
+    assert kernel_files() == first
