@@ -88,6 +88,8 @@ def measure(grid=None, quiet=False):
 
 
 if __name__ == "__main__":
+    import argparse
+    argparse.ArgumentParser(description=__doc__.splitlines()[0]).parse_args()  # no options: --help, or a one-line error
     rows, unit = measure()
     print(f"\nunit sqrt(m/(2K)) = {unit:.5g}")
     sys.exit(0)
