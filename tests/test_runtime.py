@@ -138,3 +138,163 @@ def test_a_bad_light_compile_setting_is_one_line(tmp_path):
     assert p.returncode == 2
     assert "TAIFRIC_LIGHT_COMPILE" in p.stderr and "0 (default) or 1" in p.stderr
     assert "Traceback" not in p.stderr
+
+
+# ---------------------------------------------------------------------- the front-end patches
+_KEYS_SCRIPT = textwrap.dedent("""
+    import sys, numpy as np, taichi as ti, taifric as tf
+    tf.init(threads=1)
+    ti.set_logging_level(ti.DEBUG)  # Taichi then logs the offline-cache key of each kernel it loads
+    one = tf.Scene(particles=1, height=1.64, velocity=0.02)  # the default integrator, rk4-event
+    two = tf.Scene(particles=2, height=1.46, velocity=0.02, box_length=2.0, kt=42.0, eta_t=8.39,
+                   rotation=True)
+    a = tf.Simulation([one], tf.Protocol(t_end=10.0), record=("F",)).run()
+    b = tf.Simulation([two, two.replace(velocity=0.03)], tf.Protocol(t_end=5.0), integrator="rk4").run()
+    c = tf.Simulation([one.replace(velocity=v) for v in (0.02, 0.03, 0.04, 0.05)], tf.Protocol(t_end=5.0),
+                      integrator="verlet", lanes="on").run()
+    np.save(sys.argv[1], np.concatenate([r.final_state.ravel() for r in (a, b, c)] + [a.series["F"].ravel()]))
+""")
+
+
+def test_the_patched_front_end_builds_the_same_kernels_as_taichi(tmp_path):
+    """Taichi's offline-cache key is a hash of the IR its front end builds (and of the compile
+    settings): with every patch (the default) and with none (TAIFRIC_TAICHI_PATCHES=0), the
+    default rk4-event kernel with records, rk4 with two discs, K_t and rotation, and verlet in
+    lanes get the same keys, so the same compiled kernels run, and the same bits come out."""
+    import re
+    keys, bits = {}, {}
+    for patches in ("1", "0"):
+        path = tmp_path / f"patches{patches}.npy"
+        env = dict(os.environ, TAIFRIC_TAICHI_PATCHES=patches)
+        p = subprocess.run([sys.executable, "-c", _KEYS_SCRIPT, str(path)], check=True, capture_output=True,
+                           text=True, env=env)
+        keys[patches] = set(re.findall(r"\(key='(\w+)'\)", p.stdout + p.stderr))
+        bits[patches] = np.load(path)
+    assert len(keys["0"]) >= 3  # each kernel's key was logged
+    assert keys["1"] == keys["0"]
+    assert np.array_equal(bits["1"], bits["0"])
+
+
+def test_a_ti_func_inlined_inside_its_own_inlining_gets_a_tree_of_its_own():
+    """reuse_parsed_trees lends one tree to one inlining at a time: a ti.func that inlines
+    itself (static recursion) and is inlined at several sites still adds up right."""
+    import taichi as ti
+
+    @ti.func
+    def triangle(n: ti.template()):
+        total = 0
+        if ti.static(n > 0):
+            total = n + triangle(n - 1)
+        return total
+
+    @ti.kernel
+    def sums() -> ti.i32:
+        return triangle(4) * 100 + triangle(2)
+
+    assert sums() == 1003
+
+
+def test_a_lent_tree_is_reset_to_what_the_parser_gave():
+    """After the kernels of the session, every tree in the pool (reuse_parsed_trees) is, once
+    reset, what Taichi's own path gives, ast.parse of its text with the decorators dropped:
+    the same fields and positions (ast.dump), and no attribute the parser did not set (the
+    transformer's ptr and caller are gone)."""
+    import ast
+    import taichi as ti
+    from taifric.taichi_patches import PARSED_TREES
+
+    @ti.func
+    def length(v):
+        return v.norm()  # an attribute of an Expr: the transformer sets ``caller``
+
+    @ti.kernel
+    def lengths() -> ti.f64:
+        return length(ti.math.vec2(3.0, 4.0)) + length(ti.math.vec2(6.0, 8.0))
+
+    assert lengths() == 15.0
+    assert PARSED_TREES
+    dirty = 0
+    for text, trees in PARSED_TREES.items():
+        fresh = ast.parse(text)
+        fresh.body[0].decorator_list = []  # as _get_tree_and_ctx does to every tree
+        for parsed in trees:
+            dirty += any(len(node.__dict__) != len(keys) for node, keys in zip(parsed.nodes, parsed.fresh_keys))
+            parsed.reset()
+            assert ast.dump(parsed.tree, include_attributes=True) == ast.dump(fresh, include_attributes=True)
+            for node, fresh_node in zip(ast.walk(parsed.tree), ast.walk(fresh)):
+                assert set(node.__dict__) == set(fresh_node.__dict__)
+    assert dirty  # the check saw trees the transformer had written on
+
+
+def test_node_dispatch_raises_taichis_errors():
+    """quick_node_dispatch keeps Taichi's error handling: an unsupported node (a lambda) and a
+    name that is not defined give the same error type and message with and without it."""
+    import re
+    import taichi as ti
+    from taichi.lang.ast import ast_transformer_utils as utils
+    from taifric.taichi_patches import ORIGINALS
+
+    def compile_error():
+        @ti.func
+        def bad_lambda():
+            f = lambda: 1  # noqa: E731
+            return f
+
+        @ti.func
+        def bad_name():
+            return not_defined_anywhere  # noqa: F821
+
+        found = []
+        for body in (bad_lambda, bad_name):
+            @ti.kernel
+            def k():
+                body()
+            with pytest.raises(Exception) as info:
+                k()
+            found.append((type(info.value), str(info.value)))
+        return found
+
+    patched = compile_error()
+    saved = utils.Builder.__call__
+    utils.Builder.__call__ = ORIGINALS[(utils.Builder, "__call__")]
+    try:
+        plain = compile_error()
+    finally:
+        utils.Builder.__call__ = saved
+    assert getattr(saved, "_taifric", False)
+    assert [t for t, _ in patched] == [t for t, _ in plain]
+    assert "Unsupported node" in patched[0][1] and "not_defined_anywhere" in patched[1][1]
+    # the messages differ only in the kernel's name and line (another kernel each time)
+    strip = lambda m: re.sub(r'File "[^"]*", line \d+, in \w+', "", m)  # noqa: E731
+    assert [strip(m) for _, m in patched] == [strip(m) for _, m in plain]
+
+
+def test_the_front_end_pauses_the_collector_and_restores_it():
+    """no_cyclic_gc_in_front_end: the collector is off while a kernel is built, on again after,
+    and left off where the process had turned it off."""
+    import gc
+    import taichi as ti
+
+    seen = []
+
+    @ti.func
+    def note():
+        ti.static(seen.append(gc.isenabled()))  # runs in the front end, at compile time
+        return 1
+
+    def build():
+        @ti.kernel
+        def k() -> ti.i32:
+            return note()
+        return k()
+
+    assert gc.isenabled()
+    assert build() == 1
+    assert gc.isenabled()
+    gc.disable()
+    try:
+        assert build() == 1
+        assert not gc.isenabled()
+    finally:
+        gc.enable()
+    assert seen == [False, False]
