@@ -50,6 +50,7 @@ def init(arch: str = "cpu", precision: str = "f64", threads: int | None = None, 
     import contextlib
     import sys
 
+    taichi_patches.check_setting()
     taichi_patches.apply()  # (done at import already; idempotent)
     taichi_patches.short_source_positions()
 

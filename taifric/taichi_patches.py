@@ -352,8 +352,17 @@ def short_source_positions():
 
 def enabled() -> bool:
     """``TAIFRIC_TAICHI_PATCHES=0`` leaves Taichi as it is (to compare against, or to rule the
-    patches out when something goes wrong); default 1."""
+    patches out when something goes wrong); default 1. At import any other value counts as 1;
+    ``taifric.init`` refuses it (``check_setting``)."""
     return os.environ.get("TAIFRIC_TAICHI_PATCHES", "1") != "0"
+
+
+def check_setting():
+    """A one-line ParameterError for a TAIFRIC_TAICHI_PATCHES other than 0 or 1."""
+    value = os.environ.get("TAIFRIC_TAICHI_PATCHES", "1")
+    if value not in ("0", "1"):
+        from .errors import ParameterError
+        raise ParameterError("TAIFRIC_TAICHI_PATCHES", f"got {value!r}", "1 (default) or 0")
 
 
 def apply():

@@ -298,3 +298,12 @@ def test_the_front_end_pauses_the_collector_and_restores_it():
     finally:
         gc.enable()
     assert seen == [False, False]
+
+
+def test_a_bad_taichi_patches_setting_is_one_line():
+    env = dict(os.environ, TAIFRIC_TAICHI_PATCHES="off")
+    p = subprocess.run([sys.executable, "-m", "taifric", "simulate", "--t-end", "1"], capture_output=True,
+                       text=True, env=env)
+    assert p.returncode == 2
+    assert "TAIFRIC_TAICHI_PATCHES" in p.stderr and "1 (default) or 0" in p.stderr
+    assert "Traceback" not in p.stderr
