@@ -14,7 +14,7 @@
 - the largest imports, from ``python -X importtime`` (cumulative, two levels deep).
 
 Run alone: ``python -m taifric.bench.startup [repeat]``; in the suite: ``taifric bench --only startup``.
-Before/after: ``python -m taifric.bench.startup --compare OLD_TREE [repeat]`` (OLD_TREE: a folder
+Before/after: ``python -m taifric.bench.startup [repeat] --compare OLD_TREE`` (OLD_TREE: a folder
 holding an older ``taifric`` package, e.g. ``git archive REV | tar -x -C OLD_TREE``): the same
 measurements of both trees in fresh processes, interleaved round by round, best of ``repeat``.
 """
@@ -247,11 +247,21 @@ def section(quick: bool = False):
 
 
 def main(argv=None) -> int:
-    argv = sys.argv[1:] if argv is None else argv
-    if argv and argv[0] == "--compare":
-        print(compare_markdown(compare(argv[1], int(argv[2]) if len(argv) > 2 else 7)))
+    import argparse
+    p = argparse.ArgumentParser(prog="python -m taifric.bench.startup", description=__doc__.splitlines()[0])
+    p.add_argument("repeat", nargs="?", type=int, default=None,
+                   help="fresh processes per measurement, best kept (default 5; 7 with --compare)")
+    p.add_argument("--compare", metavar="OLD_TREE", default=None,
+                   help="a folder holding an older taifric package: both trees, interleaved")
+    args = p.parse_args(argv)
+    if args.repeat is not None and args.repeat < 1:
+        p.error(f"repeat: got {args.repeat}, allowed: integers >= 1")
+    if args.compare is not None:
+        if not os.path.isdir(os.path.join(args.compare, "taifric")):
+            p.error(f"--compare: {args.compare!r} holds no taifric package (allowed: a folder with taifric/ in it)")
+        print(compare_markdown(compare(args.compare, args.repeat or 7)))
         return 0
-    print(markdown(measure(int(argv[0]) if argv else 5)))
+    print(markdown(measure(args.repeat or 5)))
     return 0
 
 
