@@ -4,6 +4,7 @@ structure (steps per launch), and LAMMPS (``pair_style granular`` hooke + veloci
 same contact law, packing, dt, skin; one MPI rank) as an optional peer.
 
     python3.11 -m taifric.bench.layer [--quick] [--out renders/bench/LAYER.md] [--baseline OLD_TREE]
+    python3.11 -m taifric.bench.layer --threads     # 1 against 2 threads, wall time (an idle machine)
 
 ``--baseline OLD_TREE`` (a checkout of an older commit, e.g. ``git archive main | tar -x -C /tmp/old``)
 runs the same jobs with that tree's engine as well, interleaved with this one's: the "before"
@@ -58,7 +59,8 @@ def worker(job: dict) -> dict:
     tf.init(threads=job["threads"])
     n = job["n"]
     scene, *_ = layer_scene(n)
-    steps = _steps(n, job["budget"])
+    copies = job.get("replicas", 1)
+    steps = _steps(n * copies, job["budget"])
     total = steps * 3 + 100
     protocol = tf.Protocol(t_end=total * DT)
     if job["engine"] == "small":
@@ -66,8 +68,8 @@ def worker(job: dict) -> dict:
         sim = Simulation(scene, protocol, integrator="verlet", dt=DT)
     else:
         from taifric.layer import LayerSimulation
-        sim = LayerSimulation(scene, protocol, dt=DT, steps_per_launch=job.get("spl", 4), skin=job.get("skin", SKIN),
-                              parallel=job.get("parallel"), sort_every=job.get("sort_every"))
+        sim = LayerSimulation([scene] * copies, protocol, dt=DT, steps_per_launch=job.get("spl", 4),
+                              skin=job.get("skin", SKIN), parallel=job.get("parallel"), sort_every=job.get("sort_every"))
     sim.advance(100)  # compile and warm
     best, best_cpu = math.inf, math.inf
     for k in range(3):
@@ -78,7 +80,8 @@ def worker(job: dict) -> dict:
     # CPU time of this process (all its threads): on a shared, overloaded machine it is what
     # one thread's cost is; wall time also counts the time the process waited for a core
     rebuilds = sim.state()["rebuilds"][0] if hasattr(sim, "state") else 0
-    return dict(job, steps=steps, seconds=best, ns=best / steps / n * 1e9, cpu_ns=best_cpu / steps / n * 1e9,
+    per = steps * n * copies   # particle-steps of one timed block
+    return dict(job, steps=steps, seconds=best, ns=best / per * 1e9, cpu_ns=best_cpu / per * 1e9,
                 mode=getattr(sim, "parallel", "replicas"), rebuilds=int(rebuilds))
 
 
@@ -163,8 +166,9 @@ def run_job(job: dict) -> dict:
 
 
 # ---------------------------------------------------------------------------- the tables
-def interleaved(jobs, repeat):
-    """Run every job ``repeat`` times, interleaved; keep the one of least CPU time."""
+def interleaved(jobs, repeat, by="cpu_ns"):
+    """Run every job ``repeat`` times, interleaved; keep the one of least CPU time (``by="ns"``:
+    wall time, on an idle machine)."""
     best = {}
     for _ in range(repeat):
         for key, job in jobs:
@@ -174,7 +178,7 @@ def interleaved(jobs, repeat):
                 best.setdefault(key, res)
                 continue
             # best of the repeats by CPU time (what the tables compare on this shared machine)
-            if key not in best or "error" in best[key] or res["cpu_ns"] < best[key]["cpu_ns"]:
+            if key not in best or "error" in best[key] or res[by] < best[key][by]:
                 best[key] = res
     return best
 
@@ -182,7 +186,7 @@ def interleaved(jobs, repeat):
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--quick", action="store_true", help="fewer sizes and steps (CI smoke)")
-    p.add_argument("--repeat", type=int, default=2)
+    p.add_argument("--repeat", type=int, default=None, help="interleaved passes, best kept (default 2; --threads: 3)")
     p.add_argument("--out", default=os.path.join(REPO, "renders", "bench", "LAYER.md"))
     p.add_argument("--worker", default=None, help=argparse.SUPPRESS)
     p.add_argument("--only-lammps", action="store_true", help="only the first tables (cost against N, LAMMPS, threads)")
@@ -190,10 +194,16 @@ def main(argv=None):
     p.add_argument("--sizes", default=None, help="comma-separated N of the first table (default 100,...,10000)")
     p.add_argument("--baseline", default=None, help="another checkout: its engine in the 'before' columns")
     p.add_argument("--skins", default=None, help="comma-separated skins (units of r1) for a skin table at N = 1000, 10^4")
+    p.add_argument("--threads", action="store_true",
+                   help="only the wall-time table of 1 against 2 threads for both paths (for an idle machine; "
+                        "default sizes 1000,3000,10000, best of 3 by wall time)")
     args = p.parse_args(argv)
     if args.worker:
         print(json.dumps(worker(json.loads(args.worker))))
         return 0
+    if args.threads:
+        return _threads_main(args)
+    args.repeat = args.repeat or 2
     budget = args.budget or (2e5 if args.quick else 2e6)
     sizes = [100, 1000] if args.quick else [100, 300, 1000, 3000, 10000]
     if args.sizes:
@@ -246,6 +256,55 @@ def main(argv=None):
         f.write("\n".join(lines) + "\n")
     with open(os.path.splitext(args.out)[0] + ".json", "w") as f:
         json.dump([dict(key=list(k), **v) for k, v in scaling.items()], f, indent=1)
+    print("\n".join(lines))
+    return 0
+
+
+def _threads_main(args):
+    """The 1-against-2-threads table in wall time: replicas in parallel (one replica: one task,
+    one thread whatever the count; two replicas: one task each) and discs in parallel (one replica,
+    its discs over the threads)."""
+    sizes = [int(x) for x in args.sizes.split(",")] if args.sizes else [1000, 3000, 10000]
+    budget = args.budget or 4e6
+    repeat = args.repeat or 3
+    jobs = []
+    for n in sizes:
+        common = dict(engine="layer", n=n, budget=budget)
+        jobs += [((n, "replicas", 1, 1), dict(common, threads=1, parallel="replicas", replicas=1))]
+        jobs += [((n, "replicas", 2, t), dict(common, threads=t, parallel="replicas", replicas=2)) for t in (1, 2)]
+        jobs += [((n, "discs", 1, t), dict(common, threads=t, parallel="discs", replicas=1)) for t in (1, 2)]
+    t0, load0 = time.time(), os.getloadavg()[0]
+    tab = interleaved(jobs, repeat, by="ns")
+    g = lambda n, *k: _get(tab, (n,) + k, "ns")
+    c = lambda n, *k: _get(tab, (n,) + k, "cpu_ns")
+    lines = ["# Many-disc engine: one against two threads (wall time)", "",
+             f"Wall ns per particle-step, best of {repeat} interleaved passes by wall time (run it on an idle "
+             f"machine: load average {load0:.1f} at the start, {os.getloadavg()[0]:.1f} at the end, "
+             f"{os.cpu_count()} CPU threads, {time.time() - t0:.0f} s). Scene as below (L = N/4, h = 5, v = 0.05). "
+             "Replicas in parallel: one task per replica (2 replicas give the second thread work); discs in "
+             "parallel: one replica, its discs spread over the threads (three parallel loops per step, 4 steps "
+             "per launch). 'discs 2 th. vs replicas 1 th.': one replica's best one-thread path against the discs "
+             "path on two. CPU ratio: CPU time of 2 threads / 1 thread of the discs path (1.0: no extra work). "
+             f"`python3.11 -m taifric.bench.layer --threads" + (f" --sizes {args.sizes}" if args.sizes else "")
+             + f" --repeat {repeat}`.", "",
+             "| N | replicas, 1 replica, 1 thread | replicas, 2 replicas, 1 thread | 2 threads | speed-up | "
+             "discs, 1 thread | discs, 2 threads | speed-up | discs 2 th. vs replicas 1 th. | discs CPU ratio 2/1 |",
+             "|" + " --- |" * 10]
+    for n in sizes:
+        r1, r21, r22 = g(n, "replicas", 1, 1), g(n, "replicas", 2, 1), g(n, "replicas", 2, 2)
+        d1, d2 = g(n, "discs", 1, 1), g(n, "discs", 1, 2)
+        ratio = c(n, "discs", 1, 2) / c(n, "discs", 1, 1)
+        lines.append(f"| {n} | {r1:.1f} | {r21:.1f} | {r22:.1f} | {r21 / r22:.2f} | {d1:.1f} | {d2:.1f} | "
+                     f"{d1 / d2:.2f} | {r1 / d2:.2f} | {ratio:.2f} |")
+    errors = [r for r in tab.values() if "error" in r]
+    if errors:
+        lines += ["", "Errors: " + "; ".join(f"N={e['n']} {e.get('parallel')}: {e['error']}" for e in errors[:5])]
+    out = os.path.join(os.path.dirname(args.out), "LAYER-THREADS.md")
+    os.makedirs(os.path.dirname(out), exist_ok=True)
+    with open(out, "w") as f:
+        f.write("\n".join(lines) + "\n")
+    with open(os.path.splitext(out)[0] + ".json", "w") as f:
+        json.dump([dict(key=list(k), **v) for k, v in tab.items()], f, indent=1)
     print("\n".join(lines))
     return 0
 
