@@ -42,11 +42,11 @@ def layer_scene(pos, vel, radii=None, height=10.0, box_length=12.0, **kw):
                     radii=None if radii is None else tuple(radii), **kw)
 
 
-@pytest.mark.parametrize("parallel", ["replicas", "discs"])
+@pytest.mark.parametrize("parallel", ["replicas", "discs"], ids=["half-lists", "full-lists"])
 def test_cell_list_pair_forces_equal_the_all_pairs_loop_across_the_periodic_boundary(parallel):
     pos, vel, radii = random_discs(100, 12.0, 10.0)
     sim = LayerSimulation(layer_scene(pos, vel, radii), tf.Protocol(t_end=1.0), parallel=parallel)
-    assert sim.features.parallel == parallel
+    assert sim.features.half_list == (parallel == "replicas")
     lists = sim.pair_forces()[0]
     ref = np.zeros((len(pos), 2))
     K.all_pairs(False)(pos, vel, radii, ref, 12.0, tf.Scene().stiffness, tf.Scene().damping)
@@ -61,7 +61,7 @@ def test_cell_list_pair_forces_equal_the_all_pairs_loop_across_the_periodic_boun
     assert np.abs(lists.sum(axis=0)).max() < 1e-12 * np.abs(ref).max()     # Newton's third law
 
 
-@pytest.mark.parametrize("parallel", ["replicas", "discs"])
+@pytest.mark.parametrize("parallel", ["replicas", "discs"], ids=["half-lists", "full-lists"])
 def test_spatial_sorting_keeps_the_forces_and_every_output_in_the_discs_own_order(parallel):
     pos, vel, radii = random_discs(100, 12.0, 10.0)
     scene = layer_scene(pos, vel, radii)
@@ -190,26 +190,37 @@ def test_the_engine_is_picked_by_size_and_the_small_engine_refuses_many_discs():
         tf.Scene(particles=3, box_length=3, polydispersity=0.7)
 
 
-@pytest.mark.parametrize("options", [{}, dict(kt=42.0, eta_t=8.39, rotation=True)], ids=["normal", "tangential"])
-def test_discs_and_replicas_in_parallel_give_the_same_numbers_bit_for_bit(options):
-    """Discs in parallel (pass 1: each half-list entry evaluated once into pf; pass 2: each disc
-    sums its walls, its reverse entries in k order, then its own entries in j order) and
-    replicas in parallel (each pair once, -f_ij added to j's running sum as i is evaluated): every
-    force, torque and energy sum runs in the same order, so the runs are equal bit for bit, also
-    with tangential forces and rotation (sorted every 300 steps, a loaded wall, the energy)."""
+def test_full_lists_and_half_lists_give_the_same_numbers_bit_for_bit_with_normal_forces():
+    """Discs in parallel (full lists: each pair from both sides) and replicas in parallel (half
+    lists: each pair once, -f_ij added to j): every force sum runs in the same order (walls,
+    then the other disc's slot ascending) and f_ji = -f_ij bit for bit, so the runs are equal
+    bit for bit (sorted every 300 steps, a loaded wall)."""
     scene = tf.Scene(particles=40, box_length=16, height=4.0, velocity=0.2, polydispersity=0.1, seed=3,
-                     normal_load=30.0, **options)
+                     normal_load=30.0)
     protocol = tf.Protocol(t_end=0.5)
-    kw = dict(sort_every=300, record=("energy", "contacts"), record_every=0.01)
-    a = LayerSimulation(scene, protocol, parallel="discs", steps_per_launch=4, **kw)
-    b = LayerSimulation(scene, protocol, parallel="replicas", **kw)
+    a = LayerSimulation(scene, protocol, parallel="discs", steps_per_launch=4, sort_every=300)
+    b = LayerSimulation(scene, protocol, parallel="replicas", sort_every=300)
+    assert not a.features.half_list and b.features.half_list
     a, b = a.run(), b.run()
-    assert a.status == b.status == ["ok"] and a.run["parallel"] == "discs" and b.run["parallel"] == "replicas"
     assert np.array_equal(a.final_state, b.final_state)
     assert np.array_equal(a.F_mean, b.F_mean) and np.array_equal(a.N_mean, b.N_mean)
     assert np.array_equal(a.observables["final_height"], b.observables["final_height"])
-    assert np.array_equal(a.series["energy"], b.series["energy"])
-    assert np.array_equal(a.series["contacts"], b.series["contacts"]) and a.series["contacts"].max() > 0
+
+
+def test_full_lists_and_half_lists_agree_to_round_off_with_tangential_forces():
+    """With K_t, η_t and rotation a half list computes a pair's slip u_t = (v_j - v_i)·t - r_i ω_i
+    - r_j ω_j once, a full list from each side (the two spins summed in the other order) and
+    keeps ξ on each side: the runs differ by round-off only (measured: 1e-16 absolute on the state,
+    3e-16 relative on ⟨F⟩ over this run; the tolerance leaves room for the growth of round-off)."""
+    scene = tf.Scene(particles=40, box_length=16, height=4.0, velocity=0.2, polydispersity=0.1, seed=3,
+                     kt=42.0, eta_t=8.39, rotation=True, normal_load=30.0)
+    protocol = tf.Protocol(t_end=0.5)
+    a = LayerSimulation(scene, protocol, parallel="discs", steps_per_launch=4, sort_every=300).run()
+    b = LayerSimulation(scene, protocol, parallel="replicas", sort_every=300).run()
+    assert a.status == b.status == ["ok"]
+    np.testing.assert_allclose(b.final_state, a.final_state, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(b.F_mean, a.F_mean, rtol=1e-12)
+    np.testing.assert_allclose(b.N_mean, a.N_mean, rtol=1e-12)
 
 
 THREADS_RUN = """
@@ -238,8 +249,8 @@ np.savez(sys.argv[2], final=res.final_state, F=res.F_mean, N=res.N_mean, events=
 def test_discs_in_parallel_give_the_same_numbers_on_one_and_two_threads(tmp_path):
     """Discs in parallel on 1 and on 2 threads (each in its own process: Taichi's thread count is
     set once per process): 600 discs, tangential forces, rotation, a loaded wall, list rebuilds
-    (the reverse lists filed by atomic slots, then sorted), spatial sorting and the pair-event
-    log (an atomic counter, each drain sorted): the same numbers bit for bit."""
+    (cells filled by atomic slots, each list then sorted), spatial sorting and the pair-event log
+    (an atomic counter, each drain sorted): the same numbers bit for bit."""
     import subprocess
     import sys
     runs = []

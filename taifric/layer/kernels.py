@@ -3,25 +3,23 @@
 ``build(LayerFeatures)`` returns compiled kernels (cached per features):
 
 - ``advance``: ``n_steps`` steps, replicas in parallel (one task per replica, its discs in
-  turn, the time loop inside);
-- ``step``: ``steps_per_launch`` time steps, discs in parallel inside a replica (one launch);
+  turn, the time loop inside): half neighbour lists (``half_list``);
+- ``step``: ``steps_per_launch`` time steps, discs in parallel inside a replica (one launch):
+  full neighbour lists;
 - ``prime``: builds the neighbour lists and the forces of the start state (before step 0
   and after every change of stage);
 - ``pair_forces``: the pair forces alone from the neighbour list, changing nothing (tests
-  compare them with the O(N²) loop of :func:`all_pairs`);
-- ``transpose``: the reverse lists (discs in parallel) again after the lists were renamed
-  (spatial sorting).
+  compare them with the O(N²) loop of :func:`all_pairs`).
 
 One step (for each replica r):
 
     A  (discs)    v½ = v + ½h a;  x += h v½;  v_pred = v½ + ½h a;  θ, ω the same; disc 0 moves
                   the upper wall the same way (X, and H under a load) and P += h v;
                   if a rebuild is due: the disc goes into its cell (atomic slot);
-                  the wall forces on the disc start its force sums (``step``: in F's first
-                  pass, once disc 0 moved the wall)
-    L  (discs, only if a rebuild is due)  half neighbour list of each disc: every j > i within
-                  r_i + r_j + skin in the 3 × 3 cells (periodic in x), sorted by j; ξ, u_t and
-                  contact flags carried over from the previous list
+                  half lists: the wall forces on the disc start its force sums
+    L  (discs, only if a rebuild is due)  neighbour list of each disc: every j within
+                  r_i + r_j + skin in the 3 × 3 cells (periodic in x), sorted by j (half
+                  lists: j > i only); ξ, u_t and contact flags carried over from the previous list
     F  (discs)    forces at the new positions with v_pred (contact.contact_force; walls by
                   the floor() rule of the small-N engine, pairs from the list); a = F/m;
                   v = v½ + ½h a; ξ ← ξ + h u_t while touching, ξ = 0 once a contact ends;
@@ -32,21 +30,24 @@ One step (for each replica r):
                   the trapezoid rule; guard status; a rebuild is due when some disc will have
                   moved more than skin/2
 
-Half neighbour lists in both kernels: each pair (i, j > i) once, in the list of its lower
-memory slot i (Newton's third law, as LAMMPS' half lists). Disc i's force sums start with its
-wall forces, then take -f_ki of every pair (k < i, i) in k order, then f_ij of its own pairs
-(i, j > i) in j order: every sum in one fixed order, so a run is bitwise the same on any
-number of threads and in both kernels (tested, also with tangential forces and rotation):
+Two list kinds, both with every sum in a fixed order (so a run is bitwise the same on any
+number of threads):
 
-- ``advance`` (one replica per task, serial in it): f_ij is added to i's running sum and -f_ij
-  to j's (ps[AX, AY, CN, AL] hold the running sums during a step, the accelerations between
-  steps); i's sum is complete once every k < i was evaluated;
-- ``step`` (discs in parallel, three parallel loops per step, ``step``'s docstring): pass 1
-  evaluates every list entry once into ``pf[r, i, a]`` (f_ij, touching, the two torques),
-  pass 2 has each disc sum its reverse entries (the slots k < i whose lists hold it:
-  nb[2, r, i], k·K + a, sorted by k at each rebuild) and its own, in the order above. No
-  atomics on forces; the reverse list is filed by an atomic slot at a rebuild and then sorted,
-  so its order is fixed too.
+- full lists (``step``, discs in parallel): the forces on i are summed over its own list,
+  walls first, then j ascending; each pair is evaluated twice, once from each side with
+  negated inputs, and no disc writes another's sums (no atomics on forces). Two parallel
+  loops per step (threads meet twice): A with the G of the step before done by the task of
+  disc 0, then L and F in one loop (a disc's list is read only by itself); one more loop per
+  launch closes its last step (``step``'s docstring says how the flags are kept per step parity).
+- half lists (``advance``, one replica at a time): each pair once, in the list of its lower
+  slot i; f_ij is added to i's sum and -f_ij to j's (Newton's third law, as LAMMPS' half
+  lists). Disc i's sums are started with its wall forces in A, receive the pairs (k, i) of
+  every k < i when k is evaluated, then its own pairs (i, j > i) in j order: the same order
+  as the full list, so without tangential forces (where f_ji = -f_ij bit for bit) both kinds
+  give the same numbers bit for bit; with tangential forces the slip of a pair is computed
+  once rather than from each side (r_i ω_i + r_j ω_j summed in one order) and the two
+  kinds agree to round-off (tested). During a step ps[AX, AY, CN, AL] hold the running sums
+  (force, pair contacts, torque); between steps the accelerations.
 """
 
 import dataclasses
@@ -61,7 +62,7 @@ from ..runtime import with_ir_passes
 
 vec2 = ti.math.vec2
 
-# per-disc floats ps[r, i, :]: what a neighbour reads (and, replicas in parallel, adds to) comes
+# per-disc floats ps[r, i, :]: what a neighbour reads (and, with half lists, adds to) comes
 # first: position, predicted velocity, radius, predicted spin, then the sums AX, AY (force,
 # then acceleration), CN (pair contacts), AL (torque, then angular acceleration); then the state,
 # the list origin, the upper-wall force, elastic energy, the body, displacement and overlap
@@ -86,13 +87,7 @@ NC = 11
 # pair-event log ev[r, e, :] (``collisions``): time, the two memory slots (lower first), +1 begin / -1 end
 EV_T, EV_I, EV_J, EV_SIGN = range(4)
 # neighbour lists nb[b, r, i, :] (b = 0 the list, b = 1 the previous one while rebuilding):
-# K entries 2 j + flag (flag: touching, with ``track``), then the count, then pair contacts now;
-# discs in parallel also b = 2, the reverse list: K entries k K + a (entry a of the list of a k < i
-# holds i), sorted, then the count
-REVERSE = 2
-# per-entry pair terms pf[r, i, a, :] of the discs-in-parallel kernel (pass 1 writes, pass 2 sums):
-# f_ij (on i), touching (1.0 / 0.0), the torques on i and on j (tangential forces with rotation)
-PF_X, PF_Y, PF_HIT, PF_TI, PF_TJ = range(5)
+# K entries 2 j + flag (flag: touching, with ``track``), then the count, then pair contacts now
 STATUS_OK, STATUS_NONFINITE, STATUS_OVERLAP, STATUS_ESCAPED, STATUS_CROWDED = 0, 1, 2, 3, 4
 STATUS_NAMES = {0: "ok", 1: "non-finite state (NaN or Inf)", 2: "overlap deeper than the limit",
                 3: "a particle left the channel (y < 0 or y > h: tunnelled through a wall)",
@@ -117,15 +112,10 @@ class LayerFeatures:
     contact_lever: bool = False
     track: bool = False             # contact flags: count contacts that begin (collision rate)
     collisions: bool = False        # log pair events (begin / end) into ev (needs track)
-    parallel: str = "replicas"      # "replicas" (advance) or "discs" (step: reverse lists, pf)
+    half_list: bool = False         # half lists (advance, replicas in parallel); else full (step)
     steps_per_launch: int = 1
     max_neighbours: int = 16
     cell_capacity: int = 16
-
-
-def pair_term_columns(features: LayerFeatures) -> int:
-    """Columns of pf[r, i, a, :]: f_x, f_y, touching, and the two torques with K_t and rotation."""
-    return 5 if features.tangential and features.rotation else 3
 
 
 @functools.lru_cache(maxsize=None)
@@ -139,15 +129,12 @@ def build(features: LayerFeatures):
     CPOINT = features.contact_lever
     TRACK = features.track or features.collisions
     LOG = features.collisions
-    DISCS = features.parallel == "discs"
+    HALF = features.half_list
     SPL = features.steps_per_launch
     K = features.max_neighbours
     CAP = features.cell_capacity
     MW = WALL_SLOTS
     COUNT = K          # nb[b, r, i, COUNT]: entries in the list
-    # a list full in prime: replicas in parallel collect flags in C_BAD (their next step stops the
-    # replica); discs in parallel keep flags per step parity, so prime stops the replica itself
-    PRIME_BAD = C_STATUS if DISCS else C_BAD
     CONTACTS = K + 1   # nb[0, r, i, CONTACTS]: pair contacts touching now
 
     @ti.func
@@ -166,7 +153,7 @@ def build(features: LayerFeatures):
     def bin_disc(ps: ti.template(), nb: ti.template(), nx_: ti.template(), cells: ti.template(),
                  ctl: ti.template(), r, i, box_length, cell_x, nx, cell_y, ny, cb, bad_slot):
         """Put disc i in its cell of the buffer starting at cell cb (slot by atomic count) and keep
-        its list as the previous one (discs in parallel: its reverse list emptied for refiling)."""
+        its list as the previous one."""
         cx, cy = cell_of(ps, r, i, box_length, cell_x, nx, cell_y, ny)
         c = cb + cy * nx + cx
         slot = ti.atomic_add(cells[r, c, 0], 1)
@@ -178,8 +165,6 @@ def build(features: LayerFeatures):
         ps[r, i, YB] = ps[r, i, PY]
         count = nb[0, r, i, COUNT]
         nb[1, r, i, COUNT] = count
-        if ti.static(DISCS):
-            nb[REVERSE, r, i, COUNT] = 0
         if ti.static(TANG or TRACK):
             for a in range(count):
                 nb[1, r, i, a] = nb[0, r, i, a]
@@ -188,22 +173,11 @@ def build(features: LayerFeatures):
                     nx_[1, r, i, a, 1] = nx_[0, r, i, a, 1]
 
     @ti.func
-    def sort_entries(nb: ti.template(), b: ti.template(), r, i, count):
-        """Insertion sort of nb[b, r, i, 0:count] (a few entries, nearly sorted)."""
-        for a in range(1, count):
-            v = nb[b, r, i, a]
-            c = a - 1
-            while c >= 0 and nb[b, r, i, c] > v:
-                nb[b, r, i, c + 1] = nb[b, r, i, c]
-                c -= 1
-            nb[b, r, i, c + 1] = v
-
-    @ti.func
     def list_disc(ps: ti.template(), nb: ti.template(), nx_: ti.template(), cells: ti.template(),
                   ctl: ti.template(), r, i, box_length, cell_x, nx, cell_y, ny, skin, cb, bad_slot):
-        """Half neighbour list of disc i: every j > i within r_i + r_j + skin in the 3 x 3 cells
-        around it (periodic in x; fewer columns when the box has fewer than 3), sorted by j; ξ, u_t
-        and contact flags carried over from the previous list."""
+        """Neighbour list of disc i: every j within r_i + r_j + skin in the 3 x 3 cells around it
+        (periodic in x; fewer columns when the box has fewer than 3), j > i only for a half list,
+        sorted by j; ξ, u_t and contact flags carried over from the previous list."""
         cx, cy = cell_of(ps, r, i, box_length, cell_x, nx, cell_y, ny)
         span = ti.min(nx, 3)
         start = -1 if nx >= 3 else 0
@@ -215,7 +189,10 @@ def build(features: LayerFeatures):
                     c = cb + yy * nx + (cx + start + ox + nx) % nx
                     for m in range(ti.min(cells[r, c, 0], CAP)):
                         j = cells[r, c, 1 + m]
-                        if j > i:
+                        keep = j != i
+                        if ti.static(HALF):
+                            keep = j > i
+                        if keep:
                             reach = ps[r, i, RAD] + ps[r, j, RAD] + skin
                             if separation(ps, r, i, j, box_length).norm_sqr() < reach * reach:
                                 if count < K:
@@ -224,7 +201,13 @@ def build(features: LayerFeatures):
                                     ti.atomic_max(ctl[r, bad_slot], STATUS_CROWDED)
                                 count += 1
         count = ti.min(count, K)
-        sort_entries(nb, 0, r, i, count)   # the order of every force sum is fixed
+        for a in range(1, count):  # insertion sort: the order of every force sum is fixed
+            v = nb[0, r, i, a]
+            b = a - 1
+            while b >= 0 and nb[0, r, i, b] > v:
+                nb[0, r, i, b + 1] = nb[0, r, i, b]
+                b -= 1
+            nb[0, r, i, b + 1] = v
         nb[0, r, i, COUNT] = count
         if ti.static(TANG or TRACK):
             old = nb[1, r, i, COUNT]
@@ -240,26 +223,6 @@ def build(features: LayerFeatures):
                 if ti.static(TRACK):
                     if found:
                         nb[0, r, i, a] = 2 * j + nb[1, r, i, p] % 2
-
-    @ti.func
-    def file_reverse(nb: ti.template(), ctl: ti.template(), r, i, bad_slot):
-        """Discs in parallel, after i's list was built: entry a (disc j) goes into j's reverse
-        list as i K + a (slot by atomic count; sort_reverse fixes the order)."""
-        for a in range(nb[0, r, i, COUNT]):
-            j = nb[0, r, i, a] // 2
-            slot = ti.atomic_add(nb[REVERSE, r, j, COUNT], 1)
-            if slot < K:
-                nb[REVERSE, r, j, slot] = i * K + a
-            else:
-                ti.atomic_max(ctl[r, bad_slot], STATUS_CROWDED)
-
-    @ti.func
-    def sort_reverse(nb: ti.template(), r, i):
-        """Disc i's reverse list, once every list was filed, sorted by the lower slot k (each k
-        holds i once): the order of i's force sums."""
-        count = ti.min(nb[REVERSE, r, i, COUNT], K)
-        sort_entries(nb, REVERSE, r, i, count)
-        nb[REVERSE, r, i, COUNT] = count
 
     # ------------------------------------------------------------------ forces
     @ti.func
@@ -389,10 +352,10 @@ def build(features: LayerFeatures):
 
     @ti.func
     def pair_history(nb: ti.template(), nx_: ti.template(), ctl: ti.template(), ev: ti.template(),
-                     wall: ti.template(), r, i, a, j, hit, slip, xi_used, h_xi):
-        """After entry a of i's half list was evaluated: ξ, u_t stored (or zeroed once apart), the
+                     wall: ti.template(), r, i, a, j, hit, slip, xi_used, h_xi, counted):
+        """After entry a of i's list was evaluated: ξ, u_t stored (or zeroed once apart), the
         contact flag updated; a contact that begins is counted (C_BEGINS) and, like one that
-        ends, logged."""
+        ends, logged, from the side ``counted`` (the lower slot) only."""
         if ti.static(TANG):
             nx_[0, r, i, a, 0] = xi_used if hit else 0.0
             nx_[0, r, i, a, 1] = slip if hit else 0.0
@@ -401,120 +364,90 @@ def build(features: LayerFeatures):
             now = 1 if hit else 0
             if now != was:
                 nb[0, r, i, a] = 2 * j + now
-                if now == 1:
-                    ti.atomic_add(ctl[r, C_BEGINS], 1)
-                if ti.static(LOG):
-                    log_event(ctl, ev, wall, r, i, j, 2 * now - 1, h_xi)
+                if counted:
+                    if now == 1:
+                        ti.atomic_add(ctl[r, C_BEGINS], 1)
+                    if ti.static(LOG):
+                        log_event(ctl, ev, wall, r, i, j, 2 * now - 1, h_xi)
 
     @ti.func
-    def pair_terms(ps: ti.template(), nb: ti.template(), nx_: ti.template(), ctl: ti.template(), ev: ti.template(),
-                   wall: ti.template(), r, i, a, box_length, h_xi, update: ti.template()):
-        """Entry a of i's half list, evaluated once: (j, touching, f_ij (on i), torque on i, torque
-        on j, normal and tangential spring energy, overlap). f_t on j is -f_t t: the same sign of
-        torque on both (both surfaces pushed back). With ``update`` the pair's history moves on."""
-        j = nb[0, r, i, a] // 2
-        hit, f, slip, xi_used, ft, overlap = pair_contact(ps, nb, nx_, wall, r, i, a, j, box_length, h_xi)
-        torque_i = 0.0
-        torque_j = 0.0
-        elastic_n = 0.0
-        elastic_t = 0.0
-        if hit:
-            elastic_n = spring_energy(overlap, wall[r, P_K])
-            if ti.static(TANG):
-                elastic_t = spring_energy(xi_used, wall[r, P_KT])
-                if ti.static(ROT):
-                    torque_i = lever_arm(ps[r, i, RAD], overlap, CPOINT) * ft
-                    torque_j = lever_arm(ps[r, j, RAD], overlap, CPOINT) * ft
-        if ti.static(update):
-            pair_history(nb, nx_, ctl, ev, wall, r, i, a, j, hit, slip, xi_used, h_xi)
-        return j, hit, f, torque_i, torque_j, elastic_n, elastic_t, overlap
+    def full_pairs(ps: ti.template(), nb: ti.template(), nx_: ti.template(), ctl: ti.template(), ev: ti.template(),
+                   wall: ti.template(), r, i, box_length, h_xi, update: ti.template(), force0, torque0, elastic0):
+        """Pair forces on disc i from its full list (j ascending), added to force0, torque0,
+        elastic0 (its walls', so that the sums run in the half lists' order). Returns (force,
+        torque, elastic energy (half of each pair's: each pair is seen from both sides),
+        deepest overlap, contacts)."""
+        force = force0
+        torque = torque0
+        elastic = elastic0
+        deepest = 0.0
+        contacts = 0
+        for a in range(nb[0, r, i, COUNT]):
+            j = nb[0, r, i, a] // 2
+            hit, f, slip, xi_used, ft, overlap = pair_contact(ps, nb, nx_, wall, r, i, a, j, box_length, h_xi)
+            if hit:
+                force += f
+                elastic += 0.5 * spring_energy(overlap, wall[r, P_K])
+                deepest = ti.max(deepest, overlap)
+                contacts += 1
+                if ti.static(TANG):
+                    elastic += 0.5 * spring_energy(xi_used, wall[r, P_KT])
+                    if ti.static(ROT):
+                        torque += lever_arm(ps[r, i, RAD], overlap, CPOINT) * ft
+            if ti.static(update):
+                pair_history(nb, nx_, ctl, ev, wall, r, i, a, j, hit, slip, xi_used, h_xi, j > i)
+        return force, torque, elastic, deepest, contacts
 
     @ti.func
     def half_pairs(ps: ti.template(), nb: ti.template(), nx_: ti.template(), ctl: ti.template(), ev: ti.template(),
                    wall: ti.template(), sums: ti.template(), r, i, box_length, h_xi, C0: ti.template(),
                    update: ti.template()):
-        """Replicas in parallel: pairs of i's half list (j > i, ascending): f_ij added to i's sums,
-        -f_ij (and the torque of j's side, a contact) to j's, in sums[r, ·, C0 + (0: f_x, 1: f_y,
-        2: contacts, 3: torque)]. i's sums must already hold its walls and every pair (k < i, i).
-        Returns i's complete (force, torque, contacts) and its pairs' (elastic energy, deepest
-        overlap)."""
+        """Pairs of i's half list (j > i, ascending): f_ij added to i's sums, -f_ij (and the
+        torque of j's side, a contact) to j's, in sums[r, ·, C0 + (0: f_x, 1: f_y, 2: contacts,
+        3: torque)]. i's sums must already hold its walls and every pair (k < i, i). Returns
+        i's complete (force, torque, contacts) and its pairs' (elastic energy, deepest overlap)."""
         force = vec2(sums[r, i, C0], sums[r, i, C0 + 1])
         contacts = sums[r, i, C0 + 2]
         torque = sums[r, i, C0 + 3]
         elastic = 0.0
         deepest = 0.0
         for a in range(nb[0, r, i, COUNT]):
-            j, hit, f, torque_i, torque_j, elastic_n, elastic_t, overlap = pair_terms(
-                ps, nb, nx_, ctl, ev, wall, r, i, a, box_length, h_xi, update)
+            j = nb[0, r, i, a] // 2
+            hit, f, slip, xi_used, ft, overlap = pair_contact(ps, nb, nx_, wall, r, i, a, j, box_length, h_xi)
             if hit:
                 force += f
                 sums[r, j, C0] -= f.x
                 sums[r, j, C0 + 1] -= f.y
                 sums[r, j, C0 + 2] += 1.0
                 contacts += 1.0
-                elastic += elastic_n
+                elastic += spring_energy(overlap, wall[r, P_K])
                 deepest = ti.max(deepest, overlap)
                 if ti.static(TANG):
-                    elastic += elastic_t
+                    elastic += spring_energy(xi_used, wall[r, P_KT])
                     if ti.static(ROT):
-                        torque += torque_i
-                        sums[r, j, C0 + 3] += torque_j
+                        # f_t on j is -f_t t: the same sign of torque (both surfaces pushed back)
+                        torque += lever_arm(ps[r, i, RAD], overlap, CPOINT) * ft
+                        sums[r, j, C0 + 3] += lever_arm(ps[r, j, RAD], overlap, CPOINT) * ft
+            if ti.static(update):
+                pair_history(nb, nx_, ctl, ev, wall, r, i, a, j, hit, slip, xi_used, h_xi, 1)
         return force, torque, ti.cast(contacts, ti.i32), elastic, deepest
 
     @ti.func
-    def entry_terms(ps: ti.template(), nb: ti.template(), nx_: ti.template(), pf: ti.template(), ctl: ti.template(),
-                    ev: ti.template(), wall: ti.template(), r, i, box_length, h_xi):
-        """Discs in parallel, pass 1: every entry of i's half list evaluated once into pf[r, i, a]
-        (its history moved on); the pairs' elastic energy and deepest overlap added to i's walls'
-        (ps EL, DEEP: seed_sums ran first), as ``close_sums`` adds them."""
-        elastic = 0.0
-        deepest = 0.0
-        for a in range(nb[0, r, i, COUNT]):
-            _, hit, f, torque_i, torque_j, elastic_n, elastic_t, overlap = pair_terms(
-                ps, nb, nx_, ctl, ev, wall, r, i, a, box_length, h_xi, True)
-            pf[r, i, a, PF_HIT] = 1.0 if hit else 0.0
-            if hit:
-                pf[r, i, a, PF_X] = f.x
-                pf[r, i, a, PF_Y] = f.y
-                elastic += elastic_n
-                deepest = ti.max(deepest, overlap)
-                if ti.static(TANG):
-                    elastic += elastic_t
-                    if ti.static(ROT):
-                        pf[r, i, a, PF_TI] = torque_i
-                        pf[r, i, a, PF_TJ] = torque_j
-        ps[r, i, EL] = ps[r, i, EL] + elastic
-        ps[r, i, DEEP] = ti.max(ps[r, i, DEEP], deepest)
-
-    @ti.func
-    def gather_sums(ps: ti.template(), nb: ti.template(), pf: ti.template(), r, i):
-        """Discs in parallel, pass 2: disc i's (force, torque, contacts): its walls (seed_sums), then
-        -f_ki of its reverse entries (k ascending), then f_ij of its own (j ascending): the order
-        in which ``half_pairs`` adds them, so the same numbers bit for bit."""
-        force = vec2(ps[r, i, AX], ps[r, i, AY])
-        contacts = ps[r, i, CN]
-        torque = ps[r, i, AL]
-        for b in range(nb[REVERSE, r, i, COUNT]):
-            e = nb[REVERSE, r, i, b]
-            k = e // K
-            a = e % K
-            if pf[r, k, a, PF_HIT] != 0.0:
-                force.x -= pf[r, k, a, PF_X]
-                force.y -= pf[r, k, a, PF_Y]
-                contacts += 1.0
-                if ti.static(TANG and ROT):
-                    torque += pf[r, k, a, PF_TJ]
-        for a in range(nb[0, r, i, COUNT]):
-            if pf[r, i, a, PF_HIT] != 0.0:
-                force += vec2(pf[r, i, a, PF_X], pf[r, i, a, PF_Y])
-                contacts += 1.0
-                if ti.static(TANG and ROT):
-                    torque += pf[r, i, a, PF_TI]
-        return force, torque, ti.cast(contacts, ti.i32)
+    def disc_forces(ps: ti.template(), nb: ti.template(), nx_: ti.template(), wx: ti.template(),
+                    wall: ti.template(), ctl: ti.template(), ev: ti.template(), r, i, box_length, h_xi):
+        """Full lists: force and torque on disc i (walls, then its list), ξ advanced by h_xi u_t
+        (u_t of the previous evaluation). Returns (force, torque, upper-wall force, elastic
+        energy, deepest overlap) and stores the pair contacts."""
+        force, torque, upper, elastic, deepest = wall_contacts(ps, wx, wall, r, i, h_xi, True)
+        f, t, e, d, contacts = full_pairs(ps, nb, nx_, ctl, ev, wall, r, i, box_length, h_xi, True, force, torque,
+                                          elastic)
+        nb[0, r, i, CONTACTS] = contacts
+        return f, t, upper, e, ti.max(deepest, d)
 
     @ti.func
     def seed_sums(ps: ti.template(), wx: ti.template(), wall: ti.template(), r, i, h_xi):
-        """Disc i's sums start with its wall forces (walls first, then the pairs); the upper-wall force, the walls' elastic energy and deepest overlap stored.
+        """Half lists: disc i's sums start with its wall forces (the full list's order: walls
+        first); the upper-wall force, the walls' elastic energy and deepest overlap stored.
         Returns the upper-wall force."""
         force, torque, upper, elastic, deepest = wall_contacts(ps, wx, wall, r, i, h_xi, True)
         ps[r, i, AX] = force.x
@@ -581,10 +514,9 @@ def build(features: LayerFeatures):
     Arr = ti.types.ndarray()
 
     @ti.kernel
-    def prime(ps: Arr, nb: Arr, nx_: Arr, pf: Arr, wx: Arr, cells: Arr, wall: Arr, ctl: Arr, ev: Arr,
+    def prime(ps: Arr, nb: Arr, nx_: Arr, wx: Arr, cells: Arr, wall: Arr, ctl: Arr, ev: Arr,
               box_length: float, cell_x: float, nx: ti.i32, cell_y: float, ny: ti.i32, skin: float):
-        """Neighbour lists (and reverse lists) and forces (accelerations, F, N) of the current
-        state (Verlet's refresh)."""
+        """Neighbour lists and forces (accelerations, F, N) of the current state (Verlet's refresh)."""
         R = ps.shape[0]
         n = ps.shape[1]
         for r in range(R):
@@ -595,19 +527,21 @@ def build(features: LayerFeatures):
             ps[r, i, VPX] = ps[r, i, VX]
             ps[r, i, VPY] = ps[r, i, VY]
             ps[r, i, OMP] = ps[r, i, OM]
-            bin_disc(ps, nb, nx_, cells, ctl, r, i, box_length, cell_x, nx, cell_y, ny, 0, PRIME_BAD)
+            bin_disc(ps, nb, nx_, cells, ctl, r, i, box_length, cell_x, nx, cell_y, ny, 0, C_BAD)
         for r, i in ti.ndrange(R, n):
-            list_disc(ps, nb, nx_, cells, ctl, r, i, box_length, cell_x, nx, cell_y, ny, skin, 0, PRIME_BAD)
-        if ti.static(DISCS):   # reverse lists (bin_disc emptied them)
+            list_disc(ps, nb, nx_, cells, ctl, r, i, box_length, cell_x, nx, cell_y, ny, skin, 0, C_BAD)
+        if ti.static(HALF):
+            for r in range(R):   # serial in each replica: pairs add to higher slots' sums
+                for i in range(n):
+                    seed_sums(ps, wx, wall, r, i, 0.0)
+                for i in range(n):
+                    force, torque, upper, elastic, deepest = close_sums(ps, nb, nx_, ctl, ev, wall, r, i,
+                                                                        box_length, 0.0)
+                    store_forces(ps, r, i, force, torque, upper, elastic, deepest)
+        else:
             for r, i in ti.ndrange(R, n):
-                file_reverse(nb, ctl, r, i, PRIME_BAD)
-            for r, i in ti.ndrange(R, n):
-                sort_reverse(nb, r, i)
-        for r in range(R):   # serial in each replica: pairs add to higher slots' sums
-            for i in range(n):
-                seed_sums(ps, wx, wall, r, i, 0.0)
-            for i in range(n):
-                force, torque, upper, elastic, deepest = close_sums(ps, nb, nx_, ctl, ev, wall, r, i, box_length, 0.0)
+                force, torque, upper, elastic, deepest = disc_forces(ps, nb, nx_, wx, wall, ctl, ev, r, i,
+                                                                     box_length, 0.0)
                 store_forces(ps, r, i, force, torque, upper, elastic, deepest)
         for r in range(R):
             F, N, deep, _ = wall_sums(ps, n, r)
@@ -622,19 +556,6 @@ def build(features: LayerFeatures):
             ctl[r, C_DIRTY_ODD] = 0
             wall[r, W_D2] = 0.0
             wall[r, W_D2_ODD] = 0.0
-
-    @ti.kernel
-    def transpose(nb: Arr, ctl: Arr):
-        """Discs in parallel: the reverse lists again from the half lists (after a sort renamed them;
-        a full one stops its replica)."""
-        R = nb.shape[1]
-        n = nb.shape[2]
-        for r, i in ti.ndrange(R, n):
-            nb[REVERSE, r, i, COUNT] = 0
-        for r, i in ti.ndrange(R, n):
-            file_reverse(nb, ctl, r, i, C_STATUS)
-        for r, i in ti.ndrange(R, n):
-            sort_reverse(nb, r, i)
 
     @ti.func
     def drift_disc(ps: ti.template(), nb: ti.template(), nx_: ti.template(), cells: ti.template(),
@@ -764,28 +685,25 @@ def build(features: LayerFeatures):
                    1 - parity, True)
 
     @ti.kernel
-    def step(ps: Arr, nb: Arr, nx_: Arr, pf: Arr, wx: Arr, cells: Arr, wall: Arr, ctl: Arr, ev: Arr,
+    def step(ps: Arr, nb: Arr, nx_: Arr, wx: Arr, cells: Arr, wall: Arr, ctl: Arr, ev: Arr,
              box_length: float, cell_x: float, nx: ti.i32, cell_y: float, ny: ti.i32, skin: float,
              dt: float, overlap_limit: float, finite_bound: float):
-        """``steps_per_launch`` steps, discs in parallel, half lists in two passes: three parallel
-        loops per step and one per launch.
+        """``steps_per_launch`` steps, discs in parallel, full lists: two parallel loops per step
+        and one per launch.
 
         Loop 1 of step s (parity p; q = 1 - p the previous step's): the task of disc 0 first
         closes step s - 1 (G: serial wall sums, the wall's kick, integrals, the guard, which may
         stop the replica), then moves the wall; every disc drifts and, when the largest
         displacement² of step s - 1 (W_D2 + q: the atomic max of those above (skin/2)², the same at
-        any thread count) exceeds (skin/2)², goes into the cell buffer p and empties its reverse
-        list. A disc that reads the replica's status while G writes it sees either "stopped" or
-        the flags C_BAD + q that stop it, so every disc of a stopped replica stands still.
-        Loop 2 (pass 1): task 0 empties the slots of parity q for step s + 1; each disc builds
-        its list if due (L: its list is read by itself only in this loop) and files its entries
-        into the reverse lists of their discs, starts its sums with its wall forces (the wall has
-        moved) and evaluates its list's entries into pf. Loop 3 (pass 2): each disc sorts its
-        reverse list if it was refiled, sums its forces (``gather_sums``), kicks, and empties its
-        share of the cell buffer q if that was used (C_DIRTY + q). After the last step one loop
-        per replica closes it. The arithmetic is that of ``advance`` in the same order.
+        any thread count) exceeds (skin/2)², goes into the cell buffer p. A disc that reads the replica's status
+        while G writes it sees either "stopped" or the flags C_BAD + q that stop it, so every disc
+        of a stopped replica stands still. Loop 2: task 0 empties the slots of parity q for step
+        s + 1; each disc builds its list (if due: L and F of a disc in one iteration, since a
+        disc's list is read by itself only), its forces and kick, and empties its share of the
+        cell buffer q if that was used (C_DIRTY + q). After the last step one loop per replica
+        closes it. The arithmetic is that of ``advance`` in the same order.
         """
-        ti.static_assert(DISCS, "discs in parallel need the reverse lists (LayerFeatures.parallel)")
+        ti.static_assert(not HALF, "discs in parallel need full lists")
         R = ps.shape[0]
         n = ps.shape[1]
         C = nx * ny
@@ -811,19 +729,10 @@ def build(features: LayerFeatures):
                     if ctl[r, C_REBUILD] == 1:
                         list_disc(ps, nb, nx_, cells, ctl, r, i, box_length, cell_x, nx, cell_y, ny, skin, p * C,
                                   C_BAD + p)
-                        file_reverse(nb, ctl, r, i, C_BAD + p)
-                    seed_sums(ps, wx, wall, r, i, dt)
-                    entry_terms(ps, nb, nx_, pf, ctl, ev, wall, r, i, box_length, dt)
-            for r, i in ti.ndrange(R, n):
-                if ctl[r, C_STATUS] == STATUS_OK:
-                    p = (ctl[r, C_PARITY] + k) % 2
-                    q = 1 - p
-                    if ctl[r, C_REBUILD] == 1:
-                        sort_reverse(nb, r, i)
-                    force, torque, contacts = gather_sums(ps, nb, pf, r, i)
-                    nb[0, r, i, CONTACTS] = contacts
-                    _, d2 = kick(ps, wall, ctl, r, i, dt, overlap_limit, finite_bound, force, torque,
-                                 vec2(ps[r, i, FWX], ps[r, i, FWY]), ps[r, i, EL], ps[r, i, DEEP], C_BAD + p)
+                    force, torque, upper, elastic, deepest = disc_forces(ps, nb, nx_, wx, wall, ctl, ev, r, i,
+                                                                         box_length, dt)
+                    _, d2 = kick(ps, wall, ctl, r, i, dt, overlap_limit, finite_bound, force, torque, upper, elastic,
+                                 deepest, C_BAD + p)
                     if d2 > half_skin2:   # rare: an atomic (a full fence) per disc and step costs at large N
                         ti.atomic_max(wall[r, W_D2 + p], d2)
                     if ctl[r, C_DIRTY + q] == 1:
@@ -838,13 +747,14 @@ def build(features: LayerFeatures):
             ctl[r, C_PARITY] = (p + 1) % 2
 
     @ti.kernel
-    def advance(ps: Arr, nb: Arr, nx_: Arr, pf: Arr, wx: Arr, cells: Arr, wall: Arr, ctl: Arr, ev: Arr,
+    def advance(ps: Arr, nb: Arr, nx_: Arr, wx: Arr, cells: Arr, wall: Arr, ctl: Arr, ev: Arr,
                 box_length: float, cell_x: float, nx: ti.i32, cell_y: float, ny: ti.i32, skin: float,
                 dt: float, overlap_limit: float, finite_bound: float, n_steps: ti.i32):
-        """``n_steps`` steps, replicas in parallel (one task each, its discs in turn), cell buffer
-        0; no launch per step (small N, or many replicas; pf unused). The wall sums F, N are taken
-        in the drift loop and the maxima in the kick loop (the same order as ``wall_sums``)."""
-        ti.static_assert(not DISCS, "replicas in parallel keep no reverse lists (LayerFeatures.parallel)")
+        """``n_steps`` steps, replicas in parallel (one task each, its discs in turn), half
+        lists, cell buffer 0; no launch per step (small N, or many replicas). The wall sums F,
+        N are taken in the drift loop and the maxima in the kick loop (the same order as
+        ``wall_sums``)."""
+        ti.static_assert(HALF, "replicas in parallel use half lists")
         R = ps.shape[0]
         n = ps.shape[1]
         half_skin2 = 0.25 * skin * skin
@@ -881,20 +791,27 @@ def build(features: LayerFeatures):
     @ti.kernel
     def pair_forces(ps: Arr, nb: Arr, nx_: Arr, wall: Arr, ctl: Arr, ev: Arr, out: Arr, box_length: float):
         """out[r, i, 0:2] = pair forces on disc i from the neighbour lists (no walls, ξ as
-        stored); nothing else is written; out[r, i, 2:4] are scratch (contacts, torque)."""
-        for r in range(ps.shape[0]):
-            for i in range(ps.shape[1]):
-                for c in ti.static(range(4)):
-                    out[r, i, c] = 0.0
-            for i in range(ps.shape[1]):
-                force, _, _, _, _ = half_pairs(ps, nb, nx_, ctl, ev, wall, out, r, i, box_length, 0.0, 0, False)
+        stored); nothing else is written. Half lists: out[r, i, 2:4] are scratch (contacts, torque)."""
+        if ti.static(HALF):
+            for r in range(ps.shape[0]):
+                for i in range(ps.shape[1]):
+                    for c in ti.static(range(4)):
+                        out[r, i, c] = 0.0
+                for i in range(ps.shape[1]):
+                    force, _, _, _, _ = half_pairs(ps, nb, nx_, ctl, ev, wall, out, r, i, box_length, 0.0, 0, False)
+                    out[r, i, 0] = force.x
+                    out[r, i, 1] = force.y
+        else:
+            for r, i in ti.ndrange(ps.shape[0], ps.shape[1]):
+                force, _, _, _, _ = full_pairs(ps, nb, nx_, ctl, ev, wall, r, i, box_length, 0.0, False,
+                                               vec2(0.0, 0.0), 0.0, 0.0)
                 out[r, i, 0] = force.x
                 out[r, i, 1] = force.y
 
     # with Taichi's IR passes even under TAIFRIC_LIGHT_COMPILE=1: without them Taichi 1.7 aborts
     # in LLVM's StoreInst assertion compiling pair_forces (measured; ARCHITECTURE "Light compile")
     return {name: with_ir_passes(k) for name, k in
-            dict(prime=prime, step=step, advance=advance, pair_forces=pair_forces, transpose=transpose).items()}
+            dict(prime=prime, step=step, advance=advance, pair_forces=pair_forces).items()}
 
 
 @functools.lru_cache(maxsize=None)

@@ -44,12 +44,14 @@ DEFAULT_OVERLAP_LIMIT = 0.9
 DEFAULT_SORT_EVERY = 4000
 #: below this N the state fits the cache anyway: no sorting
 SORT_FROM = 500
-#: "discs" (parallel loops over discs, a launch per few steps) from this N on for one replica on
-#: the CPU (always on CUDA); below it, and for several replicas, "replicas" (one task per replica,
-#: the time loop inside). Measured (taifric/bench/layer.py, renders/bench/LAYER.md, 2 shared cores):
-#: discs in parallel on 2 threads never beat one replica task on 1 thread up to N = 10^4 (0.02x at
-#: N = 20, 0.55x at N = 3000 with four parallel loops per step; now two, but full lists evaluate every
-#: pair twice: 71 against 29.5 CPU ns per particle-step on one thread at N = 3000, half lists).
+#: "discs" (parallel loops over discs, a launch per few steps) from this N on for fewer replicas
+#: than threads on the CPU (always on CUDA); below it, with one thread, and for as many replicas as
+#: threads, "replicas" (one task per replica, the time loop inside). Measured (taifric/bench/layer.py,
+#: 2 shared cores, CPU ns per particle-step, one thread, interleaved): discs in parallel costs
+#: 2.1-2.6x replicas in parallel (76 against 30 at N = 3000, 72 against 34 at 10^4: each pair twice,
+#: two parallel loops per step; half lists in two passes cost more, 105, and were not kept), so two
+#: threads cannot beat one replica task up to 10^4; above, not measured: the threshold stays where
+#: it was (``python -m taifric.bench.layer --threads`` on an idle machine is the check).
 DISCS_PARALLEL_FROM = 100_000
 PARALLEL = ("discs", "replicas")
 #: pair events (begin or end) each replica's log holds between two drains (``collisions``)
@@ -103,8 +105,8 @@ class LayerSimulation:
     collisions: log pair contact events (begin / end), as the small engine's ``collisions``
     (``Result.events``: (t, pair index, ±1), t at the end of the step that saw the change);
     max_events: events a replica holds between two drains. parallel: "replicas" (one task
-    per replica) or "discs" (parallel loops over discs); both use half neighbour lists and sum
-    every force in the same order, so they give the same numbers bit for bit.
+    per replica, half neighbour lists) or "discs" (parallel loops over discs, full lists);
+    the two agree bit for bit without tangential forces, to round-off with them.
     sort_every: reorder the discs in memory by cell at step 0 and every this many steps (0: never; default
     ``DEFAULT_SORT_EVERY`` from N = ``SORT_FROM`` on). Sorting changes only the order of the
     force sums (round-off); every output is in the discs' own order.
@@ -197,7 +199,8 @@ class LayerSimulation:
         tangential = any(s.kt > 0 or max(s.eta_t) > 0 for s in scenes)
         self.steps_per_launch = int(steps_per_launch)
         if parallel is None:
-            few = len(scenes) < runtime.available_cores()
+            threads = runtime.settings()["threads"] or runtime.available_cores()
+            few = len(scenes) < threads   # a thread left idle by one task per replica
             cuda = runtime.settings()["arch"] == "cuda"
             parallel = "discs" if cuda or (few and self.n >= DISCS_PARALLEL_FROM) else "replicas"
         if parallel not in PARALLEL:
@@ -206,7 +209,7 @@ class LayerSimulation:
         self.features = K.LayerFeatures(
             drive=first.drive, load=first.normal_load is not None, tangential=tangential,
             rotation=bool(first.rotation), clamp=bool(first.clamp), contact_lever=first.lever == "contact",
-            track="collisions" in self.observe, collisions=self.collisions, parallel=parallel,
+            track="collisions" in self.observe, collisions=self.collisions, half_list=parallel == "replicas",
             steps_per_launch=self.steps_per_launch,
             max_neighbours=self.max_neighbours, cell_capacity=self.cell_capacity)
         self._kernels = K.build(self.features)
@@ -282,10 +285,7 @@ class LayerSimulation:
         f = ti.f64 if fp is np.float64 else ti.f32
         self.a_ps = ti.ndarray(f, (R, n, K.NPS))
         self.a_ps.from_numpy(ps)
-        discs = self.features.parallel == "discs"
-        # discs in parallel: a third buffer holds the reverse lists, pf the pair terms of a step
-        self.a_nb = ti.ndarray(ti.i32, (3 if discs else 2, R, n, Kn + 2))
-        self.a_pf = ti.ndarray(f, (R, n, Kn, K.pair_term_columns(self.features)) if discs else (1, 1, 1, 3))
+        self.a_nb = ti.ndarray(ti.i32, (2, R, n, Kn + 2))
         self.a_nx = ti.ndarray(f, (2, R, n, Kn, 2) if tang else (1, 1, 1, 1, 2))
         self.a_wx = ti.ndarray(f, (R, n, 2, MW, 3) if tang else (1, 1, 2, MW, 3))
         if tang:
@@ -336,7 +336,7 @@ class LayerSimulation:
         self._last_observed = -1
 
     def _args(self):
-        return (self.a_ps, self.a_nb, self.a_nx, self.a_pf, self.a_wx, self.a_cells, self.a_wall, self.a_ctl, self.a_ev,
+        return (self.a_ps, self.a_nb, self.a_nx, self.a_wx, self.a_cells, self.a_wall, self.a_ctl, self.a_ev,
                 self.box_length, self.cell_x, self.n_cells_x, self.cell_y, self.n_cells_y, self.skin)
 
     def _prime(self):
@@ -490,9 +490,9 @@ class LayerSimulation:
 
     def sort_discs(self):
         """Reorder every replica's discs in memory by cell (x-major: column cx, then row cy; ties
-        kept in the present order), with their neighbour lists (indices renamed, each pair filed
-        under its new lower slot, each list sorted by the new indices, its ξ and u_t carried
-        along; discs in parallel: the reverse lists made again) and wall-contact history. The state is unchanged; only the order of later force
+        kept in the present order), with their neighbour lists (indices renamed, each list sorted
+        by the new indices, its ξ and u_t carried along; a half list's pair goes to its new lower
+        slot) and wall-contact history. The state is unchanged; only the order of later force
         sums differs (round-off). Each replica by its own state alone: replicas stay independent."""
         self._drain_events()   # the log maps slots to discs through the order before the sort
         ps = self.a_ps.to_numpy()
@@ -510,12 +510,26 @@ class LayerSimulation:
         renamed = np.empty_like(slot)
         renamed[rows, slot] = np.arange(n)[None, :]                           # old slot -> new slot
         ps = ps[rows, slot]
-        contacts = nb[0, :, :, Kn + 1][rows, slot]                            # pair contacts per disc
-        self._rename_half_lists(nb, nx, renamed)
-        nb[0, :, :, Kn + 1] = contacts
+        if self.features.half_list:
+            contacts = nb[0, :, :, Kn + 1][rows, slot]                        # pair contacts per disc
+            self._rename_half_lists(nb, nx, renamed)
+            nb[0, :, :, Kn + 1] = contacts
+        else:
+            lists = nb[0][rows, slot]                                         # [R, N, K + 2]
+            count = lists[:, :, Kn]
+            entries = lists[:, :, :Kn]
+            used = np.arange(Kn)[None, None, :] < count[:, :, None]
+            j = np.where(used, entries // 2, 0)
+            new_j = renamed[rows[:, :, None], j]
+            key = np.where(used, new_j, np.iinfo(np.int32).max)
+            by = np.argsort(key, axis=2, kind="stable")
+            entries = np.where(used, 2 * new_j + entries % 2, 0)
+            lists[:, :, :Kn] = np.take_along_axis(entries, by, axis=2)
+            nb[0] = lists
+            if nx is not None:
+                hist = nx[0][rows, slot]                                      # [R, N, K, 2]
+                nx[0] = np.take_along_axis(hist, by[..., None], axis=2)
         self.a_nb.from_numpy(nb)
-        if self.features.parallel == "discs":
-            self._kernels["transpose"](self.a_nb, self.a_ctl)                 # the reverse lists renamed too
         self.a_ps.from_numpy(ps)
         if nx is not None:
             self.a_nx.from_numpy(nx)
@@ -709,8 +723,8 @@ class LayerSimulation:
         accelerations [R, N, 2], pair contacts per disc [R, N], wall [R, NW], status [R]."""
         ps = self._discs().astype(np.float64)
         ctl = self.a_ctl.to_numpy()
-        # elastic: each disc's share of the contact energy (its walls; a pair's all in its lower memory
-        # slot): only the sum over discs means something
+        # elastic: each disc's share of the contact energy (walls; a pair's half with full lists, all of
+        # it in the lower memory slot with half lists): only the sum over discs means something
         return dict(positions=ps[:, :, [K.PX, K.PY]], velocities=ps[:, :, [K.VX, K.VY]], angles=ps[:, :, K.TH],
                     spins=ps[:, :, K.OM], accelerations=ps[:, :, [K.AX, K.AY]],
                     contacts=self._contacts(), wall=self.a_wall.to_numpy(),
@@ -779,7 +793,5 @@ def layer_memory_estimate(scene: Scene, replicas: int, skin: float = DEFAULT_SKI
     reach = 2 * scene.largest_radius + skin * scene.particle_radius + r_min
     k = int(math.ceil(_HEX * (reach / r_min) ** 2 * 1.15)) + 4
     tangential = scene.kt > 0 or max(scene.eta_t) > 0
-    # ps (x3: host copies), lists (3 buffers: discs in parallel keep reverse lists), their pair terms
-    per_disc = K.NPS * 8 * 3 + 3 * k * 4 + 5 * k * 8 + (2 * k * 2 * 8 + 2 * K.WALL_SLOTS * 3 * 8 if tangential else 0) \
-        + 128
+    per_disc = K.NPS * 8 * 3 + 2 * k * 4 + (2 * k * 2 * 8 + 2 * K.WALL_SLOTS * 3 * 8 if tangential else 0) + 128
     return int(replicas) * (n * per_disc + 4096 + (DEFAULT_MAX_EVENTS * 4 * 8 if collisions else 0))
