@@ -282,7 +282,7 @@ def _threads_main(args):
              f"machine: load average {load0:.1f} at the start, {os.getloadavg()[0]:.1f} at the end, "
              f"{os.cpu_count()} CPU threads, {time.time() - t0:.0f} s). Scene as below (L = N/4, h = 5, v = 0.05). "
              "Replicas in parallel: one task per replica (2 replicas give the second thread work); discs in "
-             "parallel: one replica, its discs spread over the threads (three parallel loops per step, 4 steps "
+             "parallel: one replica, its discs spread over the threads (two parallel loops per step, 4 steps "
              "per launch). 'discs 2 th. vs replicas 1 th.': one replica's best one-thread path against the discs "
              "path on two. CPU ratio: CPU time of 2 threads / 1 thread of the discs path (1.0: no extra work). "
              f"`python3.11 -m taifric.bench.layer --threads" + (f" --sizes {args.sizes}" if args.sizes else "")
