@@ -253,6 +253,9 @@ def test_discs_in_parallel_give_the_same_numbers_on_one_and_two_threads(tmp_path
     (an atomic counter, each drain sorted): the same numbers bit for bit."""
     import subprocess
     import sys
+    from taifric.runtime import available_cores
+    if available_cores() < 2:
+        pytest.skip("needs two CPU threads")
     runs = []
     for threads in (1, 2):
         out = tmp_path / f"threads{threads}.npz"
