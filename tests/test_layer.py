@@ -223,6 +223,53 @@ def test_full_lists_and_half_lists_agree_to_round_off_with_tangential_forces():
     np.testing.assert_allclose(b.N_mean, a.N_mean, rtol=1e-12)
 
 
+THREADS_RUN = """
+import sys
+import numpy as np
+import taichi as ti
+import taifric as tf
+from taifric.layer import LayerSimulation
+from taifric.layer.packing import place
+tf.init(threads=int(sys.argv[1]))
+n, L, h = 600, 150.0, 5.0
+radii = 0.425 * (1 + 0.1 * np.random.default_rng(3).uniform(-1, 1, n))
+pos = place(n, L, h, radii, seed=3)
+vel = np.random.default_rng(4).uniform(-1.0, 1.0, (n, 2))
+scene = tf.Scene(particles=n, box_length=L, height=h, velocity=0.5, radii=tuple(radii), kt=42.0, eta_t=8.39,
+                 rotation=True, normal_load=60.0, initial=tf.InitialState.make(pos, vel))
+sim = LayerSimulation(scene, tf.Protocol(t_end=0.5), parallel="discs", sort_every=500, collisions=True,
+                      record=("energy",), record_every=0.05)
+res = sim.run()
+np.savez(sys.argv[2], final=res.final_state, F=res.F_mean, N=res.N_mean, events=res.events[0],
+         energy=res.series["energy"], height=res.observables["final_height"], rebuilds=sim.state()["rebuilds"],
+         status=np.array(res.status[0] == "ok"), threads=ti.lang.impl.current_cfg().cpu_max_num_threads)
+"""
+
+
+def test_discs_in_parallel_give_the_same_numbers_on_one_and_two_threads(tmp_path):
+    """Discs in parallel on 1 and on 2 threads (each in its own process: Taichi's thread count is
+    set once per process): 600 discs, tangential forces, rotation, a loaded wall, list rebuilds
+    (cells filled by atomic slots, each list then sorted), spatial sorting and the pair-event log
+    (an atomic counter, each drain sorted): the same numbers bit for bit."""
+    import subprocess
+    import sys
+    from taifric.runtime import available_cores
+    if available_cores() < 2:
+        pytest.skip("needs two CPU threads")
+    runs = []
+    for threads in (1, 2):
+        out = tmp_path / f"threads{threads}.npz"
+        done = subprocess.run([sys.executable, "-c", THREADS_RUN, str(threads), str(out)], capture_output=True,
+                              text=True)
+        assert done.returncode == 0, done.stderr[-2000:]
+        runs.append(np.load(out))
+    one, two = runs
+    assert int(one["threads"]) == 1 and int(two["threads"]) == 2
+    assert one["status"] and one["rebuilds"][0] > 5 and len(one["events"]) > 50
+    for key in ("final", "F", "N", "events", "energy", "height", "rebuilds"):
+        assert np.array_equal(one[key], two[key]), key
+
+
 @pytest.mark.parametrize("options", [{}, dict(kt=42.0, eta_t=8.39, rotation=True, normal_load=30.0)],
                          ids=["normal", "tangential-loaded"])
 def test_a_layer_checkpoint_resumes_bitwise(tmp_path, options):

@@ -44,12 +44,14 @@ DEFAULT_OVERLAP_LIMIT = 0.9
 DEFAULT_SORT_EVERY = 4000
 #: below this N the state fits the cache anyway: no sorting
 SORT_FROM = 500
-#: "discs" (parallel loops over discs, a launch per few steps) from this N on for one replica on
-#: the CPU (always on CUDA); below it, and for several replicas, "replicas" (one task per replica,
-#: the time loop inside). Measured (taifric/bench/layer.py, renders/bench/LAYER.md, 2 shared cores):
-#: discs in parallel on 2 threads never beat one replica task on 1 thread up to N = 10^4 (0.02x at
-#: N = 20, 0.55x at N = 3000 with four parallel loops per step; now two, but full lists evaluate every
-#: pair twice: 71 against 29.5 CPU ns per particle-step on one thread at N = 3000, half lists).
+#: "discs" (parallel loops over discs, a launch per few steps) from this N on for fewer replicas
+#: than threads on the CPU (always on CUDA); below it, with one thread, and for as many replicas as
+#: threads, "replicas" (one task per replica, the time loop inside). Measured (taifric/bench/layer.py,
+#: 2 shared cores, CPU ns per particle-step, one thread, interleaved): discs in parallel costs
+#: 2.1-2.6x replicas in parallel (76 against 30 at N = 3000, 72 against 34 at 10^4: each pair twice,
+#: two parallel loops per step; half lists in two passes cost more, 105, and were not kept), so two
+#: threads cannot beat one replica task up to 10^4; above, not measured: the threshold stays where
+#: it was (``python -m taifric.bench.layer --threads`` on an idle machine is the check).
 DISCS_PARALLEL_FROM = 100_000
 PARALLEL = ("discs", "replicas")
 #: pair events (begin or end) each replica's log holds between two drains (``collisions``)
@@ -197,7 +199,8 @@ class LayerSimulation:
         tangential = any(s.kt > 0 or max(s.eta_t) > 0 for s in scenes)
         self.steps_per_launch = int(steps_per_launch)
         if parallel is None:
-            few = len(scenes) < runtime.available_cores()
+            threads = runtime.settings()["threads"] or runtime.available_cores()
+            few = len(scenes) < threads   # a thread left idle by one task per replica
             cuda = runtime.settings()["arch"] == "cuda"
             parallel = "discs" if cuda or (few and self.n >= DISCS_PARALLEL_FROM) else "replicas"
         if parallel not in PARALLEL:
