@@ -12,6 +12,10 @@ Inside ``advance`` the few contacts a replica can touch live in ``rep.hist``, a 
   ``used[e]`` whether a right-hand side touched it in the current step;
 - pair entries: one per pair, always held (after the wall entries).
 
+With N a run-time number (``m.runtime``) the struct has room for m.n = RUNTIME_MAX_PARTICLES
+particles; the entries in use are those of the state's N (``rep.n``): its wall entries,
+then its pairs (:func:`wall_entries`, :func:`entries`), so every loop runs over them only.
+
 A contact key lives either in an entry (the entry is the truth) or only in the ndarray.
 ``preload`` takes every candidate contact of the start state into entries (so Verlet's
 stored rate, nonzero only at contacts touching at that state, is never left behind);
@@ -52,6 +56,17 @@ def history_slots(tab_geom: np.ndarray, tab_cells: np.ndarray, regular: bool) ->
         return int(tab_cells.shape[2])
     reach, period = tab_geom[:, Lo.G_REACH], tab_geom[:, Lo.G_PERIOD]
     return int(max(math.floor(2.0 * reach[w] / period[w]) + 1 for w in range(2)))
+
+
+def wall_entries(m, rep):
+    """Wall entries in use: ``cap`` per (particle, wall) of the replica's N (a compile-time int,
+    or an expression of the run-time N); the pair entries follow them."""
+    return 2 * rep.n * m.cap
+
+
+def entries(m, rep):
+    """Entries in use: the wall entries, then one per pair."""
+    return wall_entries(m, rep) + (Lo.n_pairs(rep.n) if m.pairs else 0)
 
 
 def history_type(m):
@@ -95,7 +110,7 @@ def _give_back(m: ti.template(), rep: ti.template(), e, key):
 def wall_entry(m: ti.template(), rep: ti.template(), i: ti.template(), w: ti.template(), key):
     """The entry that holds wall contact ``key`` of (i, w), taking it into a free one of
     (i, w)'s ``cap`` entries if none does; -1 (and the overflow flag) if all are held."""
-    base = ti.static((i * 2 + w) * m.cap)
+    base = (i * 2 + w) * m.cap
     found = -1
     free = -1
     for e in range(base, base + m.cap):
@@ -130,22 +145,23 @@ def wall_put(rep: ti.template(), e, slot: ti.template(), value):
         rep.hist.val[slot, e] = value
 
 
-def pair_entry(m, i: int, j: int) -> int:
-    """Entry of the pair i < j (after the wall entries; compile time, in pair-key order)."""
-    return m.history_walls + i * m.n - i * (i + 1) // 2 + (j - i - 1)
+def pair_entry(m, rep, i, j):
+    """Entry of the pair i < j (after the wall entries, in pair-key order; a compile-time int,
+    or an expression when N is a run-time number)."""
+    return wall_entries(m, rep) + i * rep.n - i * (i + 1) // 2 + (j - i - 1)
 
 
 @ti.func
 def reset(m: ti.template(), rep: ti.template(), key, first_pair):
     """ξ = 0 for contact ``key`` (a contact begins or ends), in its entry or in the ndarray."""
     held = False
-    for e in range(m.history_walls):
+    for e in range(wall_entries(m, rep)):
         if rep.hist.key[e] == key:
             rep.hist.val[Lo.S_STATE, e] = 0.0
             held = True
     if ti.static(m.pairs):
         if key >= first_pair:  # pair keys follow the wall keys, their entries the wall entries
-            rep.hist.val[Lo.S_STATE, m.history_walls + key - first_pair] = 0.0
+            rep.hist.val[Lo.S_STATE, wall_entries(m, rep) + key - first_pair] = 0.0
             held = True
     if not held:
         rep.xi[rep.r, Lo.S_STATE, key] = 0.0
@@ -154,7 +170,7 @@ def reset(m: ti.template(), rep: ti.template(), key, first_pair):
 @ti.func
 def retire_idle(m: ti.template(), rep: ti.template()):
     """Step start: entries no right-hand side touched in the step before go back to the ndarray."""
-    for e in range(m.history_walls):
+    for e in range(wall_entries(m, rep)):
         held = rep.hist.key[e]
         if held >= 0 and rep.hist.used[e] == 0:
             _give_back(m, rep, e, held)
@@ -165,39 +181,39 @@ def retire_idle(m: ti.template(), rep: ti.template()):
 @ti.func
 def store(m: ti.template(), rep: ti.template(), first_pair):
     """End of the call: every entry back to the ndarray."""
-    for e in range(m.history_walls):
+    for e in range(wall_entries(m, rep)):
         held = rep.hist.key[e]
         if held >= 0:
             _give_back(m, rep, e, held)
     if ti.static(m.pairs):
-        for e in range(m.history_walls, m.history_entries):
-            _give_back(m, rep, e, first_pair + e - m.history_walls)
+        for e in range(wall_entries(m, rep), entries(m, rep)):
+            _give_back(m, rep, e, first_pair + e - wall_entries(m, rep))
 
 
 @ti.func
 def combine(m: ti.template(), rep: ti.template(), dst: ti.template(), base: ti.template(), coeff,
             k: ti.template()):
     """ξ[dst] = ξ[base] + coeff ξ[k] in every entry."""
-    for e in range(m.history_entries):
+    for e in range(entries(m, rep)):
         rep.hist.val[dst, e] = rep.hist.val[base, e] + coeff * rep.hist.val[k, e]
 
 
 @ti.func
 def copy(m: ti.template(), rep: ti.template(), dst: ti.template(), src: ti.template()):
-    for e in range(m.history_entries):
+    for e in range(entries(m, rep)):
         rep.hist.val[dst, e] = rep.hist.val[src, e]
 
 
 @ti.func
 def clear(m: ti.template(), rep: ti.template(), dst: ti.template()):
-    for e in range(m.history_entries):
+    for e in range(entries(m, rep)):
         rep.hist.val[dst, e] = 0.0
 
 
 @ti.func
 def rk4_end(m: ti.template(), rep: ti.template(), sixth):
     """ξ[S_END] = ξ + h/6 (k1 + 2 k2 + 2 k3 + k4), summed left to right."""
-    for e in range(m.history_entries):
+    for e in range(entries(m, rep)):
         rep.hist.val[Lo.S_END, e] = rep.hist.val[Lo.S_STATE, e] + sixth * (
             rep.hist.val[Lo.S_K1, e] + 2.0 * rep.hist.val[Lo.S_K2, e] + 2.0 * rep.hist.val[Lo.S_K3, e]
             + rep.hist.val[Lo.S_K4, e])
@@ -222,8 +238,8 @@ class _Preload(Visitor):
 def preload(m: ti.template(), geo: ti.template(), rep: ti.template(), y: ti.template(), first_pair):
     """Start of a call: the pairs and every candidate wall contact of y into entries."""
     if ti.static(m.pairs):
-        for e in range(m.history_walls, m.history_entries):
-            _take(m, rep, e, first_pair + e - m.history_walls)
+        for e in range(wall_entries(m, rep), entries(m, rep)):
+            _take(m, rep, e, first_pair + e - wall_entries(m, rep))
     unused = 0
     env = ti.static(_PreloadEnv(m, rep))
     scan_contacts(m, geo, y, _Preload, unused, env)

@@ -4,15 +4,18 @@ One call of ``advance(state, step_begin, step_end, rec, rec_first)`` moves every
 replica of an :class:`~taifric.state.EngineState` from step ``step_begin`` to ``step_end``.
 The outermost loop runs over replicas (one replica per task: see ``REPLICA_BLOCK``); a
 replica's state lives in local variables (registers) for the whole call and is written
-back once at its end; N is compiled in, so every loop over particles is unrolled. The
-order of one step is in ARCHITECTURE.md ("One time step").
+back once at its end. Up to ``MAX_COMPILED_PARTICLES`` N is compiled in, so every loop over
+particles is unrolled; from there up to ``RUNTIME_MAX_PARTICLES`` one kernel per Features
+serves every N, its local vectors sized for that maximum and its particle and pair loops
+run at run time (the same ``ti.func``s: :mod:`taifric.loops`). The order of one step is in
+ARCHITECTURE.md ("One time step").
 
 The pieces, each a module of ``ti.func``s taking the compile-time model ``m`` as a template:
 :mod:`taifric.scan` (the contact scan and keys), :mod:`taifric.rhs` (the right-hand side),
 :mod:`taifric.flags` (contact flags, collision log), :mod:`taifric.steppers` (rk4, verlet),
-:mod:`taifric.event_rk4` (event-located RK4). Above ``MAX_COMPILED_PARTICLES`` the former
+:mod:`taifric.event_rk4` (event-located RK4). Above ``RUNTIME_MAX_PARTICLES`` the former
 engine, :mod:`taifric.kernels_v1` (state in ndarray slots, N a runtime number), serves;
-both give the same bits.
+all give the same bits.
 """
 
 import contextlib
@@ -26,6 +29,7 @@ from . import history
 from . import layout as Lo
 from .event_rk4 import rk4_event
 from .flags import Log, init_flags, sync_flags
+from .loops import RunTimeRange
 from .noise import kick_registers
 from .rhs import Replica, _visitor, contact_tally, derivative, tally_visitor
 from .runtime import compile_settings
@@ -41,8 +45,14 @@ REPLICA_BLOCK = 1024
 
 #: Largest N compiled into the register-local engine, per integrator (measured: ARCHITECTURE.md,
 #: "State in registers": compile time grows steeply with the unrolled particle loops, most
-#: for rk4-event); more particles run on the general engine (kernels_v1), with the same bits.
+#: for rk4-event); more particles, up to RUNTIME_MAX_PARTICLES, run on the same register
+#: engine with N a run-time number (its particle loops run at run time: taifric.loops), one
+#: kernel for all those N; the same bits.
 MAX_COMPILED_PARTICLES = {"rk4-event": 2, "rk4": 4, "verlet": 4}
+
+#: Largest N of the register engine with N a run-time number (its local vectors hold this many
+#: particles); more particles run on the general engine (kernels_v1), with the same bits.
+RUNTIME_MAX_PARTICLES = 16
 
 #: Most tangential-history entries per (disc, wall) kept in registers (taifric.history): the
 #: candidates of one wall lookup, 3 for the default discs; wider lookups (discs of several
@@ -68,16 +78,23 @@ class Features:
     regular_walls: bool = True      # evenly spaced equal semicircles: lookup by floor()
     noise: bool = False             # some replica has σ > 0: white-noise kicks (taifric.noise)
     replica_block: int = REPLICA_BLOCK  # 1 on CUDA (a GPU thread per replica)
-    particles: int = 1              # N (compiled in up to MAX_COMPILED_PARTICLES)
+    particles: int = 1              # N (compiled in up to MAX_COMPILED_PARTICLES); 0: N a run-time number
 
 
 class Model:
     """What the ``ti.func``s read at compile time: the features, N, the history entries per
-    (disc, wall) (``history_slots``, tangential springs only) and the local types."""
+    (disc, wall) (``history_slots``, tangential springs only) and the local types.
+
+    ``features.particles == 0``: N is a run-time number (``runtime``), at most ``n`` =
+    RUNTIME_MAX_PARTICLES; the local vectors hold ``n`` particles (the wall block after them,
+    at ``wb``), the state's N of them in use, and the particle loops run at run time
+    (``particles``, ``partners``: taifric.loops). Otherwise N = ``n`` is compiled in.
+    """
 
     def __init__(self, f: Features, history_slots: int = 0):
         self.features = f
-        self.n = int(f.particles)
+        self.runtime = int(f.particles) == 0
+        self.n = RUNTIME_MAX_PARTICLES if self.runtime else int(f.particles)
         self.pairs = bool(f.pairs) and self.n > 1
         self.tangential = f.tangential
         self.tangential_spring = f.tangential_spring
@@ -109,13 +126,30 @@ class Model:
         self.Tally = ti.types.struct(count=self.particle_vector, load=self.particle_vector)
         self.tally_visitor = tally_visitor(self)
 
+    def particles(self, n):
+        """The particles 0 .. N-1 of a loop ``for i in ti.static(m.particles(geo.n))``: unrolled
+        (N = self.n compiled in) or at run time (n the state's N: taifric.loops)."""
+        return RunTimeRange(0, n) if self.runtime else range(self.n)
+
+    def partners(self, i, n):
+        """The particles j > i (pairs i < j) of a loop ``for j in ti.static(m.partners(i, n))``."""
+        return RunTimeRange(i + 1, n) if self.runtime else range(i + 1, self.n)
+
+    def count(self, body):
+        """N: compiled in, or the rows of the body ndarray [N, 3] (run time)."""
+        return body.shape[0] if self.runtime else self.n
+
 
 @functools.lru_cache(maxsize=None)
 def build(features: Features):
     """Kernels for ``features`` (cached): {"advance": f(state, step_begin, step_end, rec,
-    rec_first), "probe": f(state, out)}."""
-    if features.particles > MAX_COMPILED_PARTICLES[features.integrator] or not _scalarized():
+    rec_first), "probe": f(state, out)}. N up to MAX_COMPILED_PARTICLES: compiled in; up to
+    RUNTIME_MAX_PARTICLES: the register engine of run-time N (one kernel for all those N);
+    above: the general engine."""
+    if features.particles > RUNTIME_MAX_PARTICLES or not _scalarized():
         return _general(features)
+    if features.particles > MAX_COMPILED_PARTICLES[features.integrator]:
+        return _registers_for(dataclasses.replace(features, particles=0))
     return _registers_for(features)
 
 
@@ -134,6 +168,8 @@ def _registers_for(features: Features):
     need (taifric.history.history_slots); above MAX_HISTORY_SLOTS the general engine serves."""
 
     def kernel_for(state):
+        if features.particles == 0 and state.n_particles > RUNTIME_MAX_PARTICLES:
+            return None  # more particles than the local vectors hold
         slots = 0
         if features.tangential_spring:
             slots = history.history_slots(state.tab_geom, state.tab_cells, features.regular_walls)
@@ -200,18 +236,24 @@ def _general(features: Features):
 
 # ---------------------------------------------------------------------------- replica loading
 @ti.func
-def load_replica(m: ti.template(), y_arr: ti.template(), slot, r):
-    """y[r, slot, :] as a local vector."""
+def load_replica(m: ti.template(), y_arr: ti.template(), slot, r, n: ti.template()):
+    """y[r, slot, :] of a state of n particles as a local vector (the wall block at m.wb)."""
     y = m.state_vector(0.0)
-    for q in ti.static(range(m.size)):
-        y[q] = y_arr[r, slot, q]
+    for i in ti.static(m.particles(n)):
+        for c in ti.static(range(Lo.PARTICLE_STRIDE)):
+            y[Lo.PARTICLE_STRIDE * i + c] = y_arr[r, slot, Lo.PARTICLE_STRIDE * i + c]
+    for c in ti.static(range(Lo.WALL_BLOCK)):
+        y[m.wb + c] = y_arr[r, slot, Lo.PARTICLE_STRIDE * n + c]
     return y
 
 
 @ti.func
-def store_replica(m: ti.template(), y_arr: ti.template(), slot, r, y: ti.template()):
-    for q in ti.static(range(m.size)):
-        y_arr[r, slot, q] = y[q]
+def store_replica(m: ti.template(), y_arr: ti.template(), slot, r, y: ti.template(), n: ti.template()):
+    for i in ti.static(m.particles(n)):
+        for c in ti.static(range(Lo.PARTICLE_STRIDE)):
+            y_arr[r, slot, Lo.PARTICLE_STRIDE * i + c] = y[Lo.PARTICLE_STRIDE * i + c]
+    for c in ti.static(range(Lo.WALL_BLOCK)):
+        y_arr[r, slot, Lo.PARTICLE_STRIDE * n + c] = y[m.wb + c]
 
 
 @ti.func
@@ -220,7 +262,7 @@ def body_vectors(m: ti.template(), body: ti.template()):
     radius = m.particle_vector(0.0)
     mass = m.particle_vector(0.0)
     inertia = m.particle_vector(0.0)
-    for i in ti.static(range(m.n)):
+    for i in ti.static(m.particles(m.count(body))):
         radius[i] = body[i, 0]
         mass[i] = body[i, 1]
         inertia[i] = body[i, 2]
@@ -233,7 +275,7 @@ def kinetic_sums(m: ti.template(), rep: ti.template(), y: ti.template()):
     them (taifric.noise.accumulate_kinetic is the general engine's twin, in the same order)."""
     kx = 0.0
     ky = 0.0
-    for i in ti.static(range(m.n)):
+    for i in ti.static(m.particles(rep.n)):
         b = Lo.PARTICLE_STRIDE * i
         kx += rep.mass[i] * y[b + Lo.PVX] ** 2
         ky += rep.mass[i] * y[b + Lo.PVY] ** 2
@@ -264,12 +306,14 @@ def guard(m: ti.template(), geo: ti.template(), y: ti.template(), deep, overlap_
     """0 if the replica may go on, else the status that stops it: a non-finite state, an overlap
     deeper than the limit, a particle outside the channel (y < 0 or y > h)."""
     finite = True
-    for q in ti.static(range(m.wb + 2)):
-        finite = finite and ti.abs(y[q]) <= finite_bound
     escaped = False
-    for i in ti.static(range(m.n)):
+    for i in ti.static(m.particles(geo.n)):
+        for c in ti.static(range(Lo.PARTICLE_STRIDE)):
+            finite = finite and ti.abs(y[Lo.PARTICLE_STRIDE * i + c]) <= finite_bound
         height_i = y[Lo.PARTICLE_STRIDE * i + Lo.PY]
         escaped = escaped or height_i < 0.0 or height_i > geo.height
+    for c in ti.static((Lo.WX, Lo.WV)):
+        finite = finite and ti.abs(y[m.wb + c]) <= finite_bound
     # without branches: the guard runs every step
     bad = ti.select(not finite, Lo.STATUS_NONFINITE,
                     ti.select(deep > overlap_limit, Lo.STATUS_OVERLAP, ti.select(escaped, Lo.STATUS_ESCAPED, 0)))
@@ -294,12 +338,12 @@ def record(m: ti.template(), geo: ti.template(), rep: ti.template(), y: ti.templ
         rec[r, row, rec_cols[Lo.Q_P]] = y[m.wb + Lo.WP]
     if rec_cols[Lo.Q_E] >= 0:
         kinetic = 0.0
-        for i in ti.static(range(m.n)):
+        for i in ti.static(m.particles(geo.n)):
             b = Lo.PARTICLE_STRIDE * i
             kinetic += 0.5 * rep.mass[i] * (y[b + Lo.PVX] ** 2 + y[b + Lo.PVY] ** 2)
             kinetic += 0.5 * rep.inertia[i] * y[b + Lo.POM] ** 2
         rec[r, row, rec_cols[Lo.Q_E]] = kinetic + elastic
-    for i in ti.static(range(m.n)):
+    for i in ti.static(m.particles(geo.n)):
         b = Lo.PARTICLE_STRIDE * i
         if rec_cols[Lo.Q_POS] >= 0:
             rec[r, row, rec_cols[Lo.Q_POS] + 2 * i] = y[b + Lo.PX]
@@ -313,14 +357,14 @@ def record(m: ti.template(), geo: ti.template(), rep: ti.template(), y: ti.templ
             rec[r, row, rec_cols[Lo.Q_SPIN] + i] = y[b + Lo.POM]
     if rec_cols[Lo.Q_GAP] >= 0:
         p = 0
-        for i in ti.static(range(m.n)):
-            for j in ti.static(range(i + 1, m.n)):
+        for i in ti.static(m.particles(geo.n)):
+            for j in ti.static(m.partners(i, geo.n)):
                 rec[r, row, rec_cols[Lo.Q_GAP] + p] = pair_separation(m, geo, y, i, j).norm() \
                     - geo.radius[i] - geo.radius[j]
                 p += 1
     if rec_cols[Lo.Q_CONTACTS] >= 0 or rec_cols[Lo.Q_LOAD] >= 0:
         count, load = contact_tally(m, geo, rep, y)
-        for i in ti.static(range(m.n)):
+        for i in ti.static(m.particles(geo.n)):
             if rec_cols[Lo.Q_CONTACTS] >= 0:
                 rec[r, row, rec_cols[Lo.Q_CONTACTS] + i] = count[i]
             if rec_cols[Lo.Q_LOAD] >= 0:
@@ -348,12 +392,14 @@ def _build_registers(m: Model, block: int):
         with the contact flags set from δ > 0 (the start of a run).
         """
         n_stages = stage_steps.shape[0]
-        radius, mass, inertia = body_vectors(m, body)
         walls = wall_table(tab_geom)
         ti.loop_config(block_dim=THREAD_BLOCK)
         for it in range(y_arr.shape[0] * block):
             if it % block == 0:
                 r = it // block
+                # inside the replica loop: with N a run-time number its loop runs at run time,
+                # and a run-time loop at the kernel's top level would be a parallel loop
+                radius, mass, inertia = body_vectors(m, body)
                 height = params[r, Lo.P_HEIGHT]
                 offset = params[r, Lo.P_OFFSET]
                 stiffness = params[r, Lo.P_K]
@@ -362,16 +408,18 @@ def _build_registers(m: Model, block: int):
                 external_force = params[r, Lo.P_FORCE]
                 wall_mass = params[r, Lo.P_WALL_MASS]
                 spring = params[r, Lo.P_SPRING]
+                # N: compiled in, or the state's (an expression, not a variable: compiled in, it
+                # stays a constant of the unrolled loops)
                 geo = ti.static(Geometry(tab_wall, tab_cells, tab_count, tab_geom, box_length, cell_width,
-                                         height, offset, radius, walls))
+                                         height, offset, radius, walls, m.count(body)))
                 # the tangential history entries of the call (taifric.history; springs only)
                 hist = history.empty(m) if ti.static(m.tangential_spring) else 0
                 rep = ti.static(Replica(r, stiffness, damping, stiffness_t, external_force, wall_mass, spring,
-                                        mass, inertia, xi, active, hist))
+                                        mass, inertia, xi, active, hist, geo.n))
                 log = ti.static(Log(events, ist, r))
                 first_pair = wall_keys(m, geo)
                 if probe_only != 0:
-                    y = load_replica(m, y_arr, Lo.S_STATE, r)
+                    y = load_replica(m, y_arr, Lo.S_STATE, r, geo.n)
                     if ti.static(m.tangential_spring):
                         history.preload(m, geo, rep, y, first_pair)
                     init_flags(m, geo, rep, y)
@@ -383,12 +431,12 @@ def _build_registers(m: Model, block: int):
                     out[r, 3] = el
                 elif ist[r, Lo.I_STATUS] == Lo.STATUS_OK:
                     # the replica's state, in registers until the end of the call
-                    y = load_replica(m, y_arr, Lo.S_STATE, r)
+                    y = load_replica(m, y_arr, Lo.S_STATE, r, geo.n)
                     # Verlet keeps dy/dt of the state in S_K1 between calls (and in
                     # checkpoints), so chunk boundaries do not change a trajectory
                     dydt = m.state_vector(0.0)
                     if ti.static(m.verlet):
-                        dydt = load_replica(m, y_arr, Lo.S_K1, r)
+                        dydt = load_replica(m, y_arr, Lo.S_K1, r, geo.n)
                     deepest = fst[r, Lo.F_DEEPEST]
                     stage = ist[r, Lo.I_STAGE]
                     while stage < n_stages - 1 and step_begin >= stage_steps[stage, Lo.ST_END]:
@@ -427,7 +475,7 @@ def _build_registers(m: Model, block: int):
                             f_min = 1e300
                             kinetic_x = 0.0
                             kinetic_y = 0.0
-                            for i in ti.static(range(m.n)):
+                            for i in ti.static(m.particles(geo.n)):
                                 acc[r, stage, Lo.ACC_FIXED + i] = y[Lo.PARTICLE_STRIDE * i + Lo.PX]
                         if s == next_record:
                             record(m, geo, rep, y, rec, rec_cols, ti.cast(s // rec_every - rec_first, ti.i32),
@@ -455,7 +503,7 @@ def _build_registers(m: Model, block: int):
                                 sync_flags(m, geo, rep, log, y, t + dt, 0.0)
                         if ti.static(m.noise):
                             # white noise: an impulse after the full step (taifric.noise)
-                            kicked = kick_registers(m, y, noise_sigma, noise_sigma_spin, noise_key[r], s, dt)
+                            kicked = kick_registers(m, y, geo.n, noise_sigma, noise_sigma_spin, noise_key[r], s, dt)
                             if ti.static(m.verlet):  # its stored dy/dt must see the kick
                                 if kicked:
                                     dydt, _, _, _, _ = derivative(m, geo, rep, y, Lo.S_STATE, Lo.S_K1, v_now,
@@ -480,8 +528,8 @@ def _build_registers(m: Model, block: int):
                             window = (stage_end - stage_window) * dt
                             acc[r, stage, Lo.A_F] = y[m.wb + Lo.WIF] / window
                             acc[r, stage, Lo.A_N] = y[m.wb + Lo.WIN] / window
-                            for i in ti.static(range(m.n)):
-                                acc[r, stage, Lo.ACC_FIXED + m.n + i] = (
+                            for i in ti.static(m.particles(geo.n)):
+                                acc[r, stage, Lo.ACC_FIXED + geo.n + i] = (
                                     y[Lo.PARTICLE_STRIDE * i + Lo.PX] - acc[r, stage, Lo.ACC_FIXED + i]) / window
                         s += 1
                     store_extremes(acc, r, stage, f_max, f_min, kinetic_x, kinetic_y)
@@ -489,8 +537,8 @@ def _build_registers(m: Model, block: int):
                         history.store(m, rep, first_pair)
                     fst[r, Lo.F_DEEPEST] = deepest
                     ist[r, Lo.I_STAGE] = stage
-                    store_replica(m, y_arr, Lo.S_STATE, r, y)
+                    store_replica(m, y_arr, Lo.S_STATE, r, y, geo.n)
                     if ti.static(m.verlet):
-                        store_replica(m, y_arr, Lo.S_K1, r, dydt)
+                        store_replica(m, y_arr, Lo.S_K1, r, dydt, geo.n)
 
     return {"advance": advance}

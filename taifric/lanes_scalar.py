@@ -117,19 +117,19 @@ def scalar_lane(m: ti.template(), a: ti.template(), r, what: ti.template(), stag
     wall_mass = a.params[r, Lo.P_WALL_MASS]
     spring = a.params[r, Lo.P_SPRING]
     geo = ti.static(Geometry(a.tab_wall, a.tab_cells, a.tab_count, a.tab_geom, a.box_length, a.cell_width,
-                             height, offset, radius, a.walls))
+                             height, offset, radius, a.walls, m.n))
     # no tangential history entries: the lanes serve normal forces only (lanes.unsupported)
     rep = ti.static(Replica(r, stiffness, damping, stiffness_t, external_force, wall_mass, spring, mass, inertia,
-                            a.xi, a.active, 0))
+                            a.xi, a.active, 0, m.n))
     log = ti.static(Log(a.events, a.ist, r))
-    y = load_replica(m, a.y, Lo.S_STATE, r)
+    y = load_replica(m, a.y, Lo.S_STATE, r, m.n)
     clean = True
     if ti.static(what == SYNC):
         sync_flags(m, geo, rep, log, y, s * a.dt, a.tolerance)
     else:
         F, _, deep, _, clean = rk4_event(m, geo, rep, log, y, a.dt, s * a.dt, a.sched[r, stage, Lo.SCH_V],
                                          a.sched[r, stage, Lo.SCH_ETA_T], a.tolerance, synced)
-        store_replica(m, a.y, Lo.S_STATE, r, y)
+        store_replica(m, a.y, Lo.S_STATE, r, y, m.n)
         a.out[r, OUT_F] = F
         a.out[r, OUT_DEEP] = deep
         a.out[r, OUT_TAKEN] += 1.0

@@ -149,14 +149,14 @@ def particle_kick(key, step, n, i, sigma, sigma_spin, dt):
 
 
 @ti.func
-def kick_registers(m: ti.template(), y: ti.template(), sigma, sigma_spin, key, step, dt):
+def kick_registers(m: ti.template(), y: ti.template(), n: ti.template(), sigma, sigma_spin, key, step, dt):
     """The register engine's :func:`apply_velocity_kick`: the same draws added, in the same
-    order, to the local state vector y (N = m.n compiled in)."""
+    order, to the local state vector y of n particles (N compiled in or a run-time number)."""
     kicked = sigma > 0.0 or sigma_spin > 0.0
     if kicked:
-        for i in ti.static(range(m.n)):
+        for i in ti.static(m.particles(n)):
             b = Lo.PARTICLE_STRIDE * i
-            dvx, dvy, dw = particle_kick(key, step, m.n, i, sigma, sigma_spin, dt)
+            dvx, dvy, dw = particle_kick(key, step, n, i, sigma, sigma_spin, dt)
             if sigma > 0.0:
                 y[b + Lo.PVX] += dvx
                 y[b + Lo.PVY] += dvy

@@ -41,6 +41,7 @@ class Replica(NamedTuple):
     xi: object           # ndarray [R, NSLOT, C]: tangential displacement ξ and its rates (between calls)
     active: object       # ndarray [R, C]: contact flags
     hist: object         # local struct: the history entries of the call (taifric.history)
+    n: object            # N: m.n compiled in, or the state's (run time; the same as Geometry.n)
 
 
 class _Env(NamedTuple):
@@ -192,14 +193,14 @@ def _visitor(m):
                 vel_j = vec2(env.y[bj + Lo.PVX], env.y[bj + Lo.PVY])
                 xi = 0.0
                 if ti.static(m.tangential_spring):
-                    xi = env.rep.hist.val[env.xi_src, history.pair_entry(m, i, j)]
+                    xi = env.rep.hist.val[env.xi_src, history.pair_entry(m, env.rep, i, j)]
                 f, slip, ft, energy = contact_force(
                     m, sep / dist, overlap, vel_j - vel_i, radius_i, spin_i, radius_j, spin_j, xi,
                     env.rep.stiffness, env.rep.damping, env.rep.stiffness_t, env.damping_t)
                 acc.elastic += energy
                 acc.deepest = ti.max(acc.deepest, overlap)
                 if ti.static(m.tangential_spring):
-                    env.rep.hist.val[env.xi_dst, history.pair_entry(m, i, j)] = slip
+                    env.rep.hist.val[env.xi_dst, history.pair_entry(m, env.rep, i, j)] = slip
                 if ti.static(m.tangential and m.rotation):
                     acc.dydt[b + Lo.POM] += lever_arm(radius_i, overlap, m.contact_lever) * ft
                     acc.dydt[bj + Lo.POM] += lever_arm(radius_j, overlap, m.contact_lever) * ft
@@ -219,7 +220,7 @@ def derivative(m: ti.template(), geo: ti.template(), rep: ti.template(), y: ti.t
     acc = m.ForceSum(dydt=m.state_vector(0.0), force=vec2(0.0, 0.0), torque=0.0, resistance=0.0,
                      normal=0.0, deepest=0.0, elastic=0.0)
     wall_velocity = y[m.wb + Lo.WV]
-    for i in ti.static(range(m.n)):
+    for i in ti.static(m.particles(geo.n)):
         b = Lo.PARTICLE_STRIDE * i
         acc.dydt[b + Lo.PX] = y[b + Lo.PVX]
         acc.dydt[b + Lo.PY] = y[b + Lo.PVY]
@@ -229,7 +230,7 @@ def derivative(m: ti.template(), geo: ti.template(), rep: ti.template(), y: ti.t
         history.clear(m, rep, xi_dst)
     env = ti.static(_Env(rep, y, geo.radius, xi_src, xi_dst, eta_t_now, wall_velocity))
     scan_contacts(m, geo, y, m.force_visitor, acc, env)
-    for i in ti.static(range(m.n)):
+    for i in ti.static(m.particles(geo.n)):
         b = Lo.PARTICLE_STRIDE * i
         acc.dydt[b + Lo.PVX] = acc.dydt[b + Lo.PVX] / rep.mass[i]
         acc.dydt[b + Lo.PVY] = acc.dydt[b + Lo.PVY] / rep.mass[i]

@@ -10,7 +10,8 @@ the cell table of :func:`taifric.geometry.build_wall_tables`), then the pairs i 
 - ``visitor.after_walls(ctx, env, i)``: after the walls of particle i, before its pairs;
 - ``visitor.pair(ctx, env, key, i, j, sep)``: pair i < j, sep = x_i - x_j.
 
-i, j and w are compile-time integers (N is compiled in: ``m.n``); ``ctx`` is the visitor's
+w is a compile-time integer; i and j are too when N is compiled in (``m.n``), else run-time
+values (N a run-time number, ``geo.n``: the loops run at run time, taifric.loops); ``ctx`` is the visitor's
 mutable accumulator (a Taichi struct, passed by reference), ``env`` read-only values. The
 right-hand side, the contact-flag sync, the event search and the overlap probe are four
 visitors of this one scan.
@@ -45,6 +46,7 @@ class Geometry(NamedTuple):
     offset: object      # s: x offset of the upper wall
     radius: object      # local vector [N]: particle radii
     walls: object       # local matrix [2, 5]: tab_geom's period, radius, count, reach, and 1 / period
+    n: object           # N: m.n compiled in, or the state's (run time: kernels.Model.count)
 
 
 @ti.func
@@ -67,13 +69,13 @@ def wall_key(m: ti.template(), geo: ti.template(), i: ti.template(), w: ti.templ
 @ti.func
 def wall_keys(m: ti.template(), geo: ti.template()):
     """Number of wall keys (the first pair key)."""
-    return m.n * 4 * geo.tab_wall.shape[1]
+    return geo.n * 4 * geo.tab_wall.shape[1]
 
 
 @ti.func
 def pair_key(m: ti.template(), geo: ti.template(), i: ti.template(), j: ti.template()):
     """Key of the pair i < j: after every wall key, pairs in row order (0,1), (0,2), ..."""
-    return wall_keys(m, geo) + i * m.n - i * (i + 1) // 2 + (j - i - 1)
+    return wall_keys(m, geo) + i * geo.n - i * (i + 1) // 2 + (j - i - 1)
 
 
 @ti.func
@@ -162,12 +164,12 @@ def scan_walls(m: ti.template(), geo: ti.template(), y: ti.template(), i: ti.tem
 def scan_contacts(m: ti.template(), geo: ti.template(), y: ti.template(), visitor: ti.template(),
                   ctx: ti.template(), env: ti.template()):
     """Visit every candidate contact of state y: walls of particle 0, its pairs, walls of 1, ..."""
-    for i in ti.static(range(m.n)):
+    for i in ti.static(m.particles(geo.n)):
         for w in ti.static(range(2)):
             scan_walls(m, geo, y, i, w, visitor, ctx, env)
         visitor.after_walls(ctx, env, i)
         if ti.static(m.pairs):
-            for j in ti.static(range(i + 1, m.n)):
+            for j in ti.static(m.partners(i, geo.n)):
                 visitor.pair(ctx, env, pair_key(m, geo, i, j), i, j, pair_separation(m, geo, y, i, j))
 
 

@@ -31,6 +31,19 @@ def copy_xi(m: ti.template(), rep: ti.template(), dst: ti.template(), src: ti.te
 
 
 @ti.func
+def add_scaled(m: ti.template(), n: ti.template(), x: ti.template(), a, z: ti.template()):
+    """x + a z of two state vectors, entry by entry over the n particles and the wall block
+    (with N a run-time number the padding after the state's particles is not touched)."""
+    out = m.state_vector(0.0)
+    for i in ti.static(m.particles(n)):
+        for c in ti.static(range(Lo.PARTICLE_STRIDE)):
+            out[Lo.PARTICLE_STRIDE * i + c] = x[Lo.PARTICLE_STRIDE * i + c] + a * z[Lo.PARTICLE_STRIDE * i + c]
+    for c in ti.static(range(Lo.WALL_BLOCK)):
+        out[m.wb + c] = x[m.wb + c] + a * z[m.wb + c]
+    return out
+
+
+@ti.func
 def rk4(m: ti.template(), geo: ti.template(), rep: ti.template(), y: ti.template(), h, v_now, eta_t_now):
     """Classic RK4 from y (ξ in S_STATE) over h; ξ at the end goes to S_END.
 
@@ -52,18 +65,18 @@ def rk4(m: ti.template(), geo: ti.template(), rep: ti.template(), y: ti.template
             el = el_s
             weighted = k
         elif ti.static(stage < 3):
-            weighted = weighted + 2.0 * k
+            weighted = add_scaled(m, geo.n, weighted, 2.0, k)
         else:
-            weighted = weighted + k
+            weighted = add_scaled(m, geo.n, weighted, 1.0, k)  # 1.0 k is k exactly
         deep = ti.max(deep, deep_s)
         if ti.static(stage < 3):
             coeff = (0.5 if stage < 2 else 1.0) * h
-            stage_state = y + coeff * k
+            stage_state = add_scaled(m, geo.n, y, coeff, k)
             combine_xi(m, rep, Lo.S_TMP, Lo.S_STATE, coeff, Lo.S_K1 + stage)
     sixth = h / 6.0
     if ti.static(m.tangential_spring):
         history.rk4_end(m, rep, sixth)
-    return y + sixth * weighted, F, N, deep, el
+    return add_scaled(m, geo.n, y, sixth, weighted), F, N, deep, el
 
 
 @ti.func
@@ -79,7 +92,7 @@ def verlet(m: ti.template(), geo: ti.template(), rep: ti.template(), y: ti.templ
     N = dydt[m.wb + Lo.WIN]
     moved = y
     half = m.state_vector(0.0)
-    for i in ti.static(range(m.n)):
+    for i in ti.static(m.particles(geo.n)):
         b = Lo.PARTICLE_STRIDE * i
         for c in ti.static([(Lo.PX, Lo.PVX), (Lo.PY, Lo.PVY), (Lo.PTH, Lo.POM)]):
             half[b + c[1]] = y[b + c[1]] + 0.5 * h * dydt[b + c[1]]
@@ -91,7 +104,7 @@ def verlet(m: ti.template(), geo: ti.template(), rep: ti.template(), y: ti.templ
     moved[m.wb + Lo.WP] = y[m.wb + Lo.WP] + h * v_now
     combine_xi(m, rep, Lo.S_TMP, Lo.S_STATE, h, Lo.S_K1)
     k2, _, _, deep, el = derivative(m, geo, rep, moved, Lo.S_TMP, Lo.S_K2, v_now, eta_t_now)
-    for i in ti.static(range(m.n)):
+    for i in ti.static(m.particles(geo.n)):
         b = Lo.PARTICLE_STRIDE * i
         for c in ti.static([Lo.PVX, Lo.PVY, Lo.POM]):
             moved[b + c] = half[b + c] + 0.5 * h * k2[b + c]

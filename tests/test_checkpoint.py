@@ -39,8 +39,9 @@ def test_resumed_run_is_bitwise_identical(tmp_path, integrator):
     assert json.loads(resumed.stdout)["replicas"][0]["F_mean"] == json.loads(straight.stdout)["replicas"][0]["F_mean"]
 
 
-def test_api_snapshot_restore_with_records_and_events(tmp_path):
-    scene = tf.Scene(particles=2, height=1.46, velocity=0.03)
+@pytest.mark.parametrize("n", [2, 5])  # N = 5: the register engine of run-time N
+def test_api_snapshot_restore_with_records_and_events(tmp_path, n):
+    scene = tf.Scene(particles=n, height=1.46 if n == 2 else 1.3, velocity=0.03)
     kw = dict(record=("F", "gap"), record_every=0.5, collisions=True)
     proto = tf.Protocol(t_end=60.0, average_from=10.0)
     whole = tf.Simulation(scene, proto, **kw).run()

@@ -145,3 +145,83 @@ def test_velocity_noise_gives_the_same_bits_in_both_engines(integrator):
     a, b = _pair(scenes, tf.Protocol(t_end=6.0), integrator=integrator, collisions=True)
     res = _assert_same_bits(a, b)
     assert a.features.noise and np.all(np.isfinite(res.stage_temperature))
+
+
+# ---------------------------------------------------------------------------- N a run-time number
+RUNTIME_NS = (3, 5, 10)
+
+
+def _runtime_engine(sim):
+    """Run ``sim`` on the register engine of run-time N (the one kernel for every N of its
+    features; build() gives it for N > MAX_COMPILED_PARTICLES, forced here for N = 3 too)."""
+    engine = kernels._registers_for(dataclasses.replace(sim.features, particles=0))
+    if sim.features.particles > kernels.MAX_COMPILED_PARTICLES[sim.features.integrator]:
+        assert kernels.build(sim.features) is engine
+    sim._advance, sim._probe = engine["advance"], engine["probe"]
+    return sim
+
+
+def test_the_engine_for_each_particle_count():
+    """N <= MAX_COMPILED_PARTICLES compiled in, then one run-time-N engine up to
+    RUNTIME_MAX_PARTICLES, above it the general engine (no kernel is compiled here)."""
+    for integrator, compiled in kernels.MAX_COMPILED_PARTICLES.items():
+        f = kernels.Features(integrator=integrator, pairs=True)
+        at = {n: kernels.build(dataclasses.replace(f, particles=n)) for n in
+              (compiled, compiled + 1, kernels.RUNTIME_MAX_PARTICLES, kernels.RUNTIME_MAX_PARTICLES + 1)}
+        runtime = kernels._registers_for(dataclasses.replace(f, particles=0))
+        assert at[compiled] is kernels._registers_for(dataclasses.replace(f, particles=compiled))
+        assert at[compiled + 1] is runtime and at[kernels.RUNTIME_MAX_PARTICLES] is runtime
+        assert at[kernels.RUNTIME_MAX_PARTICLES + 1] is kernels._general(
+            dataclasses.replace(f, particles=kernels.RUNTIME_MAX_PARTICLES + 1))
+
+
+@pytest.mark.parametrize("integrator", ["rk4-event", "rk4", "verlet"])
+@pytest.mark.parametrize("drive", list(DRIVES))
+def test_runtime_particle_engine_gives_the_former_engines_bits(integrator, drive):
+    """N = 3, 5, 10 through one kernel (N a run-time number), every integrator and drive,
+    normal forces, the collision log and every record on, two replicas."""
+    for n in RUNTIME_NS:
+        scenes = [_scene(n, drive=drive, height=1.3, **DRIVES[drive]),
+                  _scene(n, drive=drive, height=1.36, **DRIVES[drive])]
+        a, b = _pair(scenes, tf.Protocol(t_end=3.0), integrator=integrator, collisions=True)
+        res = _assert_same_bits(_runtime_engine(a), b)
+        assert res.status == ["ok", "ok"], n
+        assert any(len(e) for e in res.events), n  # pairs met: the log and pair forces were exercised
+
+
+@pytest.mark.parametrize("integrator, lever", [("rk4-event", "contact"), ("rk4", "radius"), ("verlet", "contact")])
+def test_runtime_particle_engine_tangential_history_rotation_clamp_and_lever(integrator, lever):
+    """K_t > 0 with rotation, the clamp and a lever: ξ in the history entries of the state's N
+    (their loops run over N's entries only), N = 3, 5, 10 through one kernel."""
+    for n in RUNTIME_NS:
+        scenes = [_scene(n, kt=42.0, eta_t=8.0, rotation=True, clamp=True, lever=lever, velocity=0.3, height=1.3),
+                  _scene(n, kt=20.0, eta_t=4.0, rotation=True, clamp=True, lever=lever, height=1.36)]
+        a, b = _pair(scenes, tf.Protocol(t_end=4.0), integrator=integrator, collisions=True)
+        res = _assert_same_bits(_runtime_engine(a), b)
+        assert np.any(a.xi[:, Lo.S_STATE] != 0.0), n
+        assert any(len(e) for e in res.events), n
+
+
+@pytest.mark.parametrize("integrator", ["rk4-event", "verlet"])
+def test_runtime_particle_engine_chunks_and_noise(integrator):
+    """N = 5, 10 (run-time N): chunk boundaries change no bit (so resume does not: the state and
+    ξ are written back per call), with K_t and rotation; then white noise with η_t and
+    rotation against the former engine."""
+    scene = _scene(5, kt=42.0, eta_t=8.0, rotation=True, clamp=True, lever="contact", height=1.3)
+    sims = [_runtime_engine(tf.Simulation(scene, tf.Protocol(t_end=4.0), integrator=integrator,
+                                          record=ALL_RECORDS, collisions=True)) for _ in range(2)]
+    whole, pieces = sims
+    whole.run()
+    for k in range(1, 6):
+        pieces.advance(k * pieces.n_steps // 5 + 3)
+    pieces.advance(pieces.n_steps)
+    for slot in (Lo.S_STATE, Lo.S_K1):
+        assert np.array_equal(whole.y[:, slot], pieces.y[:, slot])
+        assert np.array_equal(whole.xi[:, slot], pieces.xi[:, slot])
+    assert np.array_equal(whole.acc, pieces.acc)
+    for n in (5, 10):
+        scenes = [_scene(n, noise=1e-3, eta_t=8.0, rotation=True, seed=3, height=1.3),
+                  _scene(n, noise=0.0, eta_t=8.0, rotation=True, height=1.36)]
+        a, b = _pair(scenes, tf.Protocol(t_end=3.0), integrator=integrator, collisions=True)
+        res = _assert_same_bits(_runtime_engine(a), b)
+        assert a.features.noise and np.all(np.isfinite(res.stage_temperature))

@@ -23,24 +23,44 @@ def test_replica_is_bitwise_the_same_alone_and_inside_an_ensemble():
     assert alone.F_mean[0] == mixed.F_mean[30]
 
 
+def test_runtime_particle_engine_replica_alone_in_an_ensemble_and_the_guard():
+    """N = 5 (the register engine of run-time N): a replica gives the same bits alone and among
+    others, one of which the guard stops (alone: the others run on)."""
+    target = tf.Scene(particles=5, height=1.3, velocity=0.03, perturb=0.05, stream=7)
+    others = tf.replicate(tf.Scene(particles=5, height=1.32, velocity=0.02), 6, perturb=0.1, seed=3)
+    bad = free_scene([[0.5 + i, 1.0] for i in range(5)], [[0.0, -300.0]] + [[0.0, 0.0]] * 4, height=2.0)
+    kw = dict(record=("position", "F"), record_every=0.5, collisions=True)
+    alone = run([target], 10.0, **kw)
+    mixed = run(others[:3] + [target, bad] + others[3:], 10.0, **kw)
+    assert np.array_equal(alone.final_state[0], mixed.final_state[3])
+    assert np.array_equal(alone.series["position"][0], mixed.series["position"][3])
+    assert np.array_equal(alone.events[0], mixed.events[3])
+    assert alone.F_mean[0] == mixed.F_mean[3]
+    assert mixed.status[4].startswith("overlap") and 0 < mixed.stop_time[4] < 0.05
+    assert mixed.status[:4] + mixed.status[5:] == ["ok"] * 7
+
+
 _THREAD_SCRIPT = textwrap.dedent("""
     import sys, numpy as np, taifric as tf
     tf.init(threads=int(sys.argv[1]))
-    scenes = tf.replicate(tf.Scene(particles=2, height=1.46, velocity=0.02), 16, perturb=0.1, seed=5)
-    res = tf.Simulation(scenes, tf.Protocol(t_end=30.0)).run()
+    n = int(sys.argv[3])
+    scenes = tf.replicate(tf.Scene(particles=n, height=1.46 if n == 2 else 1.3, velocity=0.02), 16, perturb=0.1,
+                          seed=5)
+    res = tf.Simulation(scenes, tf.Protocol(t_end=30.0 if n == 2 else 5.0)).run()
     np.save(sys.argv[2], res.final_state)
 """)
 
 
-def _run_script(tmp_path, threads):
+def _run_script(tmp_path, threads, n):
     out = tmp_path / f"state{threads}.npy"
-    subprocess.run([sys.executable, "-c", _THREAD_SCRIPT, str(threads), str(out)], check=True,
+    subprocess.run([sys.executable, "-c", _THREAD_SCRIPT, str(threads), str(out), str(n)], check=True,
                    capture_output=True)
     return np.load(out)
 
 
-def test_replicas_are_bitwise_the_same_on_one_and_two_threads(tmp_path):
-    assert np.array_equal(_run_script(tmp_path, 1), _run_script(tmp_path, 2))
+@pytest.mark.parametrize("n", [2, 5])  # N = 5: the register engine of run-time N
+def test_replicas_are_bitwise_the_same_on_one_and_two_threads(tmp_path, n):
+    assert np.array_equal(_run_script(tmp_path, 1, n), _run_script(tmp_path, 2, n))
 
 
 _CORES_SCRIPT = textwrap.dedent("""

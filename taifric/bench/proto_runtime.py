@@ -23,6 +23,7 @@ C model), best of ``repeat``; and the cold compile (empty offline cache, a fresh
 of the prototype's kernel, once per integrator (one kernel for every N).
 """
 import argparse
+import dataclasses
 import functools
 import json
 import os
@@ -230,6 +231,10 @@ def _problem(n: int, integrator: str, replicas: int, n_steps: int):
                             common.protocol_for(n_steps, dt), dt=dt, integrator=integrator, lanes="off")
         if engine == "general":
             common.use_former_engine(sim)
+        elif engine == "runtime":  # the engine's register kernel of run-time N, also where N is compiled in
+            from taifric import kernels
+            rt = kernels._registers_for(dataclasses.replace(sim.features, particles=0))
+            sim._advance, sim._probe = rt["advance"], rt["probe"]
         return sim
 
     return make, model_problem_from_simulation(make("engine"))
@@ -239,6 +244,7 @@ def _speed_worker(ns, budget: float, repeat: int):
     import taifric as tf
     from taifric import layout as Lo
     from taifric.bench import common
+    from taifric import kernels
     from taifric.bench.peers import c_ref
     tf.init(threads=1)
     rows = []
@@ -248,14 +254,17 @@ def _speed_worker(ns, budget: float, repeat: int):
             n_steps = common.steps_for(budget, R, n, 200)
             make, problem = _problem(n, integ, R, n_steps)
             times = {"engine": [], "general": [], "proto": [], "C model": []}
+            if n <= kernels.MAX_COMPILED_PARTICLES[integ]:  # else "engine" is the run-time-N kernel
+                times["runtime"] = []
             finals = {}
-            for engine in ("engine", "general"):
-                make(engine).advance(2)  # compile or load
+            for engine in times:
+                if engine not in ("proto", "C model"):
+                    make(engine).advance(2)  # compile or load
             run(problem)
             c_ref.run_model(problem)
             for _ in range(repeat):
                 for engine in times:
-                    if engine in ("engine", "general"):
+                    if engine not in ("proto", "C model"):
                         sim = make(engine)
                         with common.Timer() as t:
                             sim.advance(sim.n_steps)
@@ -272,6 +281,8 @@ def _speed_worker(ns, budget: float, repeat: int):
                        bits_proto_c=bool(np.array_equal(finals["proto"], finals["C model"])),
                        F_proto_minus_engine=float(np.max(np.abs(F_proto - finals["engine"]))),
                        F_general_minus_engine=float(np.max(np.abs(finals["general"] - finals["engine"]))),
+                       **({"F_runtime_minus_engine": float(np.max(np.abs(finals["runtime"] - finals["engine"])))}
+                          if "runtime" in finals else {}),
                        load=os.getloadavg()[0])
             rows.append(row)
             print(json.dumps(row), file=sys.stderr, flush=True)
