@@ -35,11 +35,14 @@ def add_scaled(m: ti.template(), n: ti.template(), x: ti.template(), a, z: ti.te
     """x + a z of two state vectors, entry by entry over the n particles and the wall block
     (with N a run-time number the padding after the state's particles is not touched)."""
     out = m.state_vector(0.0)
-    for i in ti.static(m.particles(n)):
-        for c in ti.static(range(Lo.PARTICLE_STRIDE)):
-            out[Lo.PARTICLE_STRIDE * i + c] = x[Lo.PARTICLE_STRIDE * i + c] + a * z[Lo.PARTICLE_STRIDE * i + c]
-    for c in ti.static(range(Lo.WALL_BLOCK)):
-        out[m.wb + c] = x[m.wb + c] + a * z[m.wb + c]
+    if ti.static(m.runtime):
+        for i in ti.static(m.particles(n)):
+            for c in ti.static(range(Lo.PARTICLE_STRIDE)):
+                out[Lo.PARTICLE_STRIDE * i + c] = x[Lo.PARTICLE_STRIDE * i + c] + a * z[Lo.PARTICLE_STRIDE * i + c]
+        for c in ti.static(range(Lo.WALL_BLOCK)):
+            out[m.wb + c] = x[m.wb + c] + a * z[m.wb + c]
+    else:
+        out = x + a * z
     return out
 
 
