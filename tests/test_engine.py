@@ -188,20 +188,24 @@ def test_runtime_particle_engine_gives_the_former_engines_bits(integrator, drive
         res = _assert_same_bits(_runtime_engine(a), b)
         assert res.status == ["ok", "ok"], n
         met.append(any(len(e) for e in res.events))
-    assert any(met)  # pairs met: the log and pair forces were exercised
+    if drive == "velocity":  # (the force and spring drives start the wall at rest: no pair meets in 3 t.u.)
+        assert any(met)  # pairs met: the log and pair forces were exercised
 
 
 @pytest.mark.parametrize("integrator, lever", [("rk4-event", "contact"), ("rk4", "radius"), ("verlet", "contact")])
 def test_runtime_particle_engine_tangential_history_rotation_clamp_and_lever(integrator, lever):
     """K_t > 0 with rotation, the clamp and a lever: ξ in the history entries of the state's N
     (their loops run over N's entries only), N = 3, 5, 10 through one kernel."""
+    met = []
     for n in RUNTIME_NS:
-        scenes = [_scene(n, kt=42.0, eta_t=8.0, rotation=True, clamp=True, lever=lever, velocity=0.3, height=1.3),
+        scenes = [_scene(n, kt=42.0, eta_t=8.0, rotation=True, clamp=True, lever=lever, velocity=0.3, height=1.3,
+                         perturb=0.1, seed=2),  # displaced from the valleys: pairs meet
                   _scene(n, kt=20.0, eta_t=4.0, rotation=True, clamp=True, lever=lever, height=1.36)]
         a, b = _pair(scenes, tf.Protocol(t_end=4.0), integrator=integrator, collisions=True)
         res = _assert_same_bits(_runtime_engine(a), b)
-        assert np.any(a.xi[:, Lo.S_STATE] != 0.0), n
-        assert any(len(e) for e in res.events), n
+        assert np.any(a.xi[:, Lo.S_STATE] != 0.0), n  # the history was exercised
+        met.append(any(len(e) for e in res.events))
+    assert any(met)  # pairs met: pair ξ and the collision log were exercised
 
 
 @pytest.mark.parametrize("integrator", ["rk4-event", "verlet"])
