@@ -31,19 +31,16 @@ def copy_xi(m: ti.template(), rep: ti.template(), dst: ti.template(), src: ti.te
 
 
 @ti.func
-def add_scaled(m: ti.template(), n: ti.template(), x: ti.template(), a, z: ti.template()):
-    """x + a z of two state vectors, entry by entry over the n particles and the wall block
-    (with N a run-time number the padding after the state's particles is not touched)."""
-    out = m.state_vector(0.0)
-    if ti.static(m.runtime):
-        for i in ti.static(m.particles(n)):
-            for c in ti.static(range(Lo.PARTICLE_STRIDE)):
-                out[Lo.PARTICLE_STRIDE * i + c] = x[Lo.PARTICLE_STRIDE * i + c] + a * z[Lo.PARTICLE_STRIDE * i + c]
-        for c in ti.static(range(Lo.WALL_BLOCK)):
-            out[m.wb + c] = x[m.wb + c] + a * z[m.wb + c]
-    else:
-        out = x + a * z
-    return out
+def scaled_into(m: ti.template(), n: ti.template(), out: ti.template(), x: ti.template(), a, z: ti.template()):
+    """out = x + a z, in place, entry by entry over the n particles in use and the wall block (N a
+    run-time number: the padding of the local vectors is neither cleared nor copied; out may be
+    x or z)."""
+    for i in ti.static(m.particles(n)):
+        for c in ti.static(range(Lo.PARTICLE_STRIDE)):
+            q = Lo.PARTICLE_STRIDE * i + c
+            out[q] = x[q] + a * z[q]
+    for c in ti.static(range(Lo.WALL_BLOCK)):
+        out[m.wb + c] = x[m.wb + c] + a * z[m.wb + c]
 
 
 @ti.func
@@ -51,7 +48,11 @@ def rk4(m: ti.template(), geo: ti.template(), rep: ti.template(), y: ti.template
     """Classic RK4 from y (ξ in S_STATE) over h; ξ at the end goes to S_END.
 
     Returns (y at the end, F, N, E_el at the start, δmax over the stages). The four stages are
-    unrolled (measured: 15 % faster than a loop around one inlined right-hand side).
+    unrolled (measured: 15 % faster than a loop around one inlined right-hand side). N compiled
+    in: whole-vector expressions (scalarised); N a run-time number: the same operations in
+    place over the entries in use (``scaled_into``), so the padding costs no vector copies.
+    (The element-wise form with N compiled in lost one stage's term under Taichi's full IR
+    passes, measured, hence the two forms.)
     """
     F = 0.0
     N = 0.0
@@ -62,24 +63,34 @@ def rk4(m: ti.template(), geo: ti.template(), rep: ti.template(), y: ti.template
     for stage in ti.static(range(4)):
         src = Lo.S_STATE if stage == 0 else Lo.S_TMP
         k, F_s, N_s, deep_s, el_s = derivative(m, geo, rep, stage_state, src, Lo.S_K1 + stage, v_now, eta_t_now)
+        weight = ti.static(1.0 if stage in (0, 3) else 2.0)
         if ti.static(stage == 0):
             F = F_s
             N = N_s
             el = el_s
             weighted = k
+        elif ti.static(m.runtime):
+            scaled_into(m, geo.n, weighted, weighted, weight, k)  # 1.0 k is k exactly
         elif ti.static(stage < 3):
-            weighted = add_scaled(m, geo.n, weighted, 2.0, k)
+            weighted = weighted + 2.0 * k
         else:
-            weighted = add_scaled(m, geo.n, weighted, 1.0, k)  # 1.0 k is k exactly
+            weighted = weighted + k
         deep = ti.max(deep, deep_s)
         if ti.static(stage < 3):
             coeff = (0.5 if stage < 2 else 1.0) * h
-            stage_state = add_scaled(m, geo.n, y, coeff, k)
+            if ti.static(m.runtime):
+                scaled_into(m, geo.n, stage_state, y, coeff, k)
+            else:
+                stage_state = y + coeff * k
             combine_xi(m, rep, Lo.S_TMP, Lo.S_STATE, coeff, Lo.S_K1 + stage)
     sixth = h / 6.0
     if ti.static(m.tangential_spring):
         history.rk4_end(m, rep, sixth)
-    return add_scaled(m, geo.n, y, sixth, weighted), F, N, deep, el
+    if ti.static(m.runtime):
+        scaled_into(m, geo.n, weighted, y, sixth, weighted)
+    else:
+        weighted = y + sixth * weighted
+    return weighted, F, N, deep, el
 
 
 @ti.func

@@ -111,8 +111,10 @@ _BITS_SCRIPT = textwrap.dedent("""
                    rotation=True)
     a = tf.Simulation([one], tf.Protocol(t_end=60.0)).run()
     b = tf.Simulation([two, two.replace(velocity=0.03)], tf.Protocol(t_end=20.0), integrator="rk4").run()
-    np.save(sys.argv[1], np.concatenate([a.final_state.ravel(), b.final_state.ravel(),
-                                         np.ravel(a.F_mean), np.ravel(b.F_mean)]))
+    five = tf.Scene(particles=5, height=1.3, velocity=0.05, perturb=0.1, seed=2)  # the engine of run-time N
+    c = tf.Simulation([five], tf.Protocol(t_end=10.0), collisions=True).run()
+    np.save(sys.argv[1], np.concatenate([a.final_state.ravel(), b.final_state.ravel(), c.final_state.ravel(),
+                                         np.ravel(a.F_mean), np.ravel(b.F_mean), np.ravel(c.F_mean)]))
 """)
 
 
@@ -120,7 +122,8 @@ def test_light_compile_gives_the_default_builds_bits(tmp_path):
     """The suite compiles with TAIFRIC_LIGHT_COMPILE=1 (conftest.py): without Taichi's IR
     optimisation passes. A build with them (the default a user gets) must give the same bits:
     the default rk4-event with one disc, and rk4 with two discs, tangential history and rotation
-    (contact onsets and ends in both runs), final states and averages compared bitwise."""
+    (contact onsets and ends in both runs), and rk4-event with five discs (N a run-time number),
+    final states and averages compared bitwise."""
     out = {}
     for light in ("1", "0"):
         path = tmp_path / f"light{light}.npy"
