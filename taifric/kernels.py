@@ -201,8 +201,10 @@ def _compile_settings(features: Features):
     store-to-load forwarding and dead-store passes; LLVM's own optimisation stays on): they
     took most of its cold compile (reaching-definition analysis over the history entries'
     stores), measured 73 s -> 17-20 s of CPU for N = 2 rk4-event, the same bits, 2-10 %
-    slower (ARCHITECTURE.md, "State in registers"). Other kernels: as built."""
-    if features.tangential_spring:
+    slower (ARCHITECTURE.md, "State in registers"). So does the kernel of run-time N (its
+    stack arrays: N = 5 rk4-event 35.6 -> 6.2 s CPU, 0.50 -> 0.18 GB, the same speed; rk4
+    N = 10 20.8 -> 3.6 s, 6 % slower; the same bits). Other kernels: as built."""
+    if features.tangential_spring or features.particles == 0:
         return compile_settings(cfg_optimization=False)
     return contextlib.nullcontext()
 

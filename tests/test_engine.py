@@ -175,8 +175,14 @@ def test_the_engine_for_each_particle_count():
             dataclasses.replace(f, particles=kernels.RUNTIME_MAX_PARTICLES + 1))
 
 
-@pytest.mark.parametrize("integrator", ["rk4-event", "rk4", "verlet"])
-@pytest.mark.parametrize("drive", list(DRIVES))
+#: (integrator, drive): a Latin square by default (each integrator and each drive once: three
+#: kernels), the other six pairs behind the validate marker (each pair compiles its own kernel)
+_LATIN = {("rk4-event", "velocity"), ("rk4", "force"), ("verlet", "spring")}
+_INTEGRATOR_DRIVE = [pytest.param(i, d, marks=() if (i, d) in _LATIN else pytest.mark.validate)
+                     for i in ("rk4-event", "rk4", "verlet") for d in DRIVES]
+
+
+@pytest.mark.parametrize("integrator, drive", _INTEGRATOR_DRIVE)
 def test_runtime_particle_engine_gives_the_former_engines_bits(integrator, drive):
     """N = 3, 5, 10 through one kernel (N a run-time number), every integrator and drive,
     normal forces, the collision log and every record on, two replicas."""

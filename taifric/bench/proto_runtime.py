@@ -18,9 +18,11 @@ is the lower bound of what a runtime-loop engine would cost, as ``proto_kernel.p
 N = 1 (the engine ran 1.2-1.4x its prototype there).
 
 Rows: for each N, rk4 and verlet, R = 8, one thread, CPU ns per particle-step, interleaved
-(taifric's engine as built for that N, the general engine kernels_v1, this prototype, the
-C model), best of ``repeat``; and the cold compile (empty offline cache, a fresh process)
-of the prototype's kernel, once per integrator (one kernel for every N).
+(taifric's engine as built for that N: N compiled in, or from MAX_COMPILED_PARTICLES + 1 the
+engine's register kernel of run-time N, which this prototype led to; "runtime": that kernel
+forced where N is compiled in; the general engine kernels_v1; this prototype; the C model),
+best of ``repeat``; and the cold compile (empty offline cache, a fresh process) of the
+prototype's kernel, once per integrator (one kernel for every N).
 """
 import argparse
 import dataclasses
