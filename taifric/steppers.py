@@ -31,11 +31,28 @@ def copy_xi(m: ti.template(), rep: ti.template(), dst: ti.template(), src: ti.te
 
 
 @ti.func
+def scaled_into(m: ti.template(), n: ti.template(), out: ti.template(), x: ti.template(), a, z: ti.template()):
+    """out = x + a z, in place, entry by entry over the n particles in use and the wall block (N a
+    run-time number: the padding of the local vectors is neither cleared nor copied; out may be
+    x or z)."""
+    for i in ti.static(m.particles(n)):
+        for c in ti.static(range(Lo.PARTICLE_STRIDE)):
+            q = Lo.PARTICLE_STRIDE * i + c
+            out[q] = x[q] + a * z[q]
+    for c in ti.static(range(Lo.WALL_BLOCK)):
+        out[m.wb + c] = x[m.wb + c] + a * z[m.wb + c]
+
+
+@ti.func
 def rk4(m: ti.template(), geo: ti.template(), rep: ti.template(), y: ti.template(), h, v_now, eta_t_now):
     """Classic RK4 from y (ξ in S_STATE) over h; ξ at the end goes to S_END.
 
     Returns (y at the end, F, N, E_el at the start, δmax over the stages). The four stages are
-    unrolled (measured: 15 % faster than a loop around one inlined right-hand side).
+    unrolled (measured: 15 % faster than a loop around one inlined right-hand side). N compiled
+    in: whole-vector expressions (scalarised); N a run-time number: the same operations in
+    place over the entries in use (``scaled_into``), so the padding costs no vector copies.
+    (The element-wise form with N compiled in lost one stage's term under Taichi's full IR
+    passes, measured, hence the two forms.)
     """
     F = 0.0
     N = 0.0
@@ -46,11 +63,14 @@ def rk4(m: ti.template(), geo: ti.template(), rep: ti.template(), y: ti.template
     for stage in ti.static(range(4)):
         src = Lo.S_STATE if stage == 0 else Lo.S_TMP
         k, F_s, N_s, deep_s, el_s = derivative(m, geo, rep, stage_state, src, Lo.S_K1 + stage, v_now, eta_t_now)
+        weight = ti.static(1.0 if stage in (0, 3) else 2.0)
         if ti.static(stage == 0):
             F = F_s
             N = N_s
             el = el_s
             weighted = k
+        elif ti.static(m.runtime):
+            scaled_into(m, geo.n, weighted, weighted, weight, k)  # 1.0 k is k exactly
         elif ti.static(stage < 3):
             weighted = weighted + 2.0 * k
         else:
@@ -58,12 +78,19 @@ def rk4(m: ti.template(), geo: ti.template(), rep: ti.template(), y: ti.template
         deep = ti.max(deep, deep_s)
         if ti.static(stage < 3):
             coeff = (0.5 if stage < 2 else 1.0) * h
-            stage_state = y + coeff * k
+            if ti.static(m.runtime):
+                scaled_into(m, geo.n, stage_state, y, coeff, k)
+            else:
+                stage_state = y + coeff * k
             combine_xi(m, rep, Lo.S_TMP, Lo.S_STATE, coeff, Lo.S_K1 + stage)
     sixth = h / 6.0
     if ti.static(m.tangential_spring):
         history.rk4_end(m, rep, sixth)
-    return y + sixth * weighted, F, N, deep, el
+    if ti.static(m.runtime):
+        scaled_into(m, geo.n, weighted, y, sixth, weighted)
+    else:
+        weighted = y + sixth * weighted
+    return weighted, F, N, deep, el
 
 
 @ti.func
@@ -79,7 +106,7 @@ def verlet(m: ti.template(), geo: ti.template(), rep: ti.template(), y: ti.templ
     N = dydt[m.wb + Lo.WIN]
     moved = y
     half = m.state_vector(0.0)
-    for i in ti.static(range(m.n)):
+    for i in ti.static(m.particles(geo.n)):
         b = Lo.PARTICLE_STRIDE * i
         for c in ti.static([(Lo.PX, Lo.PVX), (Lo.PY, Lo.PVY), (Lo.PTH, Lo.POM)]):
             half[b + c[1]] = y[b + c[1]] + 0.5 * h * dydt[b + c[1]]
@@ -91,7 +118,7 @@ def verlet(m: ti.template(), geo: ti.template(), rep: ti.template(), y: ti.templ
     moved[m.wb + Lo.WP] = y[m.wb + Lo.WP] + h * v_now
     combine_xi(m, rep, Lo.S_TMP, Lo.S_STATE, h, Lo.S_K1)
     k2, _, _, deep, el = derivative(m, geo, rep, moved, Lo.S_TMP, Lo.S_K2, v_now, eta_t_now)
-    for i in ti.static(range(m.n)):
+    for i in ti.static(m.particles(geo.n)):
         b = Lo.PARTICLE_STRIDE * i
         for c in ti.static([Lo.PVX, Lo.PVY, Lo.POM]):
             moved[b + c] = half[b + c] + 0.5 * h * k2[b + c]
