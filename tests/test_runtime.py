@@ -134,12 +134,14 @@ def test_light_compile_gives_the_default_builds_bits(tmp_path):
     assert np.array_equal(out["1"], out["0"])
 
 
-def test_a_bad_light_compile_setting_is_one_line(tmp_path):
-    env = dict(os.environ, TAIFRIC_LIGHT_COMPILE="yes")
+@pytest.mark.parametrize("name, value, allowed", [("TAIFRIC_LIGHT_COMPILE", "yes", "0 (default) or 1"),
+                                                  ("TAIFRIC_TAICHI_PATCHES", "off", "1 (default) or 0")])
+def test_a_bad_environment_setting_is_one_line(name, value, allowed):
+    env = dict(os.environ, **{name: value})
     p = subprocess.run([sys.executable, "-m", "taifric", "simulate", "--t-end", "1"], capture_output=True,
                        text=True, env=env)
     assert p.returncode == 2
-    assert "TAIFRIC_LIGHT_COMPILE" in p.stderr and "0 (default) or 1" in p.stderr
+    assert name in p.stderr and allowed in p.stderr
     assert "Traceback" not in p.stderr
 
 
@@ -319,12 +321,3 @@ def test_the_front_end_pauses_the_collector_and_restores_it():
     finally:
         gc.enable()
     assert seen == [False, False]
-
-
-def test_a_bad_taichi_patches_setting_is_one_line():
-    env = dict(os.environ, TAIFRIC_TAICHI_PATCHES="off")
-    p = subprocess.run([sys.executable, "-m", "taifric", "simulate", "--t-end", "1"], capture_output=True,
-                       text=True, env=env)
-    assert p.returncode == 2
-    assert "TAIFRIC_TAICHI_PATCHES" in p.stderr and "1 (default) or 0" in p.stderr
-    assert "Traceback" not in p.stderr
