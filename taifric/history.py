@@ -41,6 +41,7 @@ contacts touching within two steps of the current position, all in today's candi
 stops with ``STATUS_HISTORY`` (the guard), never with wrong bits.
 """
 import math
+import warnings
 from typing import NamedTuple
 
 import numpy as np
@@ -56,6 +57,14 @@ def history_slots(tab_geom: np.ndarray, tab_cells: np.ndarray, regular: bool) ->
         return int(tab_cells.shape[2])
     reach, period = tab_geom[:, Lo.G_REACH], tab_geom[:, Lo.G_PERIOD]
     return int(max(math.floor(2.0 * reach[w] / period[w]) + 1 for w in range(2)))
+
+
+#: wall_entries, entries and pair_entry are plain Python on purpose: with N compiled in they
+#: give the compile-time ints the loops and indices need, with N a run-time number Taichi
+#: expressions. Taichi warns at every call of a non-taichi function inside a ti.func (its
+#: scope is not transformed; here there is nothing to transform): not for these three.
+warnings.filterwarnings("ignore", message=r'.*Calling non-taichi function "(history\.)?(wall_entries|entries|pair_entry)"',
+                        category=SyntaxWarning)
 
 
 def wall_entries(m, rep):

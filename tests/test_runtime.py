@@ -321,3 +321,15 @@ def test_the_front_end_pauses_the_collector_and_restores_it():
     finally:
         gc.enable()
     assert seen == [False, False]
+
+
+def test_a_tangential_run_with_pairs_prints_no_taichi_warnings(tmp_path):
+    """The tangential history's compile-time helpers (history.wall_entries, entries,
+    pair_entry) are plain Python called inside ti.funcs; Taichi's "Calling non-taichi
+    function" warning, printed at every call site while it compiles, is filtered for them."""
+    env = dict(os.environ, TI_OFFLINE_CACHE_FILE_PATH=str(tmp_path / "ticache"))  # compile here
+    p = subprocess.run([sys.executable, "-m", "taifric", "simulate", "--particles", "3", "--height", "1.3",
+                        "--box-length", "3", "--kt", "42", "--eta-t", "8.39", "--t-end", "1", "--json"],
+                       capture_output=True, text=True, env=env)
+    assert p.returncode == 0, p.stderr
+    assert "non-taichi" not in p.stderr
