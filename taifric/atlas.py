@@ -501,7 +501,7 @@ def add_parser(sub):
                    help="run every ensemble on a LocalCluster of N worker processes (127.0.0.1 only)")
     c.add_argument("--scheduler", default=None,
                    help="run every ensemble on a running cluster: tcp://HOST:PORT, tls://HOST:PORT or a scheduler file")
-    c.add_argument("--connect-timeout", type=float, default=30.0, help="seconds to reach the scheduler (30)")
+    c.add_argument("--connect-timeout", type=float, default=None, help="seconds to reach the scheduler (default 30)")
     p.set_defaults(func=run_command, mode=None)
     return p
 
@@ -533,6 +533,8 @@ def _check_args(args, names):
         raise ParameterError("--workers", f"got {args.workers}", "integers >= 1")
     if args.workers is not None and args.scheduler:
         raise ParameterError("--scheduler", "given with --workers", "one of --workers N or --scheduler ADDR")
+    if args.connect_timeout is not None and args.workers is None and not args.scheduler:
+        raise ParameterError("--connect-timeout", "needs a cluster", "--workers N or --scheduler ADDRESS")
     if args.replot and (args.workers is not None or args.scheduler or args.only or args.followup):
         raise ParameterError("--replot", "runs nothing", "without --workers, --scheduler, --only, --followup")
     if args.followup and args.only is not None:

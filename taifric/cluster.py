@@ -487,10 +487,12 @@ def prepare(client):
 
 @contextlib.contextmanager
 def connect(workers: int | None = None, scheduler: str | None = None, threads: int | None = None,
-            timeout: float = 30.0, dask_config: str | None = None, log=_stderr):
+            timeout: float | None = None, dask_config: str | None = None, log=_stderr):
     """A Client on a LocalCluster of ``workers`` processes (127.0.0.1 only, dashboard too) or
-    on the running ``scheduler``; workers checked and their Taichi started. Closes on exit."""
+    on the running ``scheduler``; workers checked and their Taichi started. Closes on exit.
+    ``timeout``: seconds to reach the scheduler (None: CONNECT_TIMEOUT_S)."""
     import dask
+    timeout = CONNECT_TIMEOUT_S if timeout is None else timeout
     if dask_config:
         import yaml
         try:
@@ -532,6 +534,14 @@ def connect(workers: int | None = None, scheduler: str | None = None, threads: i
 
 
 # ---------------------------------------------------------------------- command line
+#: seconds a client waits to reach the scheduler unless --connect-timeout says otherwise
+CONNECT_TIMEOUT_S = 30.0
+
+#: options that only mean something with --workers or --scheduler (their defaults: None, so
+#: a given one is seen and refused without a cluster instead of being ignored)
+CLUSTER_ONLY = ("checkpoint_dir", "dask_config", "connect_timeout", "task_replicas")
+
+
 def add_cluster_arguments(parser, resume: bool = False, checkpoint_every: bool = False):
     """The cluster options of an ensemble command (``resume``/``checkpoint_every``: also add
     ``--resume`` and ``--checkpoint-every``, for commands that do not have them yet)."""
@@ -542,7 +552,8 @@ def add_cluster_arguments(parser, resume: bool = False, checkpoint_every: bool =
     g.add_argument("--scheduler", default=None,
                    help="run on a running cluster: tcp://HOST:PORT, tls://HOST:PORT or a scheduler file")
     g.add_argument("--dask-config", default=None, help="YAML of Dask settings (TLS certificates for tls://)")
-    g.add_argument("--connect-timeout", type=float, default=30.0, help="seconds to reach the scheduler (30)")
+    g.add_argument("--connect-timeout", type=float, default=None,
+                   help=f"seconds to reach the scheduler (default {CONNECT_TIMEOUT_S:g})")
     g.add_argument("--checkpoint-dir", default=None,
                    help="shared folder: every task checkpoints there and resumes from it")
     g.add_argument("--task-replicas", type=int, default=None, help="replicas per task (default: by cost)")
@@ -556,8 +567,8 @@ def add_cluster_arguments(parser, resume: bool = False, checkpoint_every: bool =
 def wanted(args) -> bool:
     """Whether the options ask for a cluster run (else the single-process path, unchanged)."""
     resume = getattr(args, "resume", None)
-    return bool(args.workers is not None or args.scheduler or args.checkpoint_dir
-                or (resume and os.path.isdir(resume)))
+    return bool(args.workers is not None or args.scheduler or (resume and os.path.isdir(resume))
+                or any(getattr(args, name, None) is not None for name in CLUSTER_ONLY))
 
 
 def _write_command(directory, command, argv):
@@ -611,7 +622,8 @@ def check_options(args):
     if args.workers is not None and args.scheduler:
         raise ParameterError("--workers", "given with --scheduler", "one of --workers N, --scheduler ADDRESS")
     if args.workers is None and not args.scheduler:
-        raise ParameterError("--checkpoint-dir", "needs a cluster", "--workers N or --scheduler ADDRESS")
+        given = next((name for name in CLUSTER_ONLY if getattr(args, name, None) is not None), "checkpoint_dir")
+        raise ParameterError("--" + given.replace("_", "-"), "needs a cluster", "--workers N or --scheduler ADDRESS")
     if args.workers is not None and (int(args.workers) != args.workers or args.workers < 1):
         raise ParameterError("--workers", f"got {args.workers!r}", "integers >= 1")
     if args.scheduler:

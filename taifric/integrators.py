@@ -13,6 +13,8 @@
 The kernel bodies live in :mod:`taifric.kernels`; this module holds the names and the
 measured defaults.
 """
+import numpy as np
+
 from .errors import ParameterError
 
 INTEGRATORS = ("rk4-event", "rk4", "verlet")
@@ -61,3 +63,17 @@ def check_integrator(name: str) -> str:
     if name not in INTEGRATORS:
         raise ParameterError("integrator", f"unknown integrator {name!r}", ", ".join(INTEGRATORS))
     return name
+
+
+def stage_steps(stages, dt: float, max_steps: int) -> np.ndarray:
+    """The protocol's stages (rows of begin, average-from, end, in t.u.) as step numbers of
+    ``dt``, each boundary rounded to the nearest step; refused in one line when the run
+    would pass ``max_steps`` steps (the kernels' counters) or a stage's averaging window
+    holds no step."""
+    steps = np.rint(np.array(stages, dtype=float) / dt)   # float first: a cast past int64 is garbage
+    if not steps[-1, 2] <= max_steps:
+        raise ParameterError("t_end", f"{steps[-1, 2]:.3g} steps of dt = {dt}", f"at most {max_steps} steps")
+    if np.any(steps[:, 2] <= steps[:, 1]):
+        shortest = float(np.min(np.diff(np.array(stages, dtype=float)[:, 1:], axis=1)))
+        raise ParameterError("dt", f"{dt} leaves an empty averaging window", f"below the shortest window, {shortest:g}")
+    return steps.astype(np.int64)

@@ -33,7 +33,7 @@ from . import runtime
 from .errors import ParameterError, check_positive
 from .geometry import build_wall_tables
 from .integrators import (INTEGRATORS, STABILITY_FACTOR, TANGENTIAL_STABILITY, check_integrator,
-                          default_dt, tangential_rate)
+                          default_dt, tangential_rate, stage_steps)
 from .kernels import Features
 from .scene import Scene, scene_list
 from .state import EngineState
@@ -270,15 +270,10 @@ class Simulation:
         if n_sched not in (1, S):
             raise ParameterError("stage_duration", f"{S} stages for a schedule of {n_sched}", f"{n_sched}")
         # stage boundaries fall on steps: rounded to the nearest step, and reported as such
-        steps = np.rint(np.array(stages) / self.dt).astype(np.int64)
+        steps = stage_steps(stages, self.dt, Lo.MAX_STEPS)
         self.stage_times = steps * self.dt
-        if np.any(steps[:, 2] <= steps[:, 1]):
-            raise ParameterError("dt", f"{self.dt} leaves an empty averaging window",
-                                 f"below the shortest window, {float(np.min(np.diff(np.array(stages)[:, 1:], axis=1))):g}")
-        self.stage_steps = steps.astype(np.int64)
+        self.stage_steps = steps
         self.n_steps = int(steps[-1, 2])
-        if self.n_steps > Lo.MAX_STEPS:
-            raise ParameterError("t_end", f"{self.n_steps} steps of dt = {self.dt}", f"at most {Lo.MAX_STEPS} steps")
 
         rec_cols = sum(Lo.columns(q, n) for q in self.record_names)
         rec_steps = 0

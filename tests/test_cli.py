@@ -117,6 +117,10 @@ def one_line(out):
     (["--output", "/tmp"], ["--output", "folder"]),
     (["--checkpoint", "/nonexistent/c.npz", "--checkpoint-every", "1"], ["--checkpoint", "does not exist"]),
     (["--resume", "ck.npz", "--height", "1.5"], ["--height", "--resume"]),
+    (["--t-end", "1e30"], ["t_end", "2e+32 steps", "at most"]),         # once a garbage int64 cast
+    (["--connect-timeout", "5"], ["--connect-timeout", "needs a cluster"]),   # once silently ignored
+    (["--task-replicas", "0"], ["--task-replicas", "needs a cluster"]),
+    (["--dask-config", "tls.yaml"], ["--dask-config", "needs a cluster"]),
 ])
 def test_every_bad_option_is_one_line_naming_it_with_status_2(args, names):
     out = taifric("simulate", "--t-end", "10", *args, check=False)
