@@ -1,6 +1,7 @@
 """Taichi initialisation: once per process, never at import time."""
 from __future__ import annotations
 
+import contextlib
 import os
 
 import taichi as ti
@@ -47,7 +48,6 @@ def init(arch: str = "cpu", precision: str = "f64", threads: int | None = None, 
                   log_level=ti.WARN if quiet else ti.INFO)
     if threads is not None:
         kwargs["cpu_max_num_threads"] = int(threads)
-    import contextlib
     import sys
 
     taichi_patches.check_setting()
@@ -65,20 +65,64 @@ def init(arch: str = "cpu", precision: str = "f64", threads: int | None = None, 
         raise ParameterError("arch", "CUDA is not available on this machine", "cpu")
     _state.update(initialised=True, arch=arch, precision=precision,
                   threads=None if threads is None else int(threads))
+    with _offline_cache_lock(exclusive=False):
+        _open_offline_cache()
     import atexit
     atexit.register(_write_offline_cache)
 
 
+@ti.kernel
+def _open_offline_cache():
+    """An empty kernel, launched once by ``init``: Taichi reads its offline cache's index at a
+    process's first compile, and this makes that happen under ``_offline_cache_lock``."""
+    pass
+
+
+@contextlib.contextmanager
+def _offline_cache_lock(exclusive: bool):
+    """An flock on ``taifric.lock`` in Taichi's offline-cache folder, shared while a process
+    reads the cache's index (its first compile), exclusive while it writes it (at exit).
+
+    Taichi 1.7 guards that index with a lock file it tries five times, 50 ms apart, and then
+    gives up with a warning line on stderr: a process that cannot read the index compiles
+    every kernel again (a 10 t.u. ``taifric simulate``: 7.5 s instead of 0.9 s), one that
+    cannot write it loses the kernels it compiled. Under load two taifric processes met
+    there (tests in two processes, Dask workers on one machine); with this lock they wait
+    for each other instead. The operating system drops the flock of a process that dies.
+    Without fcntl (Windows) or an offline cache, it does nothing."""
+    try:
+        import fcntl
+        from taichi.lang import impl
+        cfg = impl.current_cfg()
+        folder = cfg.offline_cache_file_path if cfg.offline_cache else None
+        fd = None
+        if folder:
+            os.makedirs(folder, exist_ok=True)
+            fd = os.open(os.path.join(folder, "taifric.lock"), os.O_RDWR | os.O_CREAT, 0o644)
+    except (ImportError, OSError):
+        fd = None
+    if fd is None:
+        yield
+        return
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX if exclusive else fcntl.LOCK_SH)
+        yield
+    finally:
+        os.close(fd)  # closing the descriptor releases the flock
+
+
 def _write_offline_cache():
     """At exit, finalize Taichi's program: that is when Taichi 1.7 writes the kernels this
-    process compiled to its offline cache. Taichi leaves it to the C++ Program's destructor
-    at interpreter teardown, and since the lanes' rk4-event modules (d7105dd) that destructor
-    no longer ran there (measured: no cache file written, so every process compiled its
-    kernels again: a 10 t.u. ``taifric simulate`` took 7 s instead of 0.9 s)."""
+    process compiled to its offline cache (under ``_offline_cache_lock``). Taichi leaves it to
+    the C++ Program's destructor at interpreter teardown, and since the lanes' rk4-event
+    modules (d7105dd) that destructor no longer ran there (measured: no cache file written, so
+    every process compiled its kernels again: a 10 t.u. ``taifric simulate`` took 7 s instead
+    of 0.9 s)."""
     from taichi.lang import impl
     runtime = impl.get_runtime()
     if runtime.prog is not None:
-        runtime.clear()
+        with _offline_cache_lock(exclusive=True):
+            runtime.clear()
 
 
 def light_compile() -> bool:

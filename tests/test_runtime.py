@@ -163,6 +163,41 @@ def test_a_run_leaves_its_kernels_in_the_offline_cache(tmp_path):
     assert kernel_files() == first
 
 
+# another taifric process writing the cache's index at its exit, as Taichi does it: under
+# taifric's flock, Taichi's own lock file held for longer than Taichi waits for it (200 ms)
+_WRITER_AT_EXIT = textwrap.dedent("""
+    import fcntl, os, sys, time
+    folder = sys.argv[1]
+    fd = os.open(os.path.join(folder, "taifric.lock"), os.O_RDWR | os.O_CREAT)
+    fcntl.flock(fd, fcntl.LOCK_EX)
+    taichi_lock = os.path.join(folder, "ticache.lock")
+    open(taichi_lock, "w").close()
+    print("holding", flush=True)
+    time.sleep(4.0)
+    os.remove(taichi_lock)
+""")
+
+
+def test_a_process_starting_while_another_writes_the_cache_waits_and_loads_from_it(tmp_path):
+    """Taichi gives up on its cache lock after 200 ms (a warning line, then every kernel
+    compiled again); a taifric process that starts while another writes the cache's index
+    waits for it under taifric's flock, prints nothing, and compiles nothing new."""
+    folder = tmp_path / "ticache"
+    env = dict(os.environ, TI_OFFLINE_CACHE_FILE_PATH=str(folder))
+    cmd = [sys.executable, "-m", "taifric", "simulate", "--t-end", "1", "--json"]
+    subprocess.run(cmd, check=True, capture_output=True, env=env)
+    first = sorted(p.name for p in folder.glob("*.tic"))
+    writer = subprocess.Popen([sys.executable, "-c", _WRITER_AT_EXIT, str(folder)], stdout=subprocess.PIPE, text=True)
+    try:
+        assert writer.stdout.readline().strip() == "holding"
+        p = subprocess.run(cmd, capture_output=True, text=True, env=env)
+    finally:
+        writer.wait(timeout=30)
+    assert p.returncode == 0, p.stderr
+    assert [line for line in p.stderr.splitlines() if "ock" in line] == [], p.stderr
+    assert sorted(p.name for p in folder.glob("*.tic")) == first
+
+
 # ---------------------------------------------------------------------- the front-end patches
 _KEYS_SCRIPT = textwrap.dedent("""
     import sys, numpy as np, taichi as ti, taifric as tf
