@@ -19,7 +19,7 @@ from . import layout as Lo
 from .flags import record_event, set_flag, sync_flags
 from .integrators import MAX_SUBSTEPS
 from .scan import Visitor, overlap_of, pair_separation, scan_contacts, wall_keys, wall_overlap_of
-from .steppers import copy_xi, rk4
+from .steppers import assign_state, copy_xi, rk4, workspace
 
 
 class _CrossingEnv(NamedTuple):
@@ -77,7 +77,18 @@ def rk4_event(m: ti.template(), geo: ti.template(), rep: ti.template(), log: ti.
               h, t, v_now, eta_t_now, tolerance, synced):
     """Advance y (in place) over h with event location. ``synced``: the flags already match δ
     at the start (the previous step ended on a clean scan). Returns (F, N, δmax, E_el at the
-    start, whether the end state is clean)."""
+    start, whether the end state is clean). RK4's vectors made here (the lanes' scalar steps:
+    N compiled in, where they are registers); the kernel's step loop calls
+    :func:`rk4_event_with` with vectors made once per call."""
+    work = ti.static(workspace(m))
+    return rk4_event_with(m, geo, rep, log, y, work, h, t, v_now, eta_t_now, tolerance, synced)
+
+
+@ti.func
+def rk4_event_with(m: ti.template(), geo: ti.template(), rep: ti.template(), log: ti.template(), y: ti.template(),
+                   work: ti.template(), h, t, v_now, eta_t_now, tolerance, synced):
+    """:func:`rk4_event` with the caller's steppers.Work vectors (each trial's end state goes to
+    work.end)."""
     first_pair = wall_keys(m, geo)
     remaining = h
     elapsed = 0.0
@@ -104,7 +115,7 @@ def rk4_event(m: ti.template(), geo: ti.template(), rep: ti.template(), log: ti.
         if need_sync:
             sync_flags(m, geo, rep, log, y, t + elapsed, tolerance)
             need_sync = False
-        y_end, F1, N1, d1, e1 = rk4(m, geo, rep, y, trial, v_now, eta_t_now)
+        F1, N1, d1, e1 = rk4(m, geo, rep, y, work.end, work, trial, v_now, eta_t_now)
         if first:
             F = F1
             N = N1
@@ -117,7 +128,7 @@ def rk4_event(m: ti.template(), geo: ti.template(), rep: ti.template(), log: ti.
             accept = True
             toggle = True
         elif not searching:
-            key, ga, gb = earliest_crossing(m, geo, rep, y, y_end)
+            key, ga, gb = earliest_crossing(m, geo, rep, y, work.end)
             if key < 0 or sub >= MAX_SUBSTEPS - 1:
                 accept = True
                 clean = key < 0
@@ -140,7 +151,7 @@ def rk4_event(m: ti.template(), geo: ti.template(), rep: ti.template(), log: ti.
                     toggle = True
         else:
             iterations += 1
-            gm = overlap_of(m, geo, y_end, key)
+            gm = overlap_of(m, geo, work.end, key)
             at_tb = (1 if gm > 0.0 else 0) == new_flag
             if at_tb:
                 tb = trial
@@ -166,7 +177,7 @@ def rk4_event(m: ti.template(), geo: ti.template(), rep: ti.template(), log: ti.
                     finalizing = True
                     trial = tb
         if accept:
-            y = y_end
+            assign_state(m, geo.n, y, work.end)
             copy_xi(m, rep, Lo.S_STATE, Lo.S_END)
             if toggle:
                 set_flag(m, rep, key, new_flag, first_pair)

@@ -27,14 +27,14 @@ import taichi as ti
 
 from . import history
 from . import layout as Lo
-from .event_rk4 import rk4_event
+from .event_rk4 import rk4_event_with
 from .flags import Log, init_flags, sync_flags
 from .loops import RunTimeRange
 from .noise import kick_registers
 from .rhs import Replica, _visitor, contact_tally, derivative, tally_visitor
 from .runtime import compile_settings
 from .scan import Geometry, pair_separation, wall_keys, wall_table
-from .steppers import copy_xi, rk4, verlet
+from .steppers import copy_xi, rk4, verlet, workspace
 
 #: Iterations of the padded outer loop per replica. Taichi 1.7's CPU backend hands a
 #: range-for to its threads in blocks; with a loop of only R iterations all of them
@@ -113,8 +113,8 @@ class Model:
         self.size = Lo.state_size(self.n)
         self.state_vector = ti.types.vector(self.size, float)
         self.particle_vector = ti.types.vector(self.n, float)
-        self.ForceSum = ti.types.struct(dydt=self.state_vector, force=vec2, torque=float, resistance=float,
-                                        normal=float, deepest=float, elastic=float)
+        self.ForceSum = ti.types.struct(force=vec2, torque=float, resistance=float, normal=float, deepest=float,
+                                        elastic=float)
         self.Overlap = ti.types.struct(key=ti.i32, overlap=float)
         self.Crossing = ti.types.struct(key=ti.i32, frac=float, start=float, end=float)
         self.force_visitor = _visitor(self)
@@ -439,6 +439,8 @@ def _build_registers(m: Model, block: int):
                     dydt = m.state_vector(0.0)
                     if ti.static(m.verlet):
                         dydt = load_replica(m, y_arr, Lo.S_K1, r, geo.n)
+                    # RK4's vectors, reused by every step (steppers.Work)
+                    work = ti.static(workspace(m))
                     deepest = fst[r, Lo.F_DEEPEST]
                     stage = ist[r, Lo.I_STAGE]
                     while stage < n_stages - 1 and step_begin >= stage_steps[stage, Lo.ST_END]:
@@ -486,8 +488,8 @@ def _build_registers(m: Model, block: int):
                         F = 0.0
                         deep = 0.0
                         if ti.static(m.event):
-                            F, _, deep, _, synced = rk4_event(m, geo, rep, log, y, dt, t, v_now, eta_t_now,
-                                                              tolerance, synced)
+                            F, _, deep, _, synced = rk4_event_with(m, geo, rep, log, y, work, dt, t, v_now,
+                                                                   eta_t_now, tolerance, synced)
                         elif ti.static(m.verlet):
                             if refresh:
                                 dydt, _, _, _, _ = derivative(m, geo, rep, y, Lo.S_STATE, Lo.S_K1, v_now, eta_t_now)
@@ -496,10 +498,7 @@ def _build_registers(m: Model, block: int):
                             if ti.static(m.track):
                                 sync_flags(m, geo, rep, log, y, t + dt, 0.0)
                         else:
-                            y_end, F_start, _, deep_step, _ = rk4(m, geo, rep, y, dt, v_now, eta_t_now)
-                            F = F_start
-                            deep = deep_step
-                            y = y_end
+                            F, _, deep, _ = rk4(m, geo, rep, y, y, work, dt, v_now, eta_t_now)
                             copy_xi(m, rep, Lo.S_STATE, Lo.S_END)
                             if ti.static(m.track):
                                 sync_flags(m, geo, rep, log, y, t + dt, 0.0)

@@ -2,10 +2,12 @@
 
 ``derivative(m, geo, rep, y, xi_src, xi_dst, v_now, eta_t_now)`` takes the state y (a local
 vector in the layout of :mod:`taifric.layout`) and returns (dy/dt, F, N, deepest overlap,
-elastic energy); F and N are the resistance and the normal force on the upper wall
-(MODEL.md, Observables). With tangential springs it writes dξ/dt of every contact into slot
-``xi_dst`` of the history entries ``rep.hist`` (ξ itself is read from slot ``xi_src``), kept
-in local variables for the whole call (:mod:`taifric.history`).
+elastic energy); ``derivative_into(m, geo, rep, y, dydt, ...)`` writes dy/dt into a vector of
+the caller instead, over the entries in use only (the run-time-N RK4's form). F and N are the
+resistance and the normal force on the upper wall (MODEL.md, Observables). With tangential
+springs it writes dξ/dt of every contact into slot ``xi_dst`` of the history entries
+``rep.hist`` (ξ itself is read from slot ``xi_src``), kept in local variables for the whole
+call (:mod:`taifric.history`).
 
 Which contacts act: δ > 0 at y, or, for rk4-event, the frozen contact flags.
 
@@ -52,6 +54,7 @@ class _Env(NamedTuple):
     xi_dst: object
     damping_t: object
     wall_velocity: object
+    dydt: object  # the rates the force visitor sums into (a caller's local vector; None: the tally)
 
 
 @ti.func
@@ -124,7 +127,7 @@ def contact_tally(m: ti.template(), geo: ti.template(), rep: ti.template(), y: t
     """(contacts [N], Σ |f_n| [N]) of each particle at y: the record columns contacts, contact_load."""
     acc = m.Tally(count=m.particle_vector(0.0), load=m.particle_vector(0.0))
     wall_velocity = y[m.wb + Lo.WV]
-    env = ti.static(_Env(rep, y, geo.radius, 0, 0, 0.0, wall_velocity))
+    env = ti.static(_Env(rep, y, geo.radius, 0, 0, 0.0, wall_velocity, None))
     scan_contacts(m, geo, y, m.tally_visitor, acc, env)
     return acc.count, acc.load
 
@@ -168,9 +171,9 @@ def _visitor(m):
         @ti.func
         def after_walls(acc: ti.template(), env: ti.template(), i: ti.template()):
             b = Lo.PARTICLE_STRIDE * i
-            acc.dydt[b + Lo.PVX] += acc.force.x
-            acc.dydt[b + Lo.PVY] += acc.force.y
-            acc.dydt[b + Lo.POM] += acc.torque
+            env.dydt[b + Lo.PVX] += acc.force.x
+            env.dydt[b + Lo.PVY] += acc.force.y
+            env.dydt[b + Lo.POM] += acc.torque
             acc.force = vec2(0.0, 0.0)
             acc.torque = 0.0
 
@@ -202,12 +205,12 @@ def _visitor(m):
                 if ti.static(m.tangential_spring):
                     env.rep.hist.val[env.xi_dst, history.pair_entry(m, env.rep, i, j)] = slip
                 if ti.static(m.tangential and m.rotation):
-                    acc.dydt[b + Lo.POM] += lever_arm(radius_i, overlap, m.contact_lever) * ft
-                    acc.dydt[bj + Lo.POM] += lever_arm(radius_j, overlap, m.contact_lever) * ft
-                acc.dydt[b + Lo.PVX] += f.x
-                acc.dydt[b + Lo.PVY] += f.y
-                acc.dydt[bj + Lo.PVX] -= f.x
-                acc.dydt[bj + Lo.PVY] -= f.y
+                    env.dydt[b + Lo.POM] += lever_arm(radius_i, overlap, m.contact_lever) * ft
+                    env.dydt[bj + Lo.POM] += lever_arm(radius_j, overlap, m.contact_lever) * ft
+                env.dydt[b + Lo.PVX] += f.x
+                env.dydt[b + Lo.PVY] += f.y
+                env.dydt[bj + Lo.PVX] -= f.x
+                env.dydt[bj + Lo.PVY] -= f.y
 
     return Forces
 
@@ -216,32 +219,50 @@ def _visitor(m):
 def derivative(m: ti.template(), geo: ti.template(), rep: ti.template(), y: ti.template(), xi_src: ti.template(),
                xi_dst: ti.template(), v_now, eta_t_now):
     """dy/dt at y (and dξ/dt into slot xi_dst of rep.hist, ξ read from slot xi_src: layout's slot
-    numbers, compile time); returns (dy/dt, F, N, δmax, E_el)."""
-    acc = m.ForceSum(dydt=m.state_vector(0.0), force=vec2(0.0, 0.0), torque=0.0, resistance=0.0,
-                     normal=0.0, deepest=0.0, elastic=0.0)
+    numbers, compile time); returns (dy/dt, F, N, δmax, E_el): :func:`derivative_into` a fresh
+    vector (its padding, with N a run-time number, zero)."""
+    dydt = m.state_vector(0.0)
+    F, N, deep, elastic = derivative_into(m, geo, rep, y, dydt, xi_src, xi_dst, v_now, eta_t_now)
+    return dydt, F, N, deep, elastic
+
+
+@ti.func
+def derivative_into(m: ti.template(), geo: ti.template(), rep: ti.template(), y: ti.template(),
+                    dydt: ti.template(), xi_src: ti.template(), xi_dst: ti.template(), v_now, eta_t_now):
+    """dy/dt at y written into the caller's vector dydt (dydt must not be y), every entry in use:
+    the 6 components of each of the state's particles and the wall block; with N a run-time
+    number the padding after the state's particles is left as it was (no stage of a step
+    clears or copies the whole padded vector). dξ/dt into slot xi_dst of rep.hist, ξ read from
+    slot xi_src. Returns (F, N, δmax, E_el). The force components start at 0.0 and sum the
+    contacts in the scan's order, as a cleared vector would."""
+    acc = m.ForceSum(force=vec2(0.0, 0.0), torque=0.0, resistance=0.0, normal=0.0, deepest=0.0, elastic=0.0)
     wall_velocity = y[m.wb + Lo.WV]
     for i in ti.static(m.particles(geo.n)):
         b = Lo.PARTICLE_STRIDE * i
-        acc.dydt[b + Lo.PX] = y[b + Lo.PVX]
-        acc.dydt[b + Lo.PY] = y[b + Lo.PVY]
+        dydt[b + Lo.PX] = y[b + Lo.PVX]
+        dydt[b + Lo.PY] = y[b + Lo.PVY]
         if ti.static(m.rotation):
-            acc.dydt[b + Lo.PTH] = y[b + Lo.POM]
+            dydt[b + Lo.PTH] = y[b + Lo.POM]
+        else:
+            dydt[b + Lo.PTH] = 0.0
+        for c in ti.static((Lo.PVX, Lo.PVY, Lo.POM)):  # the force sums
+            dydt[b + c] = 0.0
     if ti.static(m.tangential_spring):
         history.clear(m, rep, xi_dst)
-    env = ti.static(_Env(rep, y, geo.radius, xi_src, xi_dst, eta_t_now, wall_velocity))
+    env = ti.static(_Env(rep, y, geo.radius, xi_src, xi_dst, eta_t_now, wall_velocity, dydt))
     scan_contacts(m, geo, y, m.force_visitor, acc, env)
     for i in ti.static(m.particles(geo.n)):
         b = Lo.PARTICLE_STRIDE * i
-        acc.dydt[b + Lo.PVX] = acc.dydt[b + Lo.PVX] / rep.mass[i]
-        acc.dydt[b + Lo.PVY] = acc.dydt[b + Lo.PVY] / rep.mass[i]
+        dydt[b + Lo.PVX] = dydt[b + Lo.PVX] / rep.mass[i]
+        dydt[b + Lo.PVY] = dydt[b + Lo.PVY] / rep.mass[i]
         if ti.static(m.rotation):
-            acc.dydt[b + Lo.POM] = acc.dydt[b + Lo.POM] / rep.inertia[i]
+            dydt[b + Lo.POM] = dydt[b + Lo.POM] / rep.inertia[i]
         else:
-            acc.dydt[b + Lo.POM] = 0.0
-    acc.dydt[m.wb + Lo.WX] = wall_velocity
-    acc.dydt[m.wb + Lo.WV] = wall_acceleration(m.drive, acc.resistance, rep.external_force, rep.wall_mass,
-                                               rep.spring, y[m.wb + Lo.WP], y[m.wb + Lo.WX])
-    acc.dydt[m.wb + Lo.WP] = v_now
-    acc.dydt[m.wb + Lo.WIF] = acc.resistance
-    acc.dydt[m.wb + Lo.WIN] = acc.normal
-    return acc.dydt, acc.resistance, acc.normal, acc.deepest, acc.elastic
+            dydt[b + Lo.POM] = 0.0
+    dydt[m.wb + Lo.WX] = wall_velocity
+    dydt[m.wb + Lo.WV] = wall_acceleration(m.drive, acc.resistance, rep.external_force, rep.wall_mass,
+                                           rep.spring, y[m.wb + Lo.WP], y[m.wb + Lo.WX])
+    dydt[m.wb + Lo.WP] = v_now
+    dydt[m.wb + Lo.WIF] = acc.resistance
+    dydt[m.wb + Lo.WIN] = acc.normal
+    return acc.resistance, acc.normal, acc.deepest, acc.elastic

@@ -1,7 +1,9 @@
 """One step of the fixed-step integrators, written against one right-hand side.
 
-``rk4(m, geo, rep, y, h, v, eta_t)`` and ``verlet(m, geo, rep, y, dydt, h, v, eta_t)``
-take the state y as a local vector (registers) and call :func:`taifric.rhs.derivative`;
+``rk4(m, geo, rep, y, out, work, h, v, eta_t)`` (the end state into out; ``work`` the
+:class:`Work` vectors of the replica, from :func:`workspace`) and ``verlet(m, geo, rep, y,
+dydt, h, v, eta_t)`` take the state y as a local vector (registers) and call the right-hand
+side of :mod:`taifric.rhs`;
 the event-located RK4 is :mod:`taifric.event_rk4`. Names, defaults and the dt policy are
 in :mod:`taifric.integrators`.
 
@@ -9,11 +11,13 @@ The tangential history ξ (tangential springs only) is integrated alongside, in 
 of the local history entries ``rep.hist`` (:mod:`taifric.history`): S_STATE holds ξ, S_TMP a
 stage's ξ, S_K1..S_K4 the rates, S_END the end of an RK4 step.
 """
+from typing import NamedTuple
+
 import taichi as ti
 
 from . import history
 from . import layout as Lo
-from .rhs import derivative
+from .rhs import derivative, derivative_into
 
 
 @ti.func
@@ -30,6 +34,27 @@ def copy_xi(m: ti.template(), rep: ti.template(), dst: ti.template(), src: ti.te
         history.copy(m, rep, dst, src)
 
 
+class Work(NamedTuple):
+    """RK4's state vectors, made once per replica and call (:func:`workspace`) and reused by
+    every step: with N a run-time number a vector made inside the step would be cleared (or
+    copied) whole, padding and all, at every step."""
+
+    stage: object     # the state of stages 2-4 (run-time N)
+    rates: object     # dy/dt of stages 2-4 (run-time N)
+    weighted: object  # k1 + 2 k2 + 2 k3 + k4, summed left to right (run-time N)
+    end: object       # the state at the end of a trial step (rk4_event)
+
+
+@ti.func
+def workspace(m: ti.template()):
+    """A :class:`Work` of fresh state vectors (hold it with ``ti.static``: references, not copies)."""
+    stage = m.state_vector(0.0)
+    rates = m.state_vector(0.0)
+    weighted = m.state_vector(0.0)
+    end = m.state_vector(0.0)
+    return ti.static(Work(stage, rates, weighted, end))  # (static: a plain NamedTuple of the four)
+
+
 @ti.func
 def scaled_into(m: ti.template(), n: ti.template(), out: ti.template(), x: ti.template(), a, z: ti.template()):
     """out = x + a z, in place, entry by entry over the n particles in use and the wall block (N a
@@ -44,53 +69,89 @@ def scaled_into(m: ti.template(), n: ti.template(), out: ti.template(), x: ti.te
 
 
 @ti.func
-def rk4(m: ti.template(), geo: ti.template(), rep: ti.template(), y: ti.template(), h, v_now, eta_t_now):
-    """Classic RK4 from y (ξ in S_STATE) over h; ξ at the end goes to S_END.
+def assign_state(m: ti.template(), n: ti.template(), out: ti.template(), x: ti.template()):
+    """out = x: N compiled in, the whole vector; N a run-time number, the entries in use."""
+    if ti.static(m.runtime):
+        for i in ti.static(m.particles(n)):
+            for c in ti.static(range(Lo.PARTICLE_STRIDE)):
+                out[Lo.PARTICLE_STRIDE * i + c] = x[Lo.PARTICLE_STRIDE * i + c]
+        for c in ti.static(range(Lo.WALL_BLOCK)):
+            out[m.wb + c] = x[m.wb + c]
+    else:
+        out = x
 
-    Returns (y at the end, F, N, E_el at the start, δmax over the stages). The four stages are
-    unrolled (measured: 15 % faster than a loop around one inlined right-hand side). N compiled
-    in: whole-vector expressions (scalarised); N a run-time number: the same operations in
-    place over the entries in use (``scaled_into``), so the padding costs no vector copies.
-    (The element-wise form with N compiled in lost one stage's term under Taichi's full IR
-    passes, measured, hence the two forms.)
+
+@ti.func
+def rk4(m: ti.template(), geo: ti.template(), rep: ti.template(), y: ti.template(), out: ti.template(),
+        work: ti.template(), h, v_now, eta_t_now):
+    """Classic RK4 from y (ξ in S_STATE) over h into out (out may be y); ξ at the end goes to S_END.
+
+    Returns (F, N, E_el at the start, δmax over the stages). The four stages are unrolled
+    (measured: 15 % faster than a loop around one inlined right-hand side). N compiled in:
+    whole-vector expressions (scalarised; ``work`` unused); N a run-time number:
+    :func:`_rk4_in_place`, the same operations over the entries in use. (The element-wise form
+    with N compiled in lost one stage's term under Taichi's full IR passes, measured, hence the
+    two forms.)
     """
     F = 0.0
     N = 0.0
     deep = 0.0
     el = 0.0
-    stage_state = y
-    weighted = m.state_vector(0.0)  # k1 + 2 k2 + 2 k3 + k4, summed left to right
-    for stage in ti.static(range(4)):
-        src = Lo.S_STATE if stage == 0 else Lo.S_TMP
-        k, F_s, N_s, deep_s, el_s = derivative(m, geo, rep, stage_state, src, Lo.S_K1 + stage, v_now, eta_t_now)
-        weight = ti.static(1.0 if stage in (0, 3) else 2.0)
-        if ti.static(stage == 0):
-            F = F_s
-            N = N_s
-            el = el_s
-            weighted = k
-        elif ti.static(m.runtime):
-            scaled_into(m, geo.n, weighted, weighted, weight, k)  # 1.0 k is k exactly
-        elif ti.static(stage < 3):
-            weighted = weighted + 2.0 * k
-        else:
-            weighted = weighted + k
+    if ti.static(m.runtime):
+        F, N, deep, el = _rk4_in_place(m, geo, rep, y, out, work, h, v_now, eta_t_now)
+    else:
+        stage_state = y
+        weighted = m.state_vector(0.0)  # k1 + 2 k2 + 2 k3 + k4, summed left to right
+        for stage in ti.static(range(4)):
+            src = Lo.S_STATE if stage == 0 else Lo.S_TMP
+            k, F_s, N_s, deep_s, el_s = derivative(m, geo, rep, stage_state, src, Lo.S_K1 + stage, v_now,
+                                                   eta_t_now)
+            if ti.static(stage == 0):
+                F = F_s
+                N = N_s
+                el = el_s
+                weighted = k
+            elif ti.static(stage < 3):
+                weighted = weighted + 2.0 * k
+            else:
+                weighted = weighted + k
+            deep = ti.max(deep, deep_s)
+            if ti.static(stage < 3):
+                coeff = (0.5 if stage < 2 else 1.0) * h
+                stage_state = y + coeff * k
+                combine_xi(m, rep, Lo.S_TMP, Lo.S_STATE, coeff, Lo.S_K1 + stage)
+        sixth = h / 6.0
+        if ti.static(m.tangential_spring):
+            history.rk4_end(m, rep, sixth)
+        out = y + sixth * weighted
+    return F, N, deep, el
+
+
+@ti.func
+def _rk4_in_place(m: ti.template(), geo: ti.template(), rep: ti.template(), y: ti.template(), out: ti.template(),
+                  work: ti.template(), h, v_now, eta_t_now):
+    """RK4 with N a run-time number: every vector of ``work`` written in place over the entries in
+    use (``derivative_into``, ``scaled_into``), nothing cleared or copied whole. The operations of
+    the compiled-in form, in its order (k1 is written straight into the weighted sum, stage 1
+    reads y itself, and 1.0 k4 is k4 exactly), so the same bits."""
+    F, N, deep_s, el = derivative_into(m, geo, rep, y, work.weighted, Lo.S_STATE, Lo.S_K1, v_now, eta_t_now)
+    deep = ti.max(0.0, deep_s)
+    scaled_into(m, geo.n, work.stage, y, 0.5 * h, work.weighted)
+    combine_xi(m, rep, Lo.S_TMP, Lo.S_STATE, 0.5 * h, Lo.S_K1)
+    for stage in ti.static(range(1, 4)):
+        _, _, deep_s, _ = derivative_into(m, geo, rep, work.stage, work.rates, Lo.S_TMP, Lo.S_K1 + stage, v_now,
+                                          eta_t_now)
+        scaled_into(m, geo.n, work.weighted, work.weighted, ti.static(1.0 if stage == 3 else 2.0), work.rates)
         deep = ti.max(deep, deep_s)
         if ti.static(stage < 3):
-            coeff = (0.5 if stage < 2 else 1.0) * h
-            if ti.static(m.runtime):
-                scaled_into(m, geo.n, stage_state, y, coeff, k)
-            else:
-                stage_state = y + coeff * k
+            coeff = ti.static(0.5 if stage < 2 else 1.0) * h
+            scaled_into(m, geo.n, work.stage, y, coeff, work.rates)
             combine_xi(m, rep, Lo.S_TMP, Lo.S_STATE, coeff, Lo.S_K1 + stage)
     sixth = h / 6.0
     if ti.static(m.tangential_spring):
         history.rk4_end(m, rep, sixth)
-    if ti.static(m.runtime):
-        scaled_into(m, geo.n, weighted, y, sixth, weighted)
-    else:
-        weighted = y + sixth * weighted
-    return weighted, F, N, deep, el
+    scaled_into(m, geo.n, out, y, sixth, work.weighted)
+    return F, N, deep, el
 
 
 @ti.func
