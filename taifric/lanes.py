@@ -5,12 +5,16 @@ state in scalars; a step is one long chain of dependent floating-point operation
 waits on its latencies. Here a thread takes a *lane group* of W replicas: every state
 component is a W-vector (the state a local matrix [D, W], row q holding component q of the W
 replicas), and the W independent chains run interleaved (LLVM schedules them together and
-may vectorise them). A lane cannot branch on its own, so contacts are *masked*: every
-candidate semicircle of the floor() lookup is evaluated in every lane, and a contact that
-does not act contributes ``ti.select(touching, force, 0)``. The operations of a lane are
-those of the scalar engine, in the same order (a contact that does not act adds +0.0, which
-changes no sum: sums start at +0.0 and never become -0.0), so a lane gives the scalar
-engine's bits (tests/test_lanes.py).
+may vectorise them). A lane cannot branch on its own, so contacts are *masked*: a contact
+is evaluated in every lane, and where it does not act it contributes
+``ti.select(touching, force, 0)``. Which contacts are evaluated: per wall, the candidates of
+the floor() lookup that may act in a lane (|s|² within reach, or flagged) move to the front
+in lookup order (``acting_slots``), and a slot that no lane of the group fills is skipped,
+as is a pair no lane can touch; so a group pays the square root and the divisions of a
+contact only where some lane may have it (the far semicircle of a wall a particle touches
+once is never evaluated). The operations of a lane are those of the scalar engine, in the
+same order (a contact that does not act adds +0.0, which changes no sum: sums start at +0.0
+and never become -0.0), so a lane gives the scalar engine's bits (tests/test_lanes.py).
 
 What lanes serve (``unsupported`` says why not otherwise): rk4, verlet and rk4-event, N <= 2
 (MAX_LANE_PARTICLES), regular walls, the three drives and their stage schedules, averaging
@@ -216,6 +220,8 @@ class LanesModel:
         self.window_first = ti.types.matrix(2 * self.n, self.width, float)
         self.window_touch = ti.types.matrix(2 * self.n * self.max_candidates, self.width, ti.i32)
         self.window_pair = ti.types.matrix(max(1, Lo.n_pairs(self.n)), self.width, ti.i32)
+        # the candidates of one wall that may act, in lookup order (acting_slots)
+        self.slots = ti.types.matrix(self.max_candidates, self.width, float)
 
 
 class LaneGroup(NamedTuple):
@@ -257,9 +263,31 @@ class Window(NamedTuple):
 
 
 @ti.func
+def squared_distance(sx, sy):
+    """|s|² in every lane, the radicand of :func:`contact_distance` (the same operations)."""
+    return sx * sx + sy * sy + 0.0
+
+
+@ti.func
 def contact_distance(sx, sy):
     """|s| in every lane, as the scalar scan takes it (Matrix.norm(): sqrt(x² + y² + eps), eps = 0)."""
-    return ti.sqrt(sx * sx + sy * sy + 0.0)
+    return ti.sqrt(squared_distance(sx, sy))
+
+
+#: Relative margin of ``reach_squared`` over (r_i + r_j)²: above the rounding of |s|² and of the
+#: square itself in float32 and float64 (a few units of 6e-8 at most).
+REACH_SQUARED_MARGIN = 1e-6
+
+
+@ti.func
+def reach_squared(radius_sum):
+    """A bound on |s|² below which a contact of reach r_i + r_j = ``radius_sum`` may touch.
+
+    δ = radius_sum - |s| > 0 needs |s| < radius_sum, hence |s|² < radius_sum² (``|s|`` is the
+    rounded square root of the rounded |s|², and rounding is monotone): a contact whose |s|²
+    is at least this bound does not touch, in any precision, so a lane needs no square root
+    or division to know it."""
+    return radius_sum * radius_sum * (1.0 + REACH_SQUARED_MARGIN)
 
 
 @ti.func
@@ -384,14 +412,45 @@ def window_changed(m: ti.template(), g: ti.template(), now: ti.template(), start
 
 
 @ti.func
+def acting_slots(m: ti.template(), g: ti.template(), frozen: ti.template(), i: ti.template(), w: ti.template(),
+                 u, dy, first, last):
+    """Per lane, the candidates of wall w that may act on particle i, moved to the front in
+    lookup order: (slot, count), slot [C, W] holding in row k the j of the k-th of them
+    (first + C, beyond ``last``, where a lane has fewer), count [W] how many a lane has.
+
+    "May act": with ``frozen`` (rk4-event's Window), the flagged candidates, exactly the ones
+    that act; otherwise those with |s|² below :func:`reach_squared`, a superset of the
+    touching ones (δ > 0), costing no square root or division. A lane's acting contacts keep
+    their order, so a slot taken in lookup order adds the forces as the scalar engine does, and
+    a slot that no lane fills (the far semicircle of a wall the particle touches once, or
+    every candidate of a wall out of reach) can be skipped: its contact would add +0.0."""
+    count = m.lane_int(0)
+    slot = m.slots(0.0)
+    for k in ti.static(range(m.candidates[w])):
+        slot[k, :] = first + m.candidates[w]
+    for q in ti.static(range(m.candidates[w])):
+        j = first + q
+        may_act = j <= last
+        if ti.static(_flags_frozen(frozen)):
+            may_act = may_act & (frozen_flag(m, g, frozen, i, w, j) != 0)
+        else:
+            reach = reach_squared(g.radius[i] + g.walls[w, Lo.G_RADIUS])
+            may_act = may_act & (squared_distance(u - j * g.walls[w, Lo.G_PERIOD], dy) < reach)
+        for k in ti.static(range(q + 1)):  # the q-th candidate goes to slot `count` (<= q)
+            slot[k, :] = ti.select(may_act & (count == k), j, slot[k, :])
+        count += ti.select(may_act, m.lane_int(1), m.lane_int(0))
+    return slot, count
+
+
+@ti.func
 def derivative(m: ti.template(), g: ti.template(), Y: ti.template(), v_now, frozen: ti.template()):
     """dY/dt of the W replicas at Y; returns (dY/dt, F, N, δmax, E_el), each per lane.
 
     Lane form of :func:`taifric.rhs.derivative` (same contacts, same order: walls of particle
-    0, its pairs, walls of particle 1, ...; candidates of a wall in the order of the floor()
-    lookup, the ones beyond its count masked off). ``frozen``: None (a contact acts where
-    δ > 0) or rk4-event's :class:`Window` of the step start (a contact acts where it touched
-    there: the frozen flags).
+    0, its pairs, walls of particle 1, ...; the candidates of a wall that may act in the order
+    of the floor() lookup, :func:`acting_slots`, the slots and pairs that act in no lane
+    skipped). ``frozen``: None (a contact acts where δ > 0) or rk4-event's :class:`Window` of
+    the step start (a contact acts where it touched there: the frozen flags).
     """
     dY = m.state(0.0)
     zero = m.lane(0.0)
@@ -414,23 +473,26 @@ def derivative(m: ti.template(), g: ti.template(), Y: ti.template(), v_now, froz
         fy = zero
         for w in ti.static(range(2)):
             u, dy, first, last = wall_window(m, g, Y, i, w)
-            for q in ti.static(range(m.candidates[w])):
-                j = first + q
-                sx = u - j * g.walls[w, Lo.G_PERIOD]
-                dist = contact_distance(sx, dy)
-                overlap = g.radius[i] + g.walls[w, Lo.G_RADIUS] - dist
-                touching = (overlap > 0.0) & (j <= last)
-                if ti.static(_flags_frozen(frozen)):
-                    touching = (frozen_flag(m, g, frozen, i, w, j) != 0) & (j <= last)
-                cfx, cfy, energy = masked_contact(m, g, sx, dy, dist, overlap, touching, wall_velocity * w - vx,
-                                                  0.0 - vy)
-                elastic += energy
-                deepest = ti.select(touching, ti.max(deepest, overlap), deepest)
-                fx += cfx
-                fy += cfy
-                if ti.static(w == 1):
-                    resistance += cfx
-                    normal -= cfy
+            slot, count = acting_slots(m, g, frozen, i, w, u, dy, first, last)
+            for k in ti.static(range(m.candidates[w])):
+                in_slot = count > k
+                if in_slot.any():  # else no lane has a k-th contact here: each would add +0.0
+                    j = slot[k, :]
+                    sx = u - j * g.walls[w, Lo.G_PERIOD]
+                    dist = contact_distance(sx, dy)
+                    overlap = g.radius[i] + g.walls[w, Lo.G_RADIUS] - dist
+                    touching = (overlap > 0.0) & (j <= last)
+                    if ti.static(_flags_frozen(frozen)):
+                        touching = in_slot
+                    cfx, cfy, energy = masked_contact(m, g, sx, dy, dist, overlap, touching,
+                                                      wall_velocity * w - vx, 0.0 - vy)
+                    elastic += energy
+                    deepest = ti.select(touching, ti.max(deepest, overlap), deepest)
+                    fx += cfx
+                    fy += cfy
+                    if ti.static(w == 1):
+                        resistance += cfx
+                        normal -= cfy
         dY[b + Lo.PVX, :] = dY[b + Lo.PVX, :] + fx
         dY[b + Lo.PVY, :] = dY[b + Lo.PVY, :] + fy
         dY[b + Lo.POM, :] = dY[b + Lo.POM, :] + 0.0
@@ -439,19 +501,23 @@ def derivative(m: ti.template(), g: ti.template(), Y: ti.template(), v_now, froz
                 bk = Lo.PARTICLE_STRIDE * k
                 dx = minimum_image(Y[b + Lo.PX, :] - Y[bk + Lo.PX, :], g.box_length)
                 dy_pair = Y[b + Lo.PY, :] - Y[bk + Lo.PY, :]
-                dist = contact_distance(dx, dy_pair)
-                overlap = g.radius[i] + g.radius[k] - dist
-                touching = overlap > 0.0
+                may_act = squared_distance(dx, dy_pair) < reach_squared(g.radius[i] + g.radius[k])
                 if ti.static(_flags_frozen(frozen)):
-                    touching = frozen.pair[ti.static(pair_index(m, i, k)), :] != 0
-                cfx, cfy, energy = masked_contact(m, g, dx, dy_pair, dist, overlap, touching,
-                                                  Y[bk + Lo.PVX, :] - vx, Y[bk + Lo.PVY, :] - vy)
-                elastic += energy
-                deepest = ti.select(touching, ti.max(deepest, overlap), deepest)
-                dY[b + Lo.PVX, :] = dY[b + Lo.PVX, :] + cfx
-                dY[b + Lo.PVY, :] = dY[b + Lo.PVY, :] + cfy
-                dY[bk + Lo.PVX, :] = dY[bk + Lo.PVX, :] - cfx
-                dY[bk + Lo.PVY, :] = dY[bk + Lo.PVY, :] - cfy
+                    may_act = frozen.pair[ti.static(pair_index(m, i, k)), :] != 0
+                if may_act.any():  # else the pair adds +0.0 in every lane (acting_slots)
+                    dist = contact_distance(dx, dy_pair)
+                    overlap = g.radius[i] + g.radius[k] - dist
+                    touching = overlap > 0.0
+                    if ti.static(_flags_frozen(frozen)):
+                        touching = may_act
+                    cfx, cfy, energy = masked_contact(m, g, dx, dy_pair, dist, overlap, touching,
+                                                      Y[bk + Lo.PVX, :] - vx, Y[bk + Lo.PVY, :] - vy)
+                    elastic += energy
+                    deepest = ti.select(touching, ti.max(deepest, overlap), deepest)
+                    dY[b + Lo.PVX, :] = dY[b + Lo.PVX, :] + cfx
+                    dY[b + Lo.PVY, :] = dY[b + Lo.PVY, :] + cfy
+                    dY[bk + Lo.PVX, :] = dY[bk + Lo.PVX, :] - cfx
+                    dY[bk + Lo.PVY, :] = dY[bk + Lo.PVY, :] - cfy
     for i in ti.static(range(m.n)):
         b = Lo.PARTICLE_STRIDE * i
         dY[b + Lo.PVX, :] = dY[b + Lo.PVX, :] / g.mass[i]
