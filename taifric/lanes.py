@@ -124,20 +124,15 @@ def windows_alias(tab_geom: np.ndarray, cands: tuple) -> bool:
     return any(cands[w] > 2 * int(tab_geom[w, Lo.G_COUNT]) for w in range(2))
 
 
-#: Widest lane group per (integrator, N) where W = 8 measured slower than W = 4
-#: (renders/bench/LANES.md: rk4-event N = 2, W = 8 210-232 ns against W = 4 123-137 ns).
-MAX_WIDTH = {("rk4-event", 2): 4}
-
-
-def width_for(replicas: int, threads: int, features: Optional[kernels.Features] = None) -> int:
+def width_for(replicas: int, threads: int) -> int:
     """The lane width of a run: the widest whose groups still give every thread one
     (renders/bench/LANES.md: W = 8 is 1.1-1.6x W = 4 per core, so on an idle machine two
-    groups of 4 on two cores beat one group of 8 on one), at most ``MAX_WIDTH``."""
-    widest = max(WIDTHS)
-    if features is not None:
-        widest = MAX_WIDTH.get((features.integrator, features.particles), widest)
+    groups of 4 on two cores beat one group of 8 on one). rk4-event N = 2 too since the
+    skipped contact slots: W = 8 83-91 ns per particle-step against W = 4 117-125
+    (ARCHITECTURE.md, "Replicas in lanes"; before, LLVM left most of that kernel's W = 8
+    divisions scalar and W = 8 took 204-232 ns)."""
     for width in sorted(WIDTHS, reverse=True):
-        if width <= widest and replicas >= width * threads:
+        if replicas >= width * threads:
             return width
     return min(WIDTHS)
 
@@ -161,7 +156,7 @@ def build(features: kernels.Features, mode: str = "auto", width: Optional[int] =
         if (state.rec_every > 0 or (mode == "auto" and not pays(features, R, steps_left))
                 or (features.integrator == "rk4-event" and windows_alias(state.tab_geom, cands))):
             return scalar["advance"](state, step_begin, step_end, rec, rec_first)
-        w = width if width is not None else width_for(R, _threads(), features)
+        w = width if width is not None else width_for(R, _threads())
         kernel = lanes_kernel(features, w, cands)
         lane_out = np.zeros((R, lanes_scalar.OUT_SIZE), state.y.dtype)
         with _light_optimisation():

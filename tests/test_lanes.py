@@ -185,8 +185,7 @@ def test_a_bad_lanes_option_is_a_one_line_error():
 def test_the_lane_width_gives_every_thread_a_group():
     assert lanes.width_for(8, 1) == 8 and lanes.width_for(8, 2) == 4 and lanes.width_for(16, 2) == 8
     assert lanes.width_for(3, 1) == 4
-    event2 = kernels.Features(integrator="rk4-event", particles=2, pairs=True)
-    assert lanes.width_for(64, 1, event2) == 4 and lanes.width_for(64, 1, _features()) == 8
+    assert lanes.width_for(64, 1) == 8 and lanes.width_for(64, 2) == 8
     assert lanes.candidates(np.array([[1.0, 0.5, 20, 0.975], [1.0, 0.5, 20, 1.0]])) == (2, 3)
     # rk4-event: walls of so few semicircles that one step's candidates could share a key
     assert not lanes.windows_alias(np.array([[1.0, 0.5, 1, 0.975], [1.0, 0.5, 1, 0.975]]), (2, 2))
@@ -308,9 +307,13 @@ def test_an_rk4_event_checkpoint_resumed_through_the_lanes_gives_a_straight_runs
 
 
 @pytest.mark.validate
-def test_rk4_event_lanes_of_width_8_give_the_scalar_engines_bits():
-    scenes = _event_scenes(1, 9)  # W = 8: one full group and one of a single replica
-    a, _ = _event_run(scenes, tf.Protocol(stage_duration=10.0), "off")
-    b, _ = _event_run(scenes, tf.Protocol(stage_duration=10.0), "on", width=8)
+@pytest.mark.parametrize("n", [1, 2])
+def test_rk4_event_lanes_of_width_8_give_the_scalar_engines_bits(n):
+    """W = 8 (the width "auto" takes for R >= 8 per thread, N = 2 too): 9 replicas, one full
+    group and one of a single replica."""
+    scenes = _event_scenes(n, 9)
+    protocol = tf.Protocol(stage_duration=10.0) if n == 1 else tf.Protocol(t_end=10.0)
+    a, _ = _event_run(scenes, protocol, "off")
+    b, _ = _event_run(scenes, protocol, "on", width=8)
     for name in EVENT_ARRAYS:
         assert np.array_equal(getattr(a, name), getattr(b, name)), name
