@@ -8,11 +8,12 @@ replicas), and the W independent chains run interleaved (LLVM schedules them tog
 may vectorise them). A lane cannot branch on its own, so contacts are *masked*: a contact
 is evaluated in every lane, and where it does not act it contributes
 ``ti.select(touching, force, 0)``. Which contacts are evaluated: per wall, the candidates of
-the floor() lookup that may act in a lane (|s|² within reach, or flagged) move to the front
-in lookup order (``acting_slots``), and a slot that no lane of the group fills is skipped,
-as is a pair no lane can touch; so a group pays the square root and the divisions of a
-contact only where some lane may have it (the far semicircle of a wall a particle touches
-once is never evaluated). The operations of a lane are those of the scalar engine, in the
+the floor() lookup that may touch in a lane (|s|² within reach) move to the front in lookup
+order (``acting_slots``), and a slot that no lane of the group fills is skipped; with
+rk4-event's frozen flags, a candidate that no lane flags is skipped, as is a pair that no
+lane can touch. So a group pays the square root and the divisions of a contact only where
+some lane may have it (the far semicircle of a wall every lane touches once is never
+evaluated). The operations of a lane are those of the scalar engine, in the
 same order (a contact that does not act adds +0.0, which changes no sum: sums start at +0.0
 and never become -0.0), so a lane gives the scalar engine's bits (tests/test_lanes.py).
 
@@ -407,33 +408,27 @@ def window_changed(m: ti.template(), g: ti.template(), now: ti.template(), start
 
 
 @ti.func
-def acting_slots(m: ti.template(), g: ti.template(), frozen: ti.template(), i: ti.template(), w: ti.template(),
-                 u, dy, first, last):
-    """Per lane, the candidates of wall w that may act on particle i, moved to the front in
+def acting_slots(m: ti.template(), g: ti.template(), i: ti.template(), w: ti.template(), u, dy, first, last):
+    """Per lane, the candidates of wall w that may touch particle i, moved to the front in
     lookup order: (slot, count), slot [C, W] holding in row k the j of the k-th of them
     (first + C, beyond ``last``, where a lane has fewer), count [W] how many a lane has.
 
-    "May act": with ``frozen`` (rk4-event's Window), the flagged candidates, exactly the ones
-    that act; otherwise those with |s|² below :func:`reach_squared`, a superset of the
-    touching ones (δ > 0), costing no square root or division. A lane's acting contacts keep
-    their order, so a slot taken in lookup order adds the forces as the scalar engine does, and
-    a slot that no lane fills (the far semicircle of a wall the particle touches once, or
-    every candidate of a wall out of reach) can be skipped: its contact would add +0.0."""
+    "May touch": |s|² below :func:`reach_squared`, a superset of the touching candidates
+    (δ > 0) that costs no square root or division. A lane's contacts keep their order, so a
+    slot taken in lookup order adds the forces as the scalar engine does, and a slot that no
+    lane fills (the far semicircle of a wall every lane touches once, every candidate of a
+    wall out of reach) can be skipped: its contact would add +0.0."""
     count = m.lane_int(0)
     slot = m.slots(0.0)
     for k in ti.static(range(m.candidates[w])):
         slot[k, :] = first + m.candidates[w]
+    reach = reach_squared(g.radius[i] + g.walls[w, Lo.G_RADIUS])
     for q in ti.static(range(m.candidates[w])):
         j = first + q
-        may_act = j <= last
-        if ti.static(_flags_frozen(frozen)):
-            may_act = may_act & (frozen_flag(m, g, frozen, i, w, j) != 0)
-        else:
-            reach = reach_squared(g.radius[i] + g.walls[w, Lo.G_RADIUS])
-            may_act = may_act & (squared_distance(u - j * g.walls[w, Lo.G_PERIOD], dy) < reach)
+        may_touch = (j <= last) & (squared_distance(u - j * g.walls[w, Lo.G_PERIOD], dy) < reach)
         for k in ti.static(range(q + 1)):  # the q-th candidate goes to slot `count` (<= q)
-            slot[k, :] = ti.select(may_act & (count == k), j, slot[k, :])
-        count += ti.select(may_act, m.lane_int(1), m.lane_int(0))
+            slot[k, :] = ti.select(may_touch & (count == k), j, slot[k, :])
+        count += ti.select(may_touch, m.lane_int(1), m.lane_int(0))
     return slot, count
 
 
@@ -443,8 +438,8 @@ def derivative(m: ti.template(), g: ti.template(), Y: ti.template(), v_now, froz
 
     Lane form of :func:`taifric.rhs.derivative` (same contacts, same order: walls of particle
     0, its pairs, walls of particle 1, ...; the candidates of a wall that may act in the order
-    of the floor() lookup, :func:`acting_slots`, the slots and pairs that act in no lane
-    skipped). ``frozen``: None (a contact acts where δ > 0) or rk4-event's :class:`Window` of
+    of the floor() lookup, :func:`acting_slots`, or with frozen flags every candidate; the
+    slots, candidates and pairs that act in no lane skipped). ``frozen``: None (a contact acts where δ > 0) or rk4-event's :class:`Window` of
     the step start (a contact acts where it touched there: the frozen flags).
     """
     dY = m.state(0.0)
@@ -468,11 +463,17 @@ def derivative(m: ti.template(), g: ti.template(), Y: ti.template(), v_now, froz
         fy = zero
         for w in ti.static(range(2)):
             u, dy, first, last = wall_window(m, g, Y, i, w)
-            slot, count = acting_slots(m, g, frozen, i, w, u, dy, first, last)
+            slot, count = acting_slots(m, g, i, w, u, dy, first, last)
             for k in ti.static(range(m.candidates[w])):
+                # contact k: the k-th slot (δ > 0 decides), or with frozen flags (exact) the
+                # k-th candidate itself (slots measured slower there: the flags' chain then
+                # feeds the square root and the divisions); evaluated where some lane has it
+                j = slot[k, :]
                 in_slot = count > k
-                if in_slot.any():  # else no lane has a k-th contact here: each would add +0.0
-                    j = slot[k, :]
+                if ti.static(_flags_frozen(frozen)):
+                    j = first + k
+                    in_slot = (frozen_flag(m, g, frozen, i, w, j) != 0) & (j <= last)
+                if in_slot.any():  # else every lane would add +0.0
                     sx = u - j * g.walls[w, Lo.G_PERIOD]
                     dist = contact_distance(sx, dy)
                     overlap = g.radius[i] + g.walls[w, Lo.G_RADIUS] - dist
