@@ -94,17 +94,8 @@ def build_wall_tables(lower: Wall, upper: Wall, box_length: float, reach: float,
             wall[w, k] = (wl.centres[k], wl.heights[k], wl.radii[k])
     n_cells = max(1, int(math.ceil(L / cell_width - 1e-12)))
     cw = L / n_cells
-    lists = [[[] for _ in range(n_cells)] for _ in range(2)]
     max_shift = int(math.ceil((reach + wall[:, :, 2].max()) / L)) + 1
-    for w, wl in enumerate(walls):
-        for a in range(n_cells):
-            lo, hi = a * cw, (a + 1) * cw
-            for k in range(wl.count):
-                for shift in range(-max_shift, max_shift + 1):
-                    c = wl.centres[k] + shift * L
-                    gap = max(lo - c, c - hi, 0.0)
-                    if gap <= reach + wl.radii[k]:
-                        lists[w][a].append((k, shift))
+    lists = [_cell_lists(wl, L, n_cells, cw, reach, max_shift) for wl in walls]
     # regular walls (evenly spaced equal semicircles at height offset 0) are looked up by floor()
     geom = np.zeros((2, 4))
     regular = True
@@ -125,6 +116,30 @@ def build_wall_tables(lower: Wall, upper: Wall, box_length: float, reach: float,
     return dict(wall=wall, wall_count=np.array([lower.count, upper.count], dtype=np.int32),
                 cells=cells, cell_count=cell_count, cell_width=cw, max_semicircles=S,
                 geom=geom, regular=regular)
+
+
+def _cell_lists(wall: Wall, box_length: float, n_cells: int, cell_width: float, reach: float,
+                max_shift: int) -> list:
+    """For each of the ``n_cells`` cells [a w, (a + 1) w) of the box, the (semicircle, image
+    shift) pairs whose image at x = centre + shift L comes within ``reach`` + its radius of
+    the cell, ordered by semicircle, then shift (the kernels' scan order).
+
+    Each image visits only the cells around it (a few), not every cell: the cost is linear in
+    the box length (a cell-by-semicircle double loop took 150 s at L = 2000, the many-disc
+    layer's N = 8000). The test of an image against a cell is the exact one it always was."""
+    lists = [[] for _ in range(n_cells)]
+    for k in range(wall.count):
+        radius = wall.radii[k]
+        for shift in range(-max_shift, max_shift + 1):
+            c = wall.centres[k] + shift * box_length
+            first = max(0, int(math.floor((c - reach - radius) / cell_width)) - 2)
+            last = min(n_cells - 1, int(math.floor((c + reach + radius) / cell_width)) + 2)
+            for a in range(first, last + 1):   # a margin of 2 cells around the exact range
+                lo, hi = a * cell_width, (a + 1) * cell_width
+                gap = max(lo - c, c - hi, 0.0)
+                if gap <= reach + radius:
+                    lists[a].append((k, shift))
+    return lists   # filled in k, then shift order: each cell's list is already in scan order
 
 
 @ti.func

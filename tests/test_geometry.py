@@ -24,6 +24,37 @@ def test_cell_table_lists_at_most_two_semicircles_per_wall_for_the_paper_walls()
     assert t10["cell_count"].max() == 2
 
 
+def _brute_force_cell_lists(wall, L, n_cells, cw, reach, max_shift):
+    """The definition: every cell against every image of every semicircle."""
+    lists = []
+    for a in range(n_cells):
+        lo, hi = a * cw, (a + 1) * cw
+        lists.append([(k, shift) for k in range(wall.count) for shift in range(-max_shift, max_shift + 1)
+                      if max(lo - (wall.centres[k] + shift * L), (wall.centres[k] + shift * L) - hi, 0.0)
+                      <= reach + wall.radii[k]])
+    return lists
+
+
+@pytest.mark.parametrize("L", [1.0, 1.5, 2.0, 7.0, 40.0])
+def test_cell_table_is_every_image_within_reach_of_each_cell_in_scan_order(L):
+    """The table built image by image (linear in L) equals the cell-by-semicircle definition,
+    entry for entry and in order, on irregular walls (random centres, offsets and radii)."""
+    rng = np.random.default_rng(int(L * 10))
+    n = max(1, int(L * 1.3))
+    lower = Wall(tuple(sorted(rng.uniform(0, L, n))), tuple(rng.uniform(-0.1, 0.1, n)), tuple(rng.uniform(0.2, 0.6, n)))
+    upper = Wall.regular(L, period=L / max(1, int(L)))
+    reach = 0.5
+    t = build_wall_tables(lower, upper, L, reach)
+    cw = t["cell_width"]
+    n_cells = t["cell_count"].shape[1]
+    max_shift = int(math.ceil((reach + t["wall"][:, :, 2].max()) / L)) + 1
+    for w, wall in enumerate((lower, upper)):
+        expected = _brute_force_cell_lists(wall, L, n_cells, cw, reach, max_shift)
+        for a in range(n_cells):
+            got = [tuple(e) for e in t["cells"][w, a, :t["cell_count"][w, a]].tolist()]
+            assert got == expected[a], (w, a)
+
+
 def test_box_length_must_be_whole_number_of_periods():
     with pytest.raises(tf.ParameterError, match="box_length"):
         tf.Scene(particles=1, box_length=1.5)
