@@ -42,11 +42,19 @@ def layer_scene(pos, vel, radii=None, height=10.0, box_length=12.0, **kw):
                     radii=None if radii is None else tuple(radii), **kw)
 
 
-@pytest.mark.parametrize("parallel", ["replicas", "discs"], ids=["half-lists", "full-lists"])
-def test_cell_list_pair_forces_equal_the_all_pairs_loop_across_the_periodic_boundary(parallel):
+#: the three list kinds: half lists (replicas in parallel), half lists with lower lists (discs in
+#: parallel by march, the CPU's kernel), full lists (discs in parallel by step, CUDA's kernel)
+LIST_KINDS = dict(argvalues=[dict(parallel="replicas"), dict(parallel="discs", discs_kernel="march"),
+                             dict(parallel="discs", discs_kernel="step")],
+                  ids=["half-lists", "half-and-lower-lists", "full-lists"])
+
+
+@pytest.mark.parametrize("kind", **LIST_KINDS)
+def test_cell_list_pair_forces_equal_the_all_pairs_loop_across_the_periodic_boundary(kind):
     pos, vel, radii = random_discs(100, 12.0, 10.0)
-    sim = LayerSimulation(layer_scene(pos, vel, radii), tf.Protocol(t_end=1.0), parallel=parallel)
-    assert sim.features.half_list == (parallel == "replicas")
+    sim = LayerSimulation(layer_scene(pos, vel, radii), tf.Protocol(t_end=1.0), **kind)
+    assert sim.features.half_list == (kind.get("discs_kernel") != "step")
+    assert sim.features.lower_lists == (kind.get("discs_kernel") == "march")
     lists = sim.pair_forces()[0]
     ref = np.zeros((len(pos), 2))
     K.all_pairs(False)(pos, vel, radii, ref, 12.0, tf.Scene().stiffness, tf.Scene().damping)
@@ -61,22 +69,27 @@ def test_cell_list_pair_forces_equal_the_all_pairs_loop_across_the_periodic_boun
     assert np.abs(lists.sum(axis=0)).max() < 1e-12 * np.abs(ref).max()     # Newton's third law
 
 
-@pytest.mark.parametrize("parallel", ["replicas", "discs"], ids=["half-lists", "full-lists"])
-def test_spatial_sorting_keeps_the_forces_and_every_output_in_the_discs_own_order(parallel):
+@pytest.mark.parametrize("kind", **LIST_KINDS)
+def test_spatial_sorting_keeps_the_forces_and_every_output_in_the_discs_own_order(kind):
     pos, vel, radii = random_discs(100, 12.0, 10.0)
     scene = layer_scene(pos, vel, radii)
     ref = np.zeros((len(pos), 2))
     K.all_pairs(False)(pos, vel, radii, ref, 12.0, tf.Scene().stiffness, tf.Scene().damping)
-    sim = LayerSimulation(scene, tf.Protocol(t_end=1.0), sort_every=1000, parallel=parallel)
+    sim = LayerSimulation(scene, tf.Protocol(t_end=1.0), sort_every=1000, **kind)
     before = sim.state()
     sim.sort_discs()
     assert np.count_nonzero(sim.order != np.arange(len(pos))) > 80      # the slots really moved
     after = sim.state()
     for key in ("positions", "velocities", "contacts", "accelerations"):
         assert np.array_equal(after[key], before[key])                  # same state, same order outside
+    if sim.features.lower_lists:   # renamed from the half lists in Python: as the kernel builds them
+        lower = sim.a_nb.to_numpy()[0, :, :, sim.max_neighbours + 2:]
+        assert lower[..., -1].sum() == sim.a_nb.to_numpy()[0, :, :, sim.max_neighbours].sum() > 100
+        sim._prime()   # the lists built again from the cells
+        assert np.array_equal(sim.a_nb.to_numpy()[0, :, :, sim.max_neighbours + 2:], lower)
     # the lists were renamed and re-sorted: the forces are the same sums in another order
     np.testing.assert_allclose(sim.pair_forces()[0], ref, rtol=0, atol=1e-12 * np.abs(ref).max())
-    unsorted = LayerSimulation(scene, tf.Protocol(t_end=1.0), sort_every=0, parallel=parallel).run()
+    unsorted = LayerSimulation(scene, tf.Protocol(t_end=1.0), sort_every=0, **kind).run()
     res = sim.run()
     np.testing.assert_allclose(res.final_state, unsorted.final_state, rtol=0, atol=1e-9)
     assert not np.array_equal(sim.order, np.arange(len(pos)))
@@ -191,36 +204,48 @@ def test_the_engine_is_picked_by_size_and_the_small_engine_refuses_many_discs():
 
 
 def test_full_lists_and_half_lists_give_the_same_numbers_bit_for_bit_with_normal_forces():
-    """Discs in parallel (full lists: each pair from both sides) and replicas in parallel (half
-    lists: each pair once, -f_ij added to j): every force sum runs in the same order (walls,
-    then the other disc's slot ascending) and f_ji = -f_ij bit for bit, so the runs are equal
-    bit for bit (sorted every 300 steps, a loaded wall)."""
+    """Discs in parallel by step (full lists: each pair from both sides) and by march (half lists
+    shared out among tasks, each pair once) against replicas in parallel (half lists: each pair
+    once, -f_ij added to j): every force sum runs in the same order (walls, then the other disc's
+    slot ascending) and f_ji = -f_ij bit for bit, so the runs are equal bit for bit (sorted every
+    300 steps, a loaded wall)."""
     scene = tf.Scene(particles=40, box_length=16, height=4.0, velocity=0.2, polydispersity=0.1, seed=3,
                      normal_load=30.0)
     protocol = tf.Protocol(t_end=0.5)
-    a = LayerSimulation(scene, protocol, parallel="discs", steps_per_launch=4, sort_every=300)
+    march = LayerSimulation(scene, protocol, parallel="discs", sort_every=300)
     b = LayerSimulation(scene, protocol, parallel="replicas", sort_every=300)
-    assert not a.features.half_list and b.features.half_list
-    a, b = a.run(), b.run()
-    assert np.array_equal(a.final_state, b.final_state)
-    assert np.array_equal(a.F_mean, b.F_mean) and np.array_equal(a.N_mean, b.N_mean)
-    assert np.array_equal(a.observables["final_height"], b.observables["final_height"])
+    step = LayerSimulation(scene, protocol, parallel="discs", steps_per_launch=4, sort_every=300, discs_kernel="step")
+    assert march.discs_kernel == "march" and march.tasks >= 1 and march.features.lower_lists
+    assert not step.features.half_list and b.features.half_list
+    march, b, step = march.run(), b.run(), step.run()
+    for c in (march, step):
+        assert np.array_equal(c.final_state, b.final_state)
+        assert np.array_equal(c.F_mean, b.F_mean) and np.array_equal(c.N_mean, b.N_mean)
+        assert np.array_equal(c.observables["final_height"], b.observables["final_height"])
 
 
 def test_full_lists_and_half_lists_agree_to_round_off_with_tangential_forces():
     """With K_t, η_t and rotation a half list computes a pair's slip u_t = (v_j - v_i)·t - r_i ω_i
     - r_j ω_j once, a full list from each side (the two spins summed in the other order) and
-    keeps ξ on each side: the runs differ by round-off only (measured: 1e-16 absolute on the state,
-    3e-16 relative on ⟨F⟩ over this run; the tolerance leaves room for the growth of round-off)."""
+    keeps ξ on each side: step's runs differ from the replicas' by round-off only (measured: 1e-16
+    absolute on the state, 3e-16 relative on ⟨F⟩ over this run; the tolerance leaves room for the
+    growth of round-off). March evaluates each pair once from its lower disc, as the replicas do,
+    and sums in their order: bit for bit, with the pair-event log too."""
     scene = tf.Scene(particles=40, box_length=16, height=4.0, velocity=0.2, polydispersity=0.1, seed=3,
                      kt=42.0, eta_t=8.39, rotation=True, normal_load=30.0)
     protocol = tf.Protocol(t_end=0.5)
-    a = LayerSimulation(scene, protocol, parallel="discs", steps_per_launch=4, sort_every=300).run()
-    b = LayerSimulation(scene, protocol, parallel="replicas", sort_every=300).run()
-    assert a.status == b.status == ["ok"]
-    np.testing.assert_allclose(b.final_state, a.final_state, rtol=1e-12, atol=1e-12)
-    np.testing.assert_allclose(b.F_mean, a.F_mean, rtol=1e-12)
-    np.testing.assert_allclose(b.N_mean, a.N_mean, rtol=1e-12)
+    step = LayerSimulation(scene, protocol, parallel="discs", steps_per_launch=4, sort_every=300,
+                           discs_kernel="step").run()
+    b = LayerSimulation(scene, protocol, parallel="replicas", sort_every=300, collisions=True).run()
+    march = LayerSimulation(scene, protocol, parallel="discs", sort_every=300, collisions=True).run()
+    assert step.status == b.status == march.status == ["ok"]
+    np.testing.assert_allclose(b.final_state, step.final_state, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(b.F_mean, step.F_mean, rtol=1e-12)
+    np.testing.assert_allclose(b.N_mean, step.N_mean, rtol=1e-12)
+    assert not np.array_equal(b.final_state, step.final_state)    # round-off: the test above could fail
+    assert len(b.events[0]) > 5
+    for key in ("final_state", "F_mean", "N_mean", "events"):
+        assert np.array_equal(getattr(march, key), getattr(b, key)), key
 
 
 THREADS_RUN = """
@@ -237,12 +262,16 @@ pos = place(n, L, h, radii, seed=3)
 vel = np.random.default_rng(4).uniform(-1.0, 1.0, (n, 2))
 scene = tf.Scene(particles=n, box_length=L, height=h, velocity=0.5, radii=tuple(radii), kt=42.0, eta_t=8.39,
                  rotation=True, normal_load=60.0, initial=tf.InitialState.make(pos, vel))
-sim = LayerSimulation(scene, tf.Protocol(t_end=0.5), parallel="discs", sort_every=500, collisions=True,
-                      record=("energy",), record_every=0.05)
-res = sim.run()
-np.savez(sys.argv[2], final=res.final_state, F=res.F_mean, N=res.N_mean, events=res.events[0],
-         energy=res.series["energy"], height=res.observables["final_height"], rebuilds=sim.state()["rebuilds"],
-         status=np.array(res.status[0] == "ok"), threads=ti.lang.impl.current_cfg().cpu_max_num_threads)
+runs = {}
+for form in ("march", "step"):
+    sim = LayerSimulation(scene, tf.Protocol(t_end=0.5), parallel="discs", sort_every=500, collisions=True,
+                          record=("energy",), record_every=0.05, discs_kernel=form)
+    res = sim.run()
+    runs.update({f"{form} {key}": value for key, value in dict(
+        final=res.final_state, F=res.F_mean, N=res.N_mean, events=res.events[0], energy=res.series["energy"],
+        height=res.observables["final_height"], rebuilds=sim.state()["rebuilds"],
+        status=np.array(res.status[0] == "ok"), tasks=sim.tasks).items()})
+np.savez(sys.argv[2], threads=ti.lang.impl.current_cfg().cpu_max_num_threads, **runs)
 """
 
 
@@ -250,7 +279,9 @@ def test_discs_in_parallel_give_the_same_numbers_on_one_and_two_threads(tmp_path
     """Discs in parallel on 1 and on 2 threads (each in its own process: Taichi's thread count is
     set once per process): 600 discs, tangential forces, rotation, a loaded wall, list rebuilds
     (cells filled by atomic slots, each list then sorted), spatial sorting and the pair-event log
-    (an atomic counter, each drain sorted): the same numbers bit for bit."""
+    (an atomic counter, each drain sorted): the same numbers bit for bit, from one task per thread
+    meeting at spin barriers (kernels.march, the CPU's form: with two tasks, pairs exported from one
+    task's share to the other's) and from a Taichi loop per phase (kernels.step, CUDA's form)."""
     import subprocess
     import sys
     from taifric.runtime import available_cores
@@ -265,9 +296,11 @@ def test_discs_in_parallel_give_the_same_numbers_on_one_and_two_threads(tmp_path
         runs.append(np.load(out))
     one, two = runs
     assert int(one["threads"]) == 1 and int(two["threads"]) == 2
-    assert one["status"] and one["rebuilds"][0] > 5 and len(one["events"]) > 50
+    assert int(one["march tasks"]) == 1 and int(two["march tasks"]) == 2
+    assert one["march status"] and one["march rebuilds"][0] > 5 and len(one["march events"]) > 50
     for key in ("final", "F", "N", "events", "energy", "height", "rebuilds"):
-        assert np.array_equal(one[key], two[key]), key
+        for form in ("march", "step"):
+            assert np.array_equal(one[f"{form} {key}"], two[f"{form} {key}"]), (key, form)
 
 
 @pytest.mark.parametrize("options", [{}, dict(kt=42.0, eta_t=8.39, rotation=True, normal_load=30.0)],

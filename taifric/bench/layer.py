@@ -33,6 +33,8 @@ SKIN = 0.25          # in units of r1, as the engine's default
 RADIUS = 0.425
 HEIGHT = 5.0
 VELOCITY = 0.05
+#: sizes of ``--threads`` (one replica, 1 against 2 threads: the crossover of the parallel modes)
+THREAD_SIZES = (1000, 3000, 10000, 30000, 100000)
 
 
 def layer_scene(n: int):
@@ -69,7 +71,8 @@ def worker(job: dict) -> dict:
     else:
         from taifric.layer import LayerSimulation
         sim = LayerSimulation([scene] * copies, protocol, dt=DT, steps_per_launch=job.get("spl", 4),
-                              skin=job.get("skin", SKIN), parallel=job.get("parallel"), sort_every=job.get("sort_every"))
+                              skin=job.get("skin", SKIN), parallel=job.get("parallel"), sort_every=job.get("sort_every"),
+                              discs_kernel=job.get("form"))
     sim.advance(100)  # compile and warm
     best, best_cpu = math.inf, math.inf
     for k in range(3):
@@ -196,7 +199,7 @@ def main(argv=None):
     p.add_argument("--skins", default=None, help="comma-separated skins (units of r1) for a skin table at N = 1000, 10^4")
     p.add_argument("--threads", action="store_true",
                    help="only the wall-time table of 1 against 2 threads for both paths (for an idle machine; "
-                        "default sizes 1000,3000,10000, best of 3 by wall time)")
+                        "default sizes 1000,3000,10000,30000,100000, best of 3 by wall time)")
     args = p.parse_args(argv)
     if args.worker:
         print(json.dumps(worker(json.loads(args.worker))))
@@ -261,10 +264,12 @@ def main(argv=None):
 
 
 def _threads_main(args):
-    """The 1-against-2-threads table in wall time: replicas in parallel (one replica: one task,
-    one thread whatever the count; two replicas: one task each) and discs in parallel (one replica,
-    its discs over the threads)."""
-    sizes = [int(x) for x in args.sizes.split(",")] if args.sizes else [1000, 3000, 10000]
+    """The 1-against-2-threads table in wall time, one replica against the size: replicas in
+    parallel (one replica: one task, one thread whatever the count; two replicas: one task each)
+    and discs in parallel (one replica, its discs over the threads: ``march``, and ``step`` on two
+    threads for reference), the crossover where one replica's discs on two threads beat it on one
+    thread of replicas in parallel (``DISCS_PARALLEL_FROM``)."""
+    sizes = [int(x) for x in args.sizes.split(",")] if args.sizes else list(THREAD_SIZES)
     budget = args.budget or 4e6
     repeat = args.repeat or 3
     jobs = []
@@ -272,7 +277,9 @@ def _threads_main(args):
         common = dict(engine="layer", n=n, budget=budget)
         jobs += [((n, "replicas", 1, 1), dict(common, threads=1, parallel="replicas", replicas=1))]
         jobs += [((n, "replicas", 2, t), dict(common, threads=t, parallel="replicas", replicas=2)) for t in (1, 2)]
-        jobs += [((n, "discs", 1, t), dict(common, threads=t, parallel="discs", replicas=1)) for t in (1, 2)]
+        jobs += [((n, "march", 1, t), dict(common, threads=t, parallel="discs", form="march", replicas=1))
+                 for t in (1, 2)]
+        jobs += [((n, "step", 1, 2), dict(common, threads=2, parallel="discs", form="step", replicas=1))]
     t0, load0 = time.time(), os.getloadavg()[0]
     tab = interleaved(jobs, repeat, by="ns")
     g = lambda n, *k: _get(tab, (n,) + k, "ns")
@@ -281,21 +288,25 @@ def _threads_main(args):
              f"Wall ns per particle-step, best of {repeat} interleaved passes by wall time (run it on an idle "
              f"machine: load average {load0:.1f} at the start, {os.getloadavg()[0]:.1f} at the end, "
              f"{os.cpu_count()} CPU threads, {time.time() - t0:.0f} s). Scene as below (L = N/4, h = 5, v = 0.05). "
-             "Replicas in parallel: one task per replica (2 replicas give the second thread work); discs in "
-             "parallel: one replica, its discs spread over the threads (two parallel loops per step, 4 steps "
-             "per launch). 'discs 2 th. vs replicas 1 th.': one replica's best one-thread path against the discs "
-             "path on two. CPU ratio: CPU time of 2 threads / 1 thread of the discs path (1.0: no extra work). "
+             "Replicas in parallel: one task per replica (2 replicas give the second thread work). Discs in "
+             "parallel, one replica: 'march' (the CPU's kernel: one task per thread for a whole launch, half "
+             "lists, the tasks meeting at spin barriers, three or four per step) and 'step' (CUDA's: a Taichi "
+             "parallel loop per phase, two per step, full lists, 4 steps per launch). 'march 2 th. vs replicas "
+             "1 th.': one replica's one-thread path against march on two (above 1: the engine should take "
+             "discs in parallel from that N on, simulation.DISCS_PARALLEL_FROM). CPU ratio: CPU time of march "
+             f"on 2 threads / 1 thread (1.0: no extra work; spinning at barriers counts). "
              f"`python3.11 -m taifric.bench.layer --threads" + (f" --sizes {args.sizes}" if args.sizes else "")
-             + f" --repeat {repeat}`.", "",
+             + (f" --budget {args.budget:g}" if args.budget else "") + f" --repeat {repeat}`.", "",
              "| N | replicas, 1 replica, 1 thread | replicas, 2 replicas, 1 thread | 2 threads | speed-up | "
-             "discs, 1 thread | discs, 2 threads | speed-up | discs 2 th. vs replicas 1 th. | discs CPU ratio 2/1 |",
-             "|" + " --- |" * 10]
+             "march, 1 thread | march, 2 threads | speed-up | step, 2 threads | march 2 th. vs replicas 1 th. | "
+             "march CPU ratio 2/1 |",
+             "|" + " --- |" * 11]
     for n in sizes:
         r1, r21, r22 = g(n, "replicas", 1, 1), g(n, "replicas", 2, 1), g(n, "replicas", 2, 2)
-        d1, d2 = g(n, "discs", 1, 1), g(n, "discs", 1, 2)
-        ratio = c(n, "discs", 1, 2) / c(n, "discs", 1, 1)
+        d1, d2, s2 = g(n, "march", 1, 1), g(n, "march", 1, 2), g(n, "step", 1, 2)
+        ratio = c(n, "march", 1, 2) / c(n, "march", 1, 1)
         lines.append(f"| {n} | {r1:.1f} | {r21:.1f} | {r22:.1f} | {r21 / r22:.2f} | {d1:.1f} | {d2:.1f} | "
-                     f"{d1 / d2:.2f} | {r1 / d2:.2f} | {ratio:.2f} |")
+                     f"{d1 / d2:.2f} | {s2:.1f} | {r1 / d2:.2f} | {ratio:.2f} |")
     errors = [r for r in tab.values() if "error" in r]
     if errors:
         lines += ["", "Errors: " + "; ".join(f"N={e['n']} {e.get('parallel')}: {e['error']}" for e in errors[:5])]

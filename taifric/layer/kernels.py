@@ -4,8 +4,11 @@
 
 - ``advance``: ``n_steps`` steps, replicas in parallel (one task per replica, its discs in
   turn, the time loop inside): half neighbour lists (``half_list``);
-- ``step``: ``steps_per_launch`` time steps, discs in parallel inside a replica (one launch):
-  full neighbour lists;
+- ``march``: ``n_steps`` steps, discs in parallel inside a replica on the CPU (one task per
+  thread for the whole launch, each with a contiguous share of the slots, the tasks meeting at
+  spin barriers): half lists with lower lists (``lower_lists``), ``advance``'s bits;
+- ``step``: ``steps_per_launch`` time steps, discs in parallel inside a replica (CUDA's form: a
+  Taichi parallel loop per phase): full neighbour lists;
 - ``prime``: builds the neighbour lists and the forces of the start state (before step 0
   and after every change of stage);
 - ``pair_forces``: the pair forces alone from the neighbour list, changing nothing (tests
@@ -31,7 +34,7 @@ One step (for each replica r):
                   moved more than skin/2
 
 Two list kinds, both with every sum in a fixed order (so a run is bitwise the same on any
-number of threads):
+number of threads; ``march`` shares the half lists out among tasks, its docstring says how):
 
 - full lists (``step``, discs in parallel): the forces on i are summed over its own list,
   walls first, then j ascending; each pair is evaluated twice, once from each side with
@@ -84,6 +87,9 @@ NWALL = NW + 16
 (C_STATUS, C_BAD, C_BAD_ODD, C_REBUILD, C_REBUILDS, C_BEGINS, C_WINDOW, C_EVENTS, C_PARITY, C_DIRTY,
  C_DIRTY_ODD) = range(11)
 NC = 11
+# march's exported pair terms pe[r, j, b, :] (b: the place of k in j's lower list): force on k, touching, torque on j
+PE_X, PE_Y, PE_HIT, PE_TORQUE = range(4)
+NPE = 4
 # pair-event log ev[r, e, :] (``collisions``): time, the two memory slots (lower first), +1 begin / -1 end
 EV_T, EV_I, EV_J, EV_SIGN = range(4)
 # neighbour lists nb[b, r, i, :] (b = 0 the list, b = 1 the previous one while rebuilding):
@@ -112,7 +118,8 @@ class LayerFeatures:
     contact_lever: bool = False
     track: bool = False             # contact flags: count contacts that begin (collision rate)
     collisions: bool = False        # log pair events (begin / end) into ev (needs track)
-    half_list: bool = False         # half lists (advance, replicas in parallel); else full (step)
+    half_list: bool = False         # half lists (advance, march); else full (step)
+    lower_lists: bool = False       # half lists that also keep each disc's lower neighbours (march)
     steps_per_launch: int = 1
     max_neighbours: int = 16
     cell_capacity: int = 16
@@ -134,8 +141,11 @@ def build(features: LayerFeatures):
     K = features.max_neighbours
     CAP = features.cell_capacity
     MW = WALL_SLOTS
+    LOWER = features.lower_lists
     COUNT = K          # nb[b, r, i, COUNT]: entries in the list
     CONTACTS = K + 1   # nb[0, r, i, CONTACTS]: pair contacts touching now
+    LOW = K + 2        # lower lists: nb[0, r, i, LOW + m] the m-th k < i with i in k's half list (ascending)
+    LOW_COUNT = 2 * K + 2
 
     @ti.func
     def cell_of(ps: ti.template(), r, i, box_length, cell_x, nx, cell_y, ny):
@@ -173,15 +183,28 @@ def build(features: LayerFeatures):
                     nx_[1, r, i, a, 1] = nx_[0, r, i, a, 1]
 
     @ti.func
+    def sort_entries(nb: ti.template(), r, i, first, count):
+        """Insertion sort of nb[0, r, i, first:first + count] (a short list, nearly sorted)."""
+        for a in range(first + 1, first + count):
+            v = nb[0, r, i, a]
+            b = a - 1
+            while b >= first and nb[0, r, i, b] > v:
+                nb[0, r, i, b + 1] = nb[0, r, i, b]
+                b -= 1
+            nb[0, r, i, b + 1] = v
+
+    @ti.func
     def list_disc(ps: ti.template(), nb: ti.template(), nx_: ti.template(), cells: ti.template(),
                   ctl: ti.template(), r, i, box_length, cell_x, nx, cell_y, ny, skin, cb, bad_slot):
         """Neighbour list of disc i: every j within r_i + r_j + skin in the 3 x 3 cells around it
         (periodic in x; fewer columns when the box has fewer than 3), j > i only for a half list,
-        sorted by j; ξ, u_t and contact flags carried over from the previous list."""
+        sorted by j; ξ, u_t and contact flags carried over from the previous list. With lower
+        lists the k < i in reach are kept too, ascending, in nb[0, r, i, LOW:] (march's imports)."""
         cx, cy = cell_of(ps, r, i, box_length, cell_x, nx, cell_y, ny)
         span = ti.min(nx, 3)
         start = -1 if nx >= 3 else 0
         count = 0
+        lower = 0
         for oy in range(-1, 2):
             yy = cy + oy
             if 0 <= yy < ny:
@@ -189,26 +212,28 @@ def build(features: LayerFeatures):
                     c = cb + yy * nx + (cx + start + ox + nx) % nx
                     for m in range(ti.min(cells[r, c, 0], CAP)):
                         j = cells[r, c, 1 + m]
-                        keep = j != i
-                        if ti.static(HALF):
-                            keep = j > i
-                        if keep:
+                        if j != i:
                             reach = ps[r, i, RAD] + ps[r, j, RAD] + skin
                             if separation(ps, r, i, j, box_length).norm_sqr() < reach * reach:
-                                if count < K:
-                                    nb[0, r, i, count] = 2 * j
-                                else:
-                                    ti.atomic_max(ctl[r, bad_slot], STATUS_CROWDED)
-                                count += 1
+                                if j > i or not ti.static(HALF):
+                                    if count < K:
+                                        nb[0, r, i, count] = 2 * j
+                                    else:
+                                        ti.atomic_max(ctl[r, bad_slot], STATUS_CROWDED)
+                                    count += 1
+                                elif ti.static(LOWER):
+                                    if lower < K:
+                                        nb[0, r, i, LOW + lower] = j
+                                    else:
+                                        ti.atomic_max(ctl[r, bad_slot], STATUS_CROWDED)
+                                    lower += 1
         count = ti.min(count, K)
-        for a in range(1, count):  # insertion sort: the order of every force sum is fixed
-            v = nb[0, r, i, a]
-            b = a - 1
-            while b >= 0 and nb[0, r, i, b] > v:
-                nb[0, r, i, b + 1] = nb[0, r, i, b]
-                b -= 1
-            nb[0, r, i, b + 1] = v
+        sort_entries(nb, r, i, 0, count)   # the order of every force sum is fixed
         nb[0, r, i, COUNT] = count
+        if ti.static(LOWER):
+            lower = ti.min(lower, K)
+            sort_entries(nb, r, i, LOW, lower)
+            nb[0, r, i, LOW_COUNT] = lower
         if ti.static(TANG or TRACK):
             old = nb[1, r, i, COUNT]
             p = 0
@@ -399,13 +424,32 @@ def build(features: LayerFeatures):
         return force, torque, elastic, deepest, contacts
 
     @ti.func
+    def reaction_torque(ps: ti.template(), r, j, overlap, ft):
+        """The torque of a pair's tangential force on its higher disc j (f_t on j is -f_t t: the same
+        sign of torque as on i, both surfaces pushed back); 0 without rotation."""
+        torque = 0.0
+        if ti.static(TANG and ROT):
+            torque = lever_arm(ps[r, j, RAD], overlap, CPOINT) * ft
+        return torque
+
+    @ti.func
+    def push_pair(sums: ti.template(), r, j, C0: ti.template(), f, torque_j):
+        """A touching pair (i, j > i) added to j's sums: -f_ij, a contact, the torque on j."""
+        sums[r, j, C0] -= f.x
+        sums[r, j, C0 + 1] -= f.y
+        sums[r, j, C0 + 2] += 1.0
+        if ti.static(TANG and ROT):
+            sums[r, j, C0 + 3] += torque_j
+
+    @ti.func
     def half_pairs(ps: ti.template(), nb: ti.template(), nx_: ti.template(), ctl: ti.template(), ev: ti.template(),
                    wall: ti.template(), sums: ti.template(), r, i, box_length, h_xi, C0: ti.template(),
-                   update: ti.template()):
+                   update: ti.template(), push_below):
         """Pairs of i's half list (j > i, ascending): f_ij added to i's sums, -f_ij (and the
-        torque of j's side, a contact) to j's, in sums[r, ·, C0 + (0: f_x, 1: f_y, 2: contacts,
-        3: torque)]. i's sums must already hold its walls and every pair (k < i, i). Returns
-        i's complete (force, torque, contacts) and its pairs' (elastic energy, deepest overlap)."""
+        torque of j's side, a contact) to j's if j < push_below (march: j's task adds the others,
+        export_pairs), in sums[r, ·, C0 + (0: f_x, 1: f_y, 2: contacts, 3: torque)]. i's sums must
+        already hold its walls and every pair (k < i, i). Returns i's complete (force, torque,
+        contacts) and its pairs' (elastic energy, deepest overlap)."""
         force = vec2(sums[r, i, C0], sums[r, i, C0 + 1])
         contacts = sums[r, i, C0 + 2]
         torque = sums[r, i, C0 + 3]
@@ -416,18 +460,15 @@ def build(features: LayerFeatures):
             hit, f, slip, xi_used, ft, overlap = pair_contact(ps, nb, nx_, wall, r, i, a, j, box_length, h_xi)
             if hit:
                 force += f
-                sums[r, j, C0] -= f.x
-                sums[r, j, C0 + 1] -= f.y
-                sums[r, j, C0 + 2] += 1.0
                 contacts += 1.0
                 elastic += spring_energy(overlap, wall[r, P_K])
                 deepest = ti.max(deepest, overlap)
                 if ti.static(TANG):
                     elastic += spring_energy(xi_used, wall[r, P_KT])
                     if ti.static(ROT):
-                        # f_t on j is -f_t t: the same sign of torque (both surfaces pushed back)
                         torque += lever_arm(ps[r, i, RAD], overlap, CPOINT) * ft
-                        sums[r, j, C0 + 3] += lever_arm(ps[r, j, RAD], overlap, CPOINT) * ft
+                if j < push_below:
+                    push_pair(sums, r, j, C0, f, reaction_torque(ps, r, j, overlap, ft))
             if ti.static(update):
                 pair_history(nb, nx_, ctl, ev, wall, r, i, a, j, hit, slip, xi_used, h_xi, 1)
         return force, torque, ti.cast(contacts, ti.i32), elastic, deepest
@@ -462,11 +503,12 @@ def build(features: LayerFeatures):
 
     @ti.func
     def close_sums(ps: ti.template(), nb: ti.template(), nx_: ti.template(), ctl: ti.template(), ev: ti.template(),
-                   wall: ti.template(), r, i, box_length, h_xi):
-        """Half lists: disc i's own pairs added to its sums (seed_sums, and every k < i done).
+                   wall: ti.template(), r, i, box_length, h_xi, push_below):
+        """Half lists: disc i's own pairs added to its sums (seed_sums, and every k < i done), and to
+        those of its j < push_below.
         Returns (force, torque, upper-wall force, elastic energy, deepest overlap)."""
         force, torque, contacts, elastic, deepest = half_pairs(ps, nb, nx_, ctl, ev, wall, ps, r, i, box_length,
-                                                               h_xi, AX, True)
+                                                               h_xi, AX, True, push_below)
         nb[0, r, i, CONTACTS] = contacts
         return (force, torque, vec2(ps[r, i, FWX], ps[r, i, FWY]), ps[r, i, EL] + elastic,
                 ti.max(ps[r, i, DEEP], deepest))
@@ -536,7 +578,7 @@ def build(features: LayerFeatures):
                     seed_sums(ps, wx, wall, r, i, 0.0)
                 for i in range(n):
                     force, torque, upper, elastic, deepest = close_sums(ps, nb, nx_, ctl, ev, wall, r, i,
-                                                                        box_length, 0.0)
+                                                                        box_length, 0.0, n)
                     store_forces(ps, r, i, force, torque, upper, elastic, deepest)
         else:
             for r, i in ti.ndrange(R, n):
@@ -684,67 +726,216 @@ def build(features: LayerFeatures):
         close_step(cells, wall, ctl, r, h, half_skin2, F, N, deep, wall[r, W_D2 + parity], C_BAD + parity,
                    1 - parity, True)
 
+    @ti.func
+    def drift_phase(ps: ti.template(), nb: ti.template(), nx_: ti.template(), cells: ti.template(),
+                    wall: ti.template(), ctl: ti.template(), r, i, n, p, close_previous, dt, box_length, cell_x, nx,
+                    cell_y, ny, half_skin2):
+        """Discs in parallel, first phase of a step of parity p (q = 1 - p the step before's) for
+        disc i: disc 0 first closes the step before (G, if ``close_previous``), then moves the
+        wall; the disc drifts and, when the largest displacement² of the step before (W_D2 + q:
+        the atomic max of those above (skin/2)², the same at any thread count) exceeds (skin/2)²,
+        goes into the cell buffer p. A disc that reads the replica's status while G writes it sees
+        either "stopped" or the flags C_BAD + q that stop it, so every disc of a stopped replica
+        stands still."""
+        if ctl[r, C_STATUS] == STATUS_OK:
+            q = 1 - p
+            if close_previous and i == 0:
+                finish_step(ps, cells, wall, ctl, r, n, dt, half_skin2, q)
+            if ctl[r, C_BAD + q] == 0:
+                drift_disc(ps, nb, nx_, cells, wall, ctl, r, i, dt, box_length, cell_x, nx, cell_y, ny,
+                           wall[r, W_D2 + q] > half_skin2, p * nx * ny, C_BAD + p)
+
+    @ti.func
+    def force_phase(ps: ti.template(), nb: ti.template(), nx_: ti.template(), wx: ti.template(), cells: ti.template(),
+                    wall: ti.template(), ctl: ti.template(), ev: ti.template(), r, i, n, p, dt, box_length, cell_x,
+                    nx, cell_y, ny, skin, overlap_limit, finite_bound, half_skin2):
+        """Discs in parallel by ``step`` (full lists), second phase of a step of parity p for disc i
+        (every disc has drifted): disc 0 empties the slots of parity q for the step after; the disc builds its list
+        (if due: L and F of a disc together, since a disc's list is read by itself only), its forces
+        and kick, and empties its share of the cell buffer q if that was used (C_DIRTY + q)."""
+        if ctl[r, C_STATUS] == STATUS_OK:
+            q = 1 - p
+            C = nx * ny
+            if i == 0:
+                ctl[r, C_BAD + q] = 0
+                wall[r, W_D2 + q] = 0.0
+            if ctl[r, C_REBUILD] == 1:
+                list_disc(ps, nb, nx_, cells, ctl, r, i, box_length, cell_x, nx, cell_y, ny, skin, p * C, C_BAD + p)
+            force, torque, upper, elastic, deepest = disc_forces(ps, nb, nx_, wx, wall, ctl, ev, r, i, box_length, dt)
+            kick_in_parallel(ps, cells, wall, ctl, r, i, n, p, C, dt, overlap_limit, finite_bound, half_skin2,
+                             force, torque, upper, elastic, deepest)
+
+    @ti.func
+    def kick_in_parallel(ps: ti.template(), cells: ti.template(), wall: ti.template(), ctl: ti.template(), r, i, n,
+                         p, C, dt, overlap_limit, finite_bound, half_skin2, force, torque, upper, elastic, deepest):
+        """Discs in parallel, disc i in a step of parity p, given its forces: the kick; its
+        displacement into the step's largest (an atomic max, only above (skin/2)²); its share of
+        the cell buffer q = 1 - p emptied if that was used (C_DIRTY + q)."""
+        q = 1 - p
+        _, d2 = kick(ps, wall, ctl, r, i, dt, overlap_limit, finite_bound, force, torque, upper, elastic, deepest,
+                     C_BAD + p)
+        if d2 > half_skin2:   # rare: an atomic (a full fence) per disc and step costs at large N
+            ti.atomic_max(wall[r, W_D2 + p], d2)
+        if ctl[r, C_DIRTY + q] == 1:
+            c = i
+            while c < C:
+                cells[r, q * C + c, 0] = 0
+                c += n
+
+    @ti.func
+    def close_launch(ps: ti.template(), cells: ti.template(), wall: ti.template(), ctl: ti.template(), r, n, dt,
+                     half_skin2, steps):
+        """Discs in parallel, after the last of ``steps`` steps: G of that step; the parity the
+        next launch starts with."""
+        p = (ctl[r, C_PARITY] + steps - 1) % 2
+        if ctl[r, C_STATUS] == STATUS_OK:
+            finish_step(ps, cells, wall, ctl, r, n, dt, half_skin2, p)
+        ctl[r, C_PARITY] = (p + 1) % 2
+
     @ti.kernel
     def step(ps: Arr, nb: Arr, nx_: Arr, wx: Arr, cells: Arr, wall: Arr, ctl: Arr, ev: Arr,
              box_length: float, cell_x: float, nx: ti.i32, cell_y: float, ny: ti.i32, skin: float,
              dt: float, overlap_limit: float, finite_bound: float):
-        """``steps_per_launch`` steps, discs in parallel, full lists: two parallel loops per step
-        and one per launch.
-
-        Loop 1 of step s (parity p; q = 1 - p the previous step's): the task of disc 0 first
-        closes step s - 1 (G: serial wall sums, the wall's kick, integrals, the guard, which may
-        stop the replica), then moves the wall; every disc drifts and, when the largest
-        displacement² of step s - 1 (W_D2 + q: the atomic max of those above (skin/2)², the same at
-        any thread count) exceeds (skin/2)², goes into the cell buffer p. A disc that reads the replica's status
-        while G writes it sees either "stopped" or the flags C_BAD + q that stop it, so every disc
-        of a stopped replica stands still. Loop 2: task 0 empties the slots of parity q for step
-        s + 1; each disc builds its list (if due: L and F of a disc in one iteration, since a
-        disc's list is read by itself only), its forces and kick, and empties its share of the
-        cell buffer q if that was used (C_DIRTY + q). After the last step one loop per replica
-        closes it. The arithmetic is that of ``advance`` in the same order.
-        """
+        """``steps_per_launch`` steps, discs in parallel, full lists, the threads meeting where
+        Taichi's parallel loops end (CUDA's form): a loop per phase (drift_phase, force_phase),
+        two per step, and one per launch (close_launch). The arithmetic is that of ``advance`` in
+        the same order, and of ``march``."""
         ti.static_assert(not HALF, "discs in parallel need full lists")
+        R = ps.shape[0]
+        n = ps.shape[1]
+        half_skin2 = 0.25 * skin * skin
+        for k in ti.static(range(SPL)):
+            for r, i in ti.ndrange(R, n):
+                drift_phase(ps, nb, nx_, cells, wall, ctl, r, i, n, (ctl[r, C_PARITY] + k) % 2, k > 0, dt,
+                            box_length, cell_x, nx, cell_y, ny, half_skin2)
+            for r, i in ti.ndrange(R, n):
+                force_phase(ps, nb, nx_, wx, cells, wall, ctl, ev, r, i, n, (ctl[r, C_PARITY] + k) % 2, dt,
+                            box_length, cell_x, nx, cell_y, ny, skin, overlap_limit, finite_bound, half_skin2)
+        for r in range(R):
+            close_launch(ps, cells, wall, ctl, r, n, dt, half_skin2, SPL)
+
+    @ti.func
+    def export_pairs(ps: ti.template(), nb: ti.template(), nx_: ti.template(), ctl: ti.template(), wall: ti.template(),
+                     pe: ti.template(), r, i, hi, box_length, h_xi, bad_slot):
+        """March: the pairs (i, j) of i's half list whose j is another task's (j >= hi), evaluated as
+        half_pairs evaluates them again in i's turn (the same inputs, nothing updated: the same
+        bits) into pe[r, j, b] (b: i's place in j's lower list), for j's task to add to j's sums
+        before the pairs of its own k < j (import_pairs)."""
+        count = nb[0, r, i, COUNT]
+        if count > 0 and nb[0, r, i, count - 1] // 2 >= hi:
+            for a in range(count):
+                j = nb[0, r, i, a] // 2
+                if j >= hi:
+                    hit, f, _, _, ft, overlap = pair_contact(ps, nb, nx_, wall, r, i, a, j, box_length, h_xi)
+                    lower = nb[0, r, j, LOW_COUNT]
+                    b = 0
+                    while b < lower and nb[0, r, j, LOW + b] != i:
+                        b += 1
+                    if b == lower:   # not in j's lower list: it overflowed (j crowded)
+                        ti.atomic_max(ctl[r, bad_slot], STATUS_CROWDED)
+                    else:
+                        pe[r, j, b, PE_HIT] = 1.0 if hit else 0.0
+                        pe[r, j, b, PE_X] = f.x
+                        pe[r, j, b, PE_Y] = f.y
+                        pe[r, j, b, PE_TORQUE] = reaction_torque(ps, r, j, overlap, ft)
+
+    @ti.func
+    def import_pairs(ps: ti.template(), nb: ti.template(), pe: ti.template(), r, j, lo):
+        """March: the pairs (k < lo, j) that other tasks exported into pe added to j's sums, in k order
+        (they come before every k of j's own task)."""
+        for b in range(nb[0, r, j, LOW_COUNT]):
+            if nb[0, r, j, LOW + b] >= lo:   # ascending: the rest are the task's own
+                break
+            if pe[r, j, b, PE_HIT] != 0.0:
+                push_pair(ps, r, j, AX, vec2(pe[r, j, b, PE_X], pe[r, j, b, PE_Y]), pe[r, j, b, PE_TORQUE])
+
+    @ti.func
+    def barrier(sync: ti.template(), tasks, met):
+        """Wait until every one of ``tasks`` tasks has reached its (met + 1)-th barrier of this
+        launch (sync[0] counts arrivals; a task spins on it); returns met + 1."""
+        ti.atomic_add(sync[0], 1)
+        while ti.atomic_add(sync[0], 0) < tasks * (met + 1):
+            pass
+        return met + 1
+
+    @ti.kernel
+    def march(ps: Arr, nb: Arr, nx_: Arr, wx: Arr, cells: Arr, wall: Arr, ctl: Arr, ev: Arr,
+              box_length: float, cell_x: float, nx: ti.i32, cell_y: float, ny: ti.i32, skin: float,
+              dt: float, overlap_limit: float, finite_bound: float, n_steps: ti.i32, tasks: ti.i32, sync: Arr,
+              pe: Arr):
+        """``n_steps`` steps, discs in parallel on the CPU, half lists: one task per thread (``tasks``:
+        no more than Taichi's pool has threads, since each task waits for all the others), each
+        holding a contiguous share of the (replica, slot) pairs for the whole launch and running the
+        time loop; the tasks meet at a spin barrier after each phase, not at the end of a Taichi
+        loop (whose threads sleep and must be woken: tens of µs per loop on an idle machine). A
+        step of parity p, in the share [lo, hi) of a replica:
+
+            A  drift_phase (the G of the step before by the task of slot 0; binning if due)
+            L  (only if some replica rebuilds) lists of the share: half and lower lists
+            E  export_pairs: the pairs (i, j >= hi) into pe, for j's task
+            S  every disc: walls (seed_sums), then the imported pairs (k < lo); then in slot
+               order its own pairs (pushed to j < hi) and the kick: ``advance``'s order of every
+               sum, so the bits are ``advance``'s and do not depend on ``tasks``.
+        """
+        ti.static_assert(HALF and LOWER, "march needs half lists with lower lists")
         R = ps.shape[0]
         n = ps.shape[1]
         C = nx * ny
         half_skin2 = 0.25 * skin * skin
-        for k in ti.static(range(SPL)):
-            for r, i in ti.ndrange(R, n):
-                if ctl[r, C_STATUS] == STATUS_OK:
-                    p = (ctl[r, C_PARITY] + k) % 2
-                    q = 1 - p
-                    if ti.static(k > 0):
-                        if i == 0:
-                            finish_step(ps, cells, wall, ctl, r, n, dt, half_skin2, q)
-                    if ctl[r, C_BAD + q] == 0:
-                        drift_disc(ps, nb, nx_, cells, wall, ctl, r, i, dt, box_length, cell_x, nx, cell_y, ny,
-                                   wall[r, W_D2 + q] > half_skin2, p * C, C_BAD + p)
-            for r, i in ti.ndrange(R, n):
-                if ctl[r, C_STATUS] == STATUS_OK:
-                    p = (ctl[r, C_PARITY] + k) % 2
-                    q = 1 - p
-                    if i == 0:
-                        ctl[r, C_BAD + q] = 0
-                        wall[r, W_D2 + q] = 0.0
-                    if ctl[r, C_REBUILD] == 1:
-                        list_disc(ps, nb, nx_, cells, ctl, r, i, box_length, cell_x, nx, cell_y, ny, skin, p * C,
-                                  C_BAD + p)
-                    force, torque, upper, elastic, deepest = disc_forces(ps, nb, nx_, wx, wall, ctl, ev, r, i,
-                                                                         box_length, dt)
-                    _, d2 = kick(ps, wall, ctl, r, i, dt, overlap_limit, finite_bound, force, torque, upper, elastic,
-                                 deepest, C_BAD + p)
-                    if d2 > half_skin2:   # rare: an atomic (a full fence) per disc and step costs at large N
-                        ti.atomic_max(wall[r, W_D2 + p], d2)
-                    if ctl[r, C_DIRTY + q] == 1:
-                        c = i
-                        while c < C:
-                            cells[r, q * C + c, 0] = 0
-                            c += n
-        for r in range(R):
-            p = (ctl[r, C_PARITY] + SPL - 1) % 2
-            if ctl[r, C_STATUS] == STATUS_OK:
-                finish_step(ps, cells, wall, ctl, r, n, dt, half_skin2, p)
-            ctl[r, C_PARITY] = (p + 1) % 2
+        sync[0] = 0
+        ti.loop_config(block_dim=REPLICA_BLOCK)
+        for it in range(tasks * REPLICA_BLOCK):
+            if it % REPLICA_BLOCK == 0:
+                w = it // REPLICA_BLOCK
+                first = w * (R * n) // tasks   # the share: slots first..last-1 of the R n (replica, slot)
+                last = (w + 1) * (R * n) // tasks
+                met = 0
+                for k in range(n_steps):
+                    for r in range(first // n, (last + n - 1) // n):
+                        for i in range(ti.max(first - r * n, 0), ti.min(last - r * n, n)):
+                            drift_phase(ps, nb, nx_, cells, wall, ctl, r, i, n, (ctl[r, C_PARITY] + k) % 2, k > 0,
+                                        dt, box_length, cell_x, nx, cell_y, ny, half_skin2)
+                    met = barrier(sync, tasks, met)
+                    rebuilding = 0
+                    for r in range(R):
+                        if ctl[r, C_STATUS] == STATUS_OK and ctl[r, C_REBUILD] == 1:
+                            rebuilding = 1
+                    if rebuilding == 1:
+                        for r in range(first // n, (last + n - 1) // n):
+                            p = (ctl[r, C_PARITY] + k) % 2
+                            if ctl[r, C_STATUS] == STATUS_OK and ctl[r, C_REBUILD] == 1:
+                                for i in range(ti.max(first - r * n, 0), ti.min(last - r * n, n)):
+                                    list_disc(ps, nb, nx_, cells, ctl, r, i, box_length, cell_x, nx, cell_y, ny,
+                                              skin, p * C, C_BAD + p)
+                        met = barrier(sync, tasks, met)
+                    for r in range(first // n, (last + n - 1) // n):
+                        p = (ctl[r, C_PARITY] + k) % 2
+                        if ctl[r, C_STATUS] == STATUS_OK:
+                            hi = ti.min(last - r * n, n)
+                            for i in range(ti.max(first - r * n, 0), hi):
+                                export_pairs(ps, nb, nx_, ctl, wall, pe, r, i, hi, box_length, dt, C_BAD + p)
+                    met = barrier(sync, tasks, met)
+                    for r in range(first // n, (last + n - 1) // n):
+                        p = (ctl[r, C_PARITY] + k) % 2
+                        q = 1 - p
+                        if ctl[r, C_STATUS] == STATUS_OK:
+                            lo = ti.max(first - r * n, 0)
+                            hi = ti.min(last - r * n, n)
+                            for i in range(lo, hi):
+                                seed_sums(ps, wx, wall, r, i, dt)
+                                import_pairs(ps, nb, pe, r, i, lo)
+                            for i in range(lo, hi):
+                                force, torque, upper, elastic, deepest = close_sums(ps, nb, nx_, ctl, ev, wall, r, i,
+                                                                                    box_length, dt, hi)
+                                kick_in_parallel(ps, cells, wall, ctl, r, i, n, p, C, dt, overlap_limit, finite_bound,
+                                                 half_skin2, force, torque, upper, elastic, deepest)
+                            if lo == 0:
+                                ctl[r, C_BAD + q] = 0
+                                wall[r, W_D2 + q] = 0.0
+                    met = barrier(sync, tasks, met)
+                for r in range(first // n, (last + n - 1) // n):
+                    if first <= r * n:
+                        close_launch(ps, cells, wall, ctl, r, n, dt, half_skin2, n_steps)
 
     @ti.kernel
     def advance(ps: Arr, nb: Arr, nx_: Arr, wx: Arr, cells: Arr, wall: Arr, ctl: Arr, ev: Arr,
@@ -781,7 +972,7 @@ def build(features: LayerFeatures):
                         d2 = 0.0
                         for i in range(n):
                             force, torque, upper, elastic, deepest = close_sums(ps, nb, nx_, ctl, ev, wall, r, i,
-                                                                                box_length, dt)
+                                                                                box_length, dt, n)
                             dp, dd = kick(ps, wall, ctl, r, i, dt, overlap_limit, finite_bound, force, torque, upper,
                                           elastic, deepest, C_BAD)
                             deep = ti.max(deep, dp)
@@ -798,7 +989,8 @@ def build(features: LayerFeatures):
                     for c in ti.static(range(4)):
                         out[r, i, c] = 0.0
                 for i in range(ps.shape[1]):
-                    force, _, _, _, _ = half_pairs(ps, nb, nx_, ctl, ev, wall, out, r, i, box_length, 0.0, 0, False)
+                    force, _, _, _, _ = half_pairs(ps, nb, nx_, ctl, ev, wall, out, r, i, box_length, 0.0, 0, False,
+                                                   ps.shape[1])
                     out[r, i, 0] = force.x
                     out[r, i, 1] = force.y
         else:
@@ -811,7 +1003,7 @@ def build(features: LayerFeatures):
     # with Taichi's IR passes even under TAIFRIC_LIGHT_COMPILE=1: without them Taichi 1.7 aborts
     # in LLVM's StoreInst assertion compiling pair_forces (measured; ARCHITECTURE "Light compile")
     return {name: with_ir_passes(k) for name, k in
-            dict(prime=prime, step=step, advance=advance, pair_forces=pair_forces).items()}
+            dict(prime=prime, step=step, march=march, advance=advance, pair_forces=pair_forces).items()}
 
 
 @functools.lru_cache(maxsize=None)

@@ -54,6 +54,9 @@ SORT_FROM = 500
 #: it was (``python -m taifric.bench.layer --threads`` on an idle machine is the check).
 DISCS_PARALLEL_FROM = 100_000
 PARALLEL = ("discs", "replicas")
+#: kernels of discs in parallel: "march" (the CPU's: one task per thread for a whole launch, meeting at
+#: spin barriers; half lists) and "step" (CUDA's: a parallel loop per phase, full lists)
+DISCS_KERNELS = ("march", "step")
 #: pair events (begin or end) each replica's log holds between two drains (``collisions``)
 DEFAULT_MAX_EVENTS = 1 << 16
 #: a bound, with a wide margin, on pair events per disc and step (a dense layer sheared at v ~ 1 has
@@ -105,8 +108,11 @@ class LayerSimulation:
     collisions: log pair contact events (begin / end), as the small engine's ``collisions``
     (``Result.events``: (t, pair index, ±1), t at the end of the step that saw the change);
     max_events: events a replica holds between two drains. parallel: "replicas" (one task
-    per replica, half neighbour lists) or "discs" (parallel loops over discs, full lists);
-    the two agree bit for bit without tangential forces, to round-off with them.
+    per replica, half neighbour lists) or "discs" (a replica's discs spread over the threads);
+    discs_kernel: how discs in parallel run, "march" (the CPU's default: one task per thread for
+    a whole launch, half lists, bit for bit the replicas' numbers on any number of threads) or
+    "step" (CUDA's: a parallel loop per phase, full lists: bit for bit the replicas' numbers
+    without tangential forces, to round-off with them).
     sort_every: reorder the discs in memory by cell at step 0 and every this many steps (0: never; default
     ``DEFAULT_SORT_EVERY`` from N = ``SORT_FROM`` on). Sorting changes only the order of the
     force sums (round-off); every output is in the discs' own order.
@@ -120,7 +126,7 @@ class LayerSimulation:
                  skin: float = DEFAULT_SKIN, steps_per_launch: int = DEFAULT_STEPS_PER_LAUNCH,
                  overlap_limit: float = DEFAULT_OVERLAP_LIMIT, collisions: bool = False,
                  parallel: Optional[str] = None, sort_every: Optional[int] = None,
-                 max_events: int = DEFAULT_MAX_EVENTS):
+                 max_events: int = DEFAULT_MAX_EVENTS, discs_kernel: Optional[str] = None):
         runtime.ensure_init()
         scenes = scene_list(scenes)
         _same(scenes, ("particles", "drive", "rotation", "clamp", "lever", "box_length", "wall_period",
@@ -198,18 +204,30 @@ class LayerSimulation:
             self.cell_capacity *= 2  # the top row also holds discs above the grid
         tangential = any(s.kt > 0 or max(s.eta_t) > 0 for s in scenes)
         self.steps_per_launch = int(steps_per_launch)
+        cuda = runtime.settings()["arch"] == "cuda"
         if parallel is None:
             threads = runtime.settings()["threads"] or runtime.available_cores()
             few = len(scenes) < threads   # a thread left idle by one task per replica
-            cuda = runtime.settings()["arch"] == "cuda"
             parallel = "discs" if cuda or (few and self.n >= DISCS_PARALLEL_FROM) else "replicas"
         if parallel not in PARALLEL:
             raise ParameterError("parallel", f"unknown mode {parallel!r}", ", ".join(PARALLEL))
         self.parallel = parallel
+        if discs_kernel is None:
+            discs_kernel = "step" if cuda else "march"
+        if discs_kernel not in DISCS_KERNELS or (cuda and discs_kernel == "march"):
+            raise ParameterError("discs_kernel", f"got {discs_kernel!r}" + (" on CUDA" if cuda else ""),
+                                 "step on CUDA; march or step on the CPU")
+        self.discs_kernel = discs_kernel
+        #: discs in parallel by ``march``: its tasks, one per thread (no more than Taichi's pool has
+        #: threads: each task waits for all the others at its barriers; no more than the cores this
+        #: process may use: a task that waits for a core stalls the others); 0: not march
+        pool = ti.lang.impl.current_cfg().cpu_max_num_threads
+        self.tasks = min(pool, runtime.available_cores()) if parallel == "discs" and discs_kernel == "march" else 0
         self.features = K.LayerFeatures(
             drive=first.drive, load=first.normal_load is not None, tangential=tangential,
             rotation=bool(first.rotation), clamp=bool(first.clamp), contact_lever=first.lever == "contact",
-            track="collisions" in self.observe, collisions=self.collisions, half_list=parallel == "replicas",
+            track="collisions" in self.observe, collisions=self.collisions,
+            half_list=parallel == "replicas" or self.tasks > 0, lower_lists=self.tasks > 0,
             steps_per_launch=self.steps_per_launch,
             max_neighbours=self.max_neighbours, cell_capacity=self.cell_capacity)
         self._kernels = K.build(self.features)
@@ -223,7 +241,8 @@ class LayerSimulation:
                              sample_every=self.sample_every * self.dt if self.sample_every else None,
                              bins=int(bins), skin=float(skin), steps_per_launch=self.steps_per_launch,
                              overlap_limit=float(overlap_limit), parallel=self.parallel, sort_every=self.sort_every,
-                             collisions=self.collisions, max_events=self.max_events)
+                             collisions=self.collisions, max_events=self.max_events,
+                             discs_kernel=self.discs_kernel)
         self._prime()
         ctl = self.a_ctl.to_numpy()
         ctl[:, K.C_BEGINS] = 0  # contacts of the start are not collisions
@@ -285,7 +304,8 @@ class LayerSimulation:
         f = ti.f64 if fp is np.float64 else ti.f32
         self.a_ps = ti.ndarray(f, (R, n, K.NPS))
         self.a_ps.from_numpy(ps)
-        self.a_nb = ti.ndarray(ti.i32, (2, R, n, Kn + 2))
+        # lists: Kn entries, the count, pair contacts; march's lower lists: Kn entries and their count
+        self.a_nb = ti.ndarray(ti.i32, (2, R, n, 2 * Kn + 3 if self.features.lower_lists else Kn + 2))
         self.a_nx = ti.ndarray(f, (2, R, n, Kn, 2) if tang else (1, 1, 1, 1, 2))
         self.a_wx = ti.ndarray(f, (R, n, 2, MW, 3) if tang else (1, 1, 2, MW, 3))
         if tang:
@@ -298,6 +318,9 @@ class LayerSimulation:
         self.a_wall.from_numpy(wall.astype(fp))
         self.a_ctl = ti.ndarray(ti.i32, (R, K.NC))
         self.a_ev = ti.ndarray(f, (R, self.max_events, 4))   # pair events of the launch (collisions)
+        self.a_sync = ti.ndarray(ti.i32, (1,))   # march's barrier: arrivals of its tasks in this launch
+        # march: the pairs one task evaluated for another's discs (kernels.export_pairs)
+        self.a_pe = ti.ndarray(f, (R, n, Kn, K.NPE) if self.features.lower_lists else (1, 1, 1, K.NPE))
         #: the log so far, per replica: arrays [E, 3] (t, pair index, +1 begin / -1 end), as the small engine's
         self._event_chunks = [[] for _ in range(R)]
         self.events_lost = np.zeros(R, np.int64)
@@ -514,6 +537,8 @@ class LayerSimulation:
             contacts = nb[0, :, :, Kn + 1][rows, slot]                        # pair contacts per disc
             self._rename_half_lists(nb, nx, renamed)
             nb[0, :, :, Kn + 1] = contacts
+            if self.features.lower_lists:
+                self._lower_lists(nb)
         else:
             lists = nb[0][rows, slot]                                         # [R, N, K + 2]
             count = lists[:, :, Kn]
@@ -569,6 +594,29 @@ class LayerSimulation:
             nx[0] = hist
         nb[0] = lists
 
+    def _lower_lists(self, nb):
+        """March's lower lists from the half lists (in place): nb[0, r, j, Kn + 2 + m] the m-th k < j
+        (ascending) whose half list holds j, their count in nb[0, r, j, 2 Kn + 2]; as kernels.list_disc
+        builds them."""
+        Kn = self.max_neighbours
+        R, n = nb.shape[1], nb.shape[2]
+        used = np.arange(Kn)[None, None, :] < nb[0, :, :, Kn][:, :, None]
+        r_of, k, a = np.nonzero(used)
+        j = nb[0, r_of, k, a] // 2
+        by = np.lexsort((k, j, r_of))
+        r_of, j, k = r_of[by], j[by], k[by]
+        group = r_of * n + j
+        count = np.bincount(group, minlength=R * n).reshape(R, n)
+        rank = np.arange(len(group)) - np.concatenate([[0], np.cumsum(count.ravel())[:-1]])[group]
+        fits = rank < Kn
+        if not fits.all():
+            ctl = self.a_ctl.to_numpy()
+            ctl[np.unique(r_of[~fits]), K.C_BAD] = K.STATUS_CROWDED
+            self.a_ctl.from_numpy(ctl)
+        nb[0, :, :, Kn + 2:] = 0
+        nb[0, r_of[fits], j[fits], Kn + 2 + rank[fits]] = k[fits]
+        nb[0, :, :, 2 * Kn + 2] = np.minimum(count, Kn)
+
     def advance(self, to_step: int):
         """Advance every replica to ``to_step``: stage changes, windows, records and samples on the way."""
         to_step = min(int(to_step), self.n_steps)
@@ -589,9 +637,12 @@ class LayerSimulation:
             target = int(min(self._next_event(), to_step))
             args = self._args() + (self.dt, limit, finite)
             most = max(1, int(self.max_events / (EVENTS_PER_DISC_STEP * self.n))) if self.collisions else 1 << 30
-            while self.step < target and self.parallel == "replicas":
+            while self.step < target and (self.parallel == "replicas" or self.tasks):
                 count = min(target - self.step, most)
-                self._kernels["advance"](*args, count)
+                if self.tasks:
+                    self._kernels["march"](*args, count, self.tasks, self.a_sync, self.a_pe)
+                else:
+                    self._kernels["advance"](*args, count)
                 self.step += count
                 self._drain_events()
             since_drain = 0
@@ -794,4 +845,5 @@ def layer_memory_estimate(scene: Scene, replicas: int, skin: float = DEFAULT_SKI
     k = int(math.ceil(_HEX * (reach / r_min) ** 2 * 1.15)) + 4
     tangential = scene.kt > 0 or max(scene.eta_t) > 0
     per_disc = K.NPS * 8 * 3 + 2 * k * 4 + (2 * k * 2 * 8 + 2 * K.WALL_SLOTS * 3 * 8 if tangential else 0) + 128
+    per_disc += 2 * (k + 1) * 4 + k * K.NPE * 8   # discs in parallel by march: lower lists, exported pairs
     return int(replicas) * (n * per_disc + 4096 + (DEFAULT_MAX_EVENTS * 4 * 8 if collisions else 0))
