@@ -203,6 +203,23 @@ def test_the_engine_is_picked_by_size_and_the_small_engine_refuses_many_discs():
         tf.Scene(particles=3, box_length=3, polydispersity=0.7)
 
 
+def test_one_large_replica_takes_discs_in_parallel_only_with_idle_threads(monkeypatch):
+    """parallel=None: discs in parallel (march) for fewer replicas than threads from N =
+    DISCS_PARALLEL_FROM on while the load average leaves the threads idle (march's tasks wait for
+    each other: a busy machine stalls them); replicas otherwise; always discs on CUDA. The two
+    modes give the same bits (tests below), so the load changes only the speed."""
+    from taifric import runtime
+    from taifric.layer.simulation import DISCS_PARALLEL_FROM, default_parallel
+    monkeypatch.setattr(runtime, "available_cores", lambda: 2)
+    big = DISCS_PARALLEL_FROM
+    assert default_parallel(big, 1, 2, False, 0.3) == "discs"
+    assert default_parallel(big, 1, 2, False, 3.0) == "replicas"      # the other core is busy
+    assert default_parallel(big - 1, 1, 2, False, 0.3) == "replicas"
+    assert default_parallel(big, 2, 2, False, 0.3) == "replicas"      # a replica per thread
+    assert default_parallel(big, 1, 1, False, 0.0) == "replicas"
+    assert default_parallel(10, 1, 2, True, 5.0) == "discs"
+
+
 def test_full_lists_and_half_lists_give_the_same_numbers_bit_for_bit_with_normal_forces():
     """Discs in parallel by step (full lists: each pair from both sides) and by march (half lists
     shared out among tasks, each pair once) against replicas in parallel (half lists: each pair

@@ -17,6 +17,7 @@
 from __future__ import annotations
 
 import math
+import os
 from typing import Optional, Sequence
 
 import numpy as np
@@ -44,14 +45,18 @@ DEFAULT_OVERLAP_LIMIT = 0.9
 DEFAULT_SORT_EVERY = 4000
 #: below this N the state fits the cache anyway: no sorting
 SORT_FROM = 500
-#: "discs" (parallel loops over discs, a launch per few steps) from this N on for fewer replicas
-#: than threads on the CPU (always on CUDA); below it, with one thread, and for as many replicas as
-#: threads, "replicas" (one task per replica, the time loop inside). Measured (taifric/bench/layer.py,
-#: 2 shared cores, CPU ns per particle-step, one thread, interleaved): discs in parallel costs
-#: 2.1-2.6x replicas in parallel (76 against 30 at N = 3000, 72 against 34 at 10^4: each pair twice,
-#: two parallel loops per step; half lists in two passes cost more, 105, and were not kept), so two
-#: threads cannot beat one replica task up to 10^4; above, not measured: the threshold stays where
-#: it was (``python -m taifric.bench.layer --threads`` on an idle machine is the check).
+#: "discs" (march: a replica's discs over the threads) from this N on for fewer replicas than threads
+#: on the CPU, when the machine has those threads idle (``default_parallel``; always on CUDA); below it,
+#: with one thread, and for as many replicas as threads, "replicas" (one task per replica, the time
+#: loop inside). Both give the same bits (march sums in the replicas' order), so the choice changes
+#: only the speed. Measured (taifric/bench/layer.py workers, 2 cores shared with other jobs, load 3-6,
+#: CPU ns per particle-step, one thread, one replica, interleaved): N = 10^3: replicas 27-30, march
+#: 38-42, step 80-89; N = 3·10^3: replicas 31, march 44; N = 10^4: replicas 30-34, march 58, step 70-78. Two threads could not be timed
+#: here (a spinning task waits for a descheduled one: march 1328 ns wall on two threads against 132
+#: on one, N = 10^3, load 3.4). Perfect scaling of march would give 19-21 (10^3) and 29 (10^4) against
+#: the replicas' 27-34 on one thread: no clear crossover, so the threshold stays above every measured
+#: N until the idle table (``python3.11 -m taifric.bench.layer --threads``, column "march 2 th. vs
+#: replicas 1 th." above 1) shows one.
 DISCS_PARALLEL_FROM = 100_000
 PARALLEL = ("discs", "replicas")
 #: kernels of discs in parallel: "march" (the CPU's: one task per thread for a whole launch, meeting at
@@ -65,6 +70,18 @@ DEFAULT_MAX_EVENTS = 1 << 16
 EVENTS_PER_DISC_STEP = 0.02
 #: densest packing fraction of discs in the plane (hexagonal), for list and cell sizes
 _HEX = math.pi / (2 * math.sqrt(3))
+
+
+def default_parallel(particles: int, replicas: int, threads: int, cuda: bool, load: float) -> str:
+    """The parallel mode for ``parallel=None``: "discs" on CUDA, and on the CPU for fewer replicas
+    than threads (a thread idle otherwise) from N = DISCS_PARALLEL_FROM on, if the load average
+    leaves the threads idle (march's tasks wait for each other at every phase: one that waits for
+    a core stalls them all, several times slower than "replicas" on a busy machine, measured);
+    else "replicas"."""
+    if cuda:
+        return "discs"
+    idle = load <= runtime.available_cores() - threads + 0.5
+    return "discs" if replicas < threads and particles >= DISCS_PARALLEL_FROM and idle else "replicas"
 
 
 def _same(scenes, names):
@@ -207,8 +224,7 @@ class LayerSimulation:
         cuda = runtime.settings()["arch"] == "cuda"
         if parallel is None:
             threads = runtime.settings()["threads"] or runtime.available_cores()
-            few = len(scenes) < threads   # a thread left idle by one task per replica
-            parallel = "discs" if cuda or (few and self.n >= DISCS_PARALLEL_FROM) else "replicas"
+            parallel = default_parallel(self.n, len(scenes), threads, cuda, os.getloadavg()[0])
         if parallel not in PARALLEL:
             raise ParameterError("parallel", f"unknown mode {parallel!r}", ", ".join(PARALLEL))
         self.parallel = parallel
