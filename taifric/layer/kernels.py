@@ -600,26 +600,29 @@ def build(features: LayerFeatures):
             wall[r, W_D2_ODD] = 0.0
 
     @ti.func
+    def move_wall(wall: ti.template(), r, h):
+        """A: the upper wall's half-kick and drift (X, and H under a load), P += h v."""
+        if ti.static(DYNAMIC):
+            half = wall[r, W_V] + 0.5 * h * wall[r, W_A]
+            wall[r, W_X] += h * half
+            wall[r, W_V] = half
+            wall[r, W_VP] = half + 0.5 * h * wall[r, W_A]
+        else:
+            wall[r, W_V] = wall[r, P_V]
+            wall[r, W_VP] = wall[r, P_V]
+            wall[r, W_X] += h * wall[r, P_V]
+        wall[r, W_P] += h * wall[r, P_V]
+        if ti.static(LOAD):
+            half = wall[r, W_HV] + 0.5 * h * wall[r, W_HA]
+            wall[r, W_H] += h * half
+            wall[r, W_HV] = half
+            wall[r, W_HVP] = half + 0.5 * h * wall[r, W_HA]
+
+    @ti.func
     def drift_disc(ps: ti.template(), nb: ti.template(), nx_: ti.template(), cells: ti.template(),
                    wall: ti.template(), ctl: ti.template(), r, i, h, box_length, cell_x, nx, cell_y, ny, rebuild,
                    cb, bad_slot):
-        """A: half-kick and drift of disc i (disc 0 also moves the wall); binning if a rebuild is due."""
-        if i == 0:
-            if ti.static(DYNAMIC):
-                half = wall[r, W_V] + 0.5 * h * wall[r, W_A]
-                wall[r, W_X] += h * half
-                wall[r, W_V] = half
-                wall[r, W_VP] = half + 0.5 * h * wall[r, W_A]
-            else:
-                wall[r, W_V] = wall[r, P_V]
-                wall[r, W_VP] = wall[r, P_V]
-                wall[r, W_X] += h * wall[r, P_V]
-            wall[r, W_P] += h * wall[r, P_V]
-            if ti.static(LOAD):
-                half = wall[r, W_HV] + 0.5 * h * wall[r, W_HA]
-                wall[r, W_H] += h * half
-                wall[r, W_HV] = half
-                wall[r, W_HVP] = half + 0.5 * h * wall[r, W_HA]
+        """A: half-kick and drift of disc i; binning if a rebuild is due."""
         # read the row first, then write it (fewer reloads of the array's address arithmetic)
         x = vec2(ps[r, i, PX], ps[r, i, PY])
         v = vec2(ps[r, i, VX], ps[r, i, VY])
@@ -742,6 +745,8 @@ def build(features: LayerFeatures):
             if close_previous and i == 0:
                 finish_step(ps, cells, wall, ctl, r, n, dt, half_skin2, q)
             if ctl[r, C_BAD + q] == 0:
+                if i == 0:
+                    move_wall(wall, r, dt)
                 drift_disc(ps, nb, nx_, cells, wall, ctl, r, i, dt, box_length, cell_x, nx, cell_y, ny,
                            wall[r, W_D2 + q] > half_skin2, p * nx * ny, C_BAD + p)
 
@@ -870,12 +875,14 @@ def build(features: LayerFeatures):
         loop (whose threads sleep and must be woken: tens of µs per loop on an idle machine). A
         step of parity p, in the share [lo, hi) of a replica:
 
-            A  drift_phase (the G of the step before by the task of slot 0; binning if due)
+            A  the task of slot 0: G of the step before, the wall moves (sync[1] counts the
+               walls moved; every task waits for all); every disc: drift (binning if due), its
+               walls' forces start its sums (seed_sums)
             L  (only if some replica rebuilds) lists of the share: half and lower lists
             E  export_pairs: the pairs (i, j >= hi) into pe, for j's task
-            S  every disc: walls (seed_sums), then the imported pairs (k < lo); then in slot
-               order its own pairs (pushed to j < hi) and the kick: ``advance``'s order of every
-               sum, so the bits are ``advance``'s and do not depend on ``tasks``.
+            S  every disc: the imported pairs (k < lo); then in slot order its own pairs (pushed
+               to j < hi) and the kick: ``advance``'s order of every sum, so the bits are
+               ``advance``'s and do not depend on ``tasks``.
         """
         ti.static_assert(HALF and LOWER, "march needs half lists with lower lists")
         R = ps.shape[0]
@@ -883,6 +890,7 @@ def build(features: LayerFeatures):
         C = nx * ny
         half_skin2 = 0.25 * skin * skin
         sync[0] = 0
+        sync[1] = 0
         ti.loop_config(block_dim=REPLICA_BLOCK)
         for it in range(tasks * REPLICA_BLOCK):
             if it % REPLICA_BLOCK == 0:
@@ -892,9 +900,23 @@ def build(features: LayerFeatures):
                 met = 0
                 for k in range(n_steps):
                     for r in range(first // n, (last + n - 1) // n):
-                        for i in range(ti.max(first - r * n, 0), ti.min(last - r * n, n)):
-                            drift_phase(ps, nb, nx_, cells, wall, ctl, r, i, n, (ctl[r, C_PARITY] + k) % 2, k > 0,
-                                        dt, box_length, cell_x, nx, cell_y, ny, half_skin2)
+                        q = 1 - (ctl[r, C_PARITY] + k) % 2
+                        if first <= r * n:   # slot 0's task: G of the step before, then the wall moves
+                            if ctl[r, C_STATUS] == STATUS_OK:
+                                if k > 0:
+                                    finish_step(ps, cells, wall, ctl, r, n, dt, half_skin2, q)
+                                if ctl[r, C_BAD + q] == 0:
+                                    move_wall(wall, r, dt)
+                            ti.atomic_add(sync[1], 1)
+                    while ti.atomic_add(sync[1], 0) < R * (k + 1):   # every wall has moved (and G is done)
+                        pass
+                    for r in range(first // n, (last + n - 1) // n):
+                        p = (ctl[r, C_PARITY] + k) % 2
+                        if ctl[r, C_STATUS] == STATUS_OK and ctl[r, C_BAD + 1 - p] == 0:
+                            for i in range(ti.max(first - r * n, 0), ti.min(last - r * n, n)):
+                                drift_disc(ps, nb, nx_, cells, wall, ctl, r, i, dt, box_length, cell_x, nx, cell_y,
+                                           ny, wall[r, W_D2 + 1 - p] > half_skin2, p * C, C_BAD + p)
+                                seed_sums(ps, wx, wall, r, i, dt)
                     met = barrier(sync, tasks, met)
                     rebuilding = 0
                     for r in range(R):
@@ -922,7 +944,6 @@ def build(features: LayerFeatures):
                             lo = ti.max(first - r * n, 0)
                             hi = ti.min(last - r * n, n)
                             for i in range(lo, hi):
-                                seed_sums(ps, wx, wall, r, i, dt)
                                 import_pairs(ps, nb, pe, r, i, lo)
                             for i in range(lo, hi):
                                 force, torque, upper, elastic, deepest = close_sums(ps, nb, nx_, ctl, ev, wall, r, i,
@@ -958,6 +979,7 @@ def build(features: LayerFeatures):
                         F = 0.0
                         N = 0.0
                         rebuild = ctl[r, C_REBUILD] == 1
+                        move_wall(wall, r, dt)
                         for i in range(n):
                             drift_disc(ps, nb, nx_, cells, wall, ctl, r, i, dt, box_length, cell_x, nx, cell_y, ny,
                                        rebuild, 0, C_BAD)

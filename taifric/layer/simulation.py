@@ -334,7 +334,8 @@ class LayerSimulation:
         self.a_wall.from_numpy(wall.astype(fp))
         self.a_ctl = ti.ndarray(ti.i32, (R, K.NC))
         self.a_ev = ti.ndarray(f, (R, self.max_events, 4))   # pair events of the launch (collisions)
-        self.a_sync = ti.ndarray(ti.i32, (1,))   # march's barrier: arrivals of its tasks in this launch
+        # march: arrivals of its tasks at barriers in this launch, walls moved (kernels.march)
+        self.a_sync = ti.ndarray(ti.i32, (2,))
         # march: the pairs one task evaluated for another's discs (kernels.export_pairs)
         self.a_pe = ti.ndarray(f, (R, n, Kn, K.NPE) if self.features.lower_lists else (1, 1, 1, K.NPE))
         #: the log so far, per replica: arrays [E, 3] (t, pair index, +1 begin / -1 end), as the small engine's
