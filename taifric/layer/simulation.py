@@ -51,11 +51,12 @@ SORT_FROM = 500
 #: loop inside). Both give the same bits (march sums in the replicas' order), so the choice changes
 #: only the speed. Measured (taifric/bench/layer.py workers, 2 cores shared with other jobs, load 3-6,
 #: CPU ns per particle-step, one thread, one replica, interleaved): N = 10^3: replicas 27-30, march
-#: 38-42, step 80-89; N = 3·10^3: replicas 31, march 44; N = 10^4: replicas 30-34, march 58, step 70-78. Two threads could not be timed
-#: here (a spinning task waits for a descheduled one: march 1328 ns wall on two threads against 132
-#: on one, N = 10^3, load 3.4). Perfect scaling of march would give 19-21 (10^3) and 29 (10^4) against
-#: the replicas' 27-34 on one thread: no clear crossover, so the threshold stays above every measured
-#: N until the idle table (``python3.11 -m taifric.bench.layer --threads``, column "march 2 th. vs
+#: 38-42, step 80-89 (march before its seeding moved into A); N = 3·10^3: replicas 30-32, march 38-46;
+#: N = 10^4: replicas 32.5, march 44.5 (58 before), step 70-78. Two threads could not be timed here (a
+#: spinning task waits for a descheduled one: march 1328 ns wall on two threads against 132 on one,
+#: N = 10^3, load 3.4). Perfect scaling of march would give 19-23 (3·10^3) and 22 (10^4) against the
+#: replicas' 30-33 on one thread: a crossover only if two idle threads scale march by 1.4x or more,
+#: not measured, so the threshold stays above every measured N until the idle table (``python3.11 -m taifric.bench.layer --threads``, column "march 2 th. vs
 #: replicas 1 th." above 1) shows one.
 DISCS_PARALLEL_FROM = 100_000
 PARALLEL = ("discs", "replicas")
