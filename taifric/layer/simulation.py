@@ -17,6 +17,7 @@
 from __future__ import annotations
 
 import math
+import os
 from typing import Optional, Sequence
 
 import numpy as np
@@ -44,16 +45,24 @@ DEFAULT_OVERLAP_LIMIT = 0.9
 DEFAULT_SORT_EVERY = 4000
 #: below this N the state fits the cache anyway: no sorting
 SORT_FROM = 500
-#: "discs" (parallel loops over discs, a launch per few steps) from this N on for fewer replicas
-#: than threads on the CPU (always on CUDA); below it, with one thread, and for as many replicas as
-#: threads, "replicas" (one task per replica, the time loop inside). Measured (taifric/bench/layer.py,
-#: 2 shared cores, CPU ns per particle-step, one thread, interleaved): discs in parallel costs
-#: 2.1-2.6x replicas in parallel (76 against 30 at N = 3000, 72 against 34 at 10^4: each pair twice,
-#: two parallel loops per step; half lists in two passes cost more, 105, and were not kept), so two
-#: threads cannot beat one replica task up to 10^4; above, not measured: the threshold stays where
-#: it was (``python -m taifric.bench.layer --threads`` on an idle machine is the check).
+#: "discs" (march: a replica's discs over the threads) from this N on for fewer replicas than threads
+#: on the CPU, when the machine has those threads idle (``default_parallel``; always on CUDA); below it,
+#: with one thread, and for as many replicas as threads, "replicas" (one task per replica, the time
+#: loop inside). Both give the same bits (march sums in the replicas' order), so the choice changes
+#: only the speed. Measured (taifric/bench/layer.py workers, 2 cores shared with other jobs, load 3-6,
+#: CPU ns per particle-step, one thread, one replica, interleaved): N = 10^3: replicas 27-30, march
+#: 38-42, step 80-89 (march before its seeding moved into A); N = 3·10^3: replicas 30-32, march 38-46;
+#: N = 10^4: replicas 32.5, march 44.5 (58 before), step 70-78. Two threads could not be timed here (a
+#: spinning task waits for a descheduled one: march 1328 ns wall on two threads against 132 on one,
+#: N = 10^3, load 3.4). Perfect scaling of march would give 19-23 (3·10^3) and 22 (10^4) against the
+#: replicas' 30-33 on one thread: a crossover only if two idle threads scale march by 1.4x or more,
+#: not measured, so the threshold stays above every measured N until the idle table (``python3.11 -m taifric.bench.layer --threads``, column "march 2 th. vs
+#: replicas 1 th." above 1) shows one.
 DISCS_PARALLEL_FROM = 100_000
 PARALLEL = ("discs", "replicas")
+#: kernels of discs in parallel: "march" (the CPU's: one task per thread for a whole launch, meeting at
+#: spin barriers; half lists) and "step" (CUDA's: a parallel loop per phase, full lists)
+DISCS_KERNELS = ("march", "step")
 #: pair events (begin or end) each replica's log holds between two drains (``collisions``)
 DEFAULT_MAX_EVENTS = 1 << 16
 #: a bound, with a wide margin, on pair events per disc and step (a dense layer sheared at v ~ 1 has
@@ -62,6 +71,18 @@ DEFAULT_MAX_EVENTS = 1 << 16
 EVENTS_PER_DISC_STEP = 0.02
 #: densest packing fraction of discs in the plane (hexagonal), for list and cell sizes
 _HEX = math.pi / (2 * math.sqrt(3))
+
+
+def default_parallel(particles: int, replicas: int, threads: int, cuda: bool, load: float) -> str:
+    """The parallel mode for ``parallel=None``: "discs" on CUDA, and on the CPU for fewer replicas
+    than threads (a thread idle otherwise) from N = DISCS_PARALLEL_FROM on, if the load average
+    leaves the threads idle (march's tasks wait for each other at every phase: one that waits for
+    a core stalls them all, several times slower than "replicas" on a busy machine, measured);
+    else "replicas"."""
+    if cuda:
+        return "discs"
+    idle = load <= runtime.available_cores() - threads + 0.5
+    return "discs" if replicas < threads and particles >= DISCS_PARALLEL_FROM and idle else "replicas"
 
 
 def _same(scenes, names):
@@ -105,8 +126,11 @@ class LayerSimulation:
     collisions: log pair contact events (begin / end), as the small engine's ``collisions``
     (``Result.events``: (t, pair index, ±1), t at the end of the step that saw the change);
     max_events: events a replica holds between two drains. parallel: "replicas" (one task
-    per replica, half neighbour lists) or "discs" (parallel loops over discs, full lists);
-    the two agree bit for bit without tangential forces, to round-off with them.
+    per replica, half neighbour lists) or "discs" (a replica's discs spread over the threads);
+    discs_kernel: how discs in parallel run, "march" (the CPU's default: one task per thread for
+    a whole launch, half lists, bit for bit the replicas' numbers on any number of threads) or
+    "step" (CUDA's: a parallel loop per phase, full lists: bit for bit the replicas' numbers
+    without tangential forces, to round-off with them).
     sort_every: reorder the discs in memory by cell at step 0 and every this many steps (0: never; default
     ``DEFAULT_SORT_EVERY`` from N = ``SORT_FROM`` on). Sorting changes only the order of the
     force sums (round-off); every output is in the discs' own order.
@@ -120,7 +144,7 @@ class LayerSimulation:
                  skin: float = DEFAULT_SKIN, steps_per_launch: int = DEFAULT_STEPS_PER_LAUNCH,
                  overlap_limit: float = DEFAULT_OVERLAP_LIMIT, collisions: bool = False,
                  parallel: Optional[str] = None, sort_every: Optional[int] = None,
-                 max_events: int = DEFAULT_MAX_EVENTS):
+                 max_events: int = DEFAULT_MAX_EVENTS, discs_kernel: Optional[str] = None):
         runtime.ensure_init()
         scenes = scene_list(scenes)
         _same(scenes, ("particles", "drive", "rotation", "clamp", "lever", "box_length", "wall_period",
@@ -198,18 +222,29 @@ class LayerSimulation:
             self.cell_capacity *= 2  # the top row also holds discs above the grid
         tangential = any(s.kt > 0 or max(s.eta_t) > 0 for s in scenes)
         self.steps_per_launch = int(steps_per_launch)
+        cuda = runtime.settings()["arch"] == "cuda"
         if parallel is None:
             threads = runtime.settings()["threads"] or runtime.available_cores()
-            few = len(scenes) < threads   # a thread left idle by one task per replica
-            cuda = runtime.settings()["arch"] == "cuda"
-            parallel = "discs" if cuda or (few and self.n >= DISCS_PARALLEL_FROM) else "replicas"
+            parallel = default_parallel(self.n, len(scenes), threads, cuda, os.getloadavg()[0])
         if parallel not in PARALLEL:
             raise ParameterError("parallel", f"unknown mode {parallel!r}", ", ".join(PARALLEL))
         self.parallel = parallel
+        if discs_kernel is None:
+            discs_kernel = "step" if cuda else "march"
+        if discs_kernel not in DISCS_KERNELS or (cuda and discs_kernel == "march"):
+            raise ParameterError("discs_kernel", f"got {discs_kernel!r}" + (" on CUDA" if cuda else ""),
+                                 "step on CUDA; march or step on the CPU")
+        self.discs_kernel = discs_kernel
+        #: discs in parallel by ``march``: its tasks, one per thread (no more than Taichi's pool has
+        #: threads: each task waits for all the others at its barriers; no more than the cores this
+        #: process may use: a task that waits for a core stalls the others); 0: not march
+        pool = ti.lang.impl.current_cfg().cpu_max_num_threads
+        self.tasks = min(pool, runtime.available_cores()) if parallel == "discs" and discs_kernel == "march" else 0
         self.features = K.LayerFeatures(
             drive=first.drive, load=first.normal_load is not None, tangential=tangential,
             rotation=bool(first.rotation), clamp=bool(first.clamp), contact_lever=first.lever == "contact",
-            track="collisions" in self.observe, collisions=self.collisions, half_list=parallel == "replicas",
+            track="collisions" in self.observe, collisions=self.collisions,
+            half_list=parallel == "replicas" or self.tasks > 0, lower_lists=self.tasks > 0,
             steps_per_launch=self.steps_per_launch,
             max_neighbours=self.max_neighbours, cell_capacity=self.cell_capacity)
         self._kernels = K.build(self.features)
@@ -223,7 +258,8 @@ class LayerSimulation:
                              sample_every=self.sample_every * self.dt if self.sample_every else None,
                              bins=int(bins), skin=float(skin), steps_per_launch=self.steps_per_launch,
                              overlap_limit=float(overlap_limit), parallel=self.parallel, sort_every=self.sort_every,
-                             collisions=self.collisions, max_events=self.max_events)
+                             collisions=self.collisions, max_events=self.max_events,
+                             discs_kernel=self.discs_kernel)
         self._prime()
         ctl = self.a_ctl.to_numpy()
         ctl[:, K.C_BEGINS] = 0  # contacts of the start are not collisions
@@ -285,7 +321,8 @@ class LayerSimulation:
         f = ti.f64 if fp is np.float64 else ti.f32
         self.a_ps = ti.ndarray(f, (R, n, K.NPS))
         self.a_ps.from_numpy(ps)
-        self.a_nb = ti.ndarray(ti.i32, (2, R, n, Kn + 2))
+        # lists: Kn entries, the count, pair contacts; march's lower lists: Kn entries and their count
+        self.a_nb = ti.ndarray(ti.i32, (2, R, n, 2 * Kn + 3 if self.features.lower_lists else Kn + 2))
         self.a_nx = ti.ndarray(f, (2, R, n, Kn, 2) if tang else (1, 1, 1, 1, 2))
         self.a_wx = ti.ndarray(f, (R, n, 2, MW, 3) if tang else (1, 1, 2, MW, 3))
         if tang:
@@ -298,6 +335,10 @@ class LayerSimulation:
         self.a_wall.from_numpy(wall.astype(fp))
         self.a_ctl = ti.ndarray(ti.i32, (R, K.NC))
         self.a_ev = ti.ndarray(f, (R, self.max_events, 4))   # pair events of the launch (collisions)
+        # march: arrivals of its tasks at barriers in this launch, walls moved (kernels.march)
+        self.a_sync = ti.ndarray(ti.i32, (2,))
+        # march: the pairs one task evaluated for another's discs (kernels.export_pairs)
+        self.a_pe = ti.ndarray(f, (R, n, Kn, K.NPE) if self.features.lower_lists else (1, 1, 1, K.NPE))
         #: the log so far, per replica: arrays [E, 3] (t, pair index, +1 begin / -1 end), as the small engine's
         self._event_chunks = [[] for _ in range(R)]
         self.events_lost = np.zeros(R, np.int64)
@@ -514,6 +555,8 @@ class LayerSimulation:
             contacts = nb[0, :, :, Kn + 1][rows, slot]                        # pair contacts per disc
             self._rename_half_lists(nb, nx, renamed)
             nb[0, :, :, Kn + 1] = contacts
+            if self.features.lower_lists:
+                self._lower_lists(nb)
         else:
             lists = nb[0][rows, slot]                                         # [R, N, K + 2]
             count = lists[:, :, Kn]
@@ -569,6 +612,29 @@ class LayerSimulation:
             nx[0] = hist
         nb[0] = lists
 
+    def _lower_lists(self, nb):
+        """March's lower lists from the half lists (in place): nb[0, r, j, Kn + 2 + m] the m-th k < j
+        (ascending) whose half list holds j, their count in nb[0, r, j, 2 Kn + 2]; as kernels.list_disc
+        builds them."""
+        Kn = self.max_neighbours
+        R, n = nb.shape[1], nb.shape[2]
+        used = np.arange(Kn)[None, None, :] < nb[0, :, :, Kn][:, :, None]
+        r_of, k, a = np.nonzero(used)
+        j = nb[0, r_of, k, a] // 2
+        by = np.lexsort((k, j, r_of))
+        r_of, j, k = r_of[by], j[by], k[by]
+        group = r_of * n + j
+        count = np.bincount(group, minlength=R * n).reshape(R, n)
+        rank = np.arange(len(group)) - np.concatenate([[0], np.cumsum(count.ravel())[:-1]])[group]
+        fits = rank < Kn
+        if not fits.all():
+            ctl = self.a_ctl.to_numpy()
+            ctl[np.unique(r_of[~fits]), K.C_BAD] = K.STATUS_CROWDED
+            self.a_ctl.from_numpy(ctl)
+        nb[0, :, :, Kn + 2:] = 0
+        nb[0, r_of[fits], j[fits], Kn + 2 + rank[fits]] = k[fits]
+        nb[0, :, :, 2 * Kn + 2] = np.minimum(count, Kn)
+
     def advance(self, to_step: int):
         """Advance every replica to ``to_step``: stage changes, windows, records and samples on the way."""
         to_step = min(int(to_step), self.n_steps)
@@ -589,9 +655,12 @@ class LayerSimulation:
             target = int(min(self._next_event(), to_step))
             args = self._args() + (self.dt, limit, finite)
             most = max(1, int(self.max_events / (EVENTS_PER_DISC_STEP * self.n))) if self.collisions else 1 << 30
-            while self.step < target and self.parallel == "replicas":
+            while self.step < target and (self.parallel == "replicas" or self.tasks):
                 count = min(target - self.step, most)
-                self._kernels["advance"](*args, count)
+                if self.tasks:
+                    self._kernels["march"](*args, count, self.tasks, self.a_sync, self.a_pe)
+                else:
+                    self._kernels["advance"](*args, count)
                 self.step += count
                 self._drain_events()
             since_drain = 0
@@ -794,4 +863,5 @@ def layer_memory_estimate(scene: Scene, replicas: int, skin: float = DEFAULT_SKI
     k = int(math.ceil(_HEX * (reach / r_min) ** 2 * 1.15)) + 4
     tangential = scene.kt > 0 or max(scene.eta_t) > 0
     per_disc = K.NPS * 8 * 3 + 2 * k * 4 + (2 * k * 2 * 8 + 2 * K.WALL_SLOTS * 3 * 8 if tangential else 0) + 128
+    per_disc += 2 * (k + 1) * 4 + k * K.NPE * 8   # discs in parallel by march: lower lists, exported pairs
     return int(replicas) * (n * per_disc + 4096 + (DEFAULT_MAX_EVENTS * 4 * 8 if collisions else 0))
