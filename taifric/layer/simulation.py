@@ -27,7 +27,8 @@ from .. import layout as Lo
 from .. import runtime
 from ..errors import ParameterError, check_positive
 from ..geometry import BOX_ORIGIN, build_wall_tables
-from ..integrators import DEFAULT_DT_WITH_PAIRS, STABILITY_FACTOR, TANGENTIAL_STABILITY, TANGENTIAL_DEFAULT_FRACTION
+from ..integrators import (DEFAULT_DT_WITH_PAIRS, STABILITY_FACTOR, TANGENTIAL_STABILITY, TANGENTIAL_DEFAULT_FRACTION,
+                           stage_steps)
 from ..scene import Scene, scene_list
 from . import kernels as K
 from .observables import DEFAULT_BINS, Sampler, check_observables
@@ -280,9 +281,7 @@ class LayerSimulation:
         R, n = len(scenes), self.n
         n_sched = max(max(len(s.velocity), len(s.eta_t)) for s in scenes)
         stages = self.protocol.stages(n_sched)
-        steps = np.rint(np.array(stages) / self.dt).astype(np.int64)
-        if np.any(steps[:, 2] <= steps[:, 1]):
-            raise ParameterError("dt", f"{self.dt} leaves an empty averaging window", "a smaller dt")
+        steps = stage_steps(stages, self.dt, Lo.MAX_STEPS)
         self.stage_steps = steps
         self.stage_times = steps * self.dt
         self.n_steps = int(steps[-1, 2])
