@@ -50,16 +50,11 @@ SORT_FROM = 500
 #: on the CPU, when the machine has those threads idle (``default_parallel``; always on CUDA); below it,
 #: with one thread, and for as many replicas as threads, "replicas" (one task per replica, the time
 #: loop inside). Both give the same bits (march sums in the replicas' order), so the choice changes
-#: only the speed. Measured (taifric/bench/layer.py workers, 2 cores shared with other jobs, load 3-6,
-#: CPU ns per particle-step, one thread, one replica, interleaved): N = 10^3: replicas 27-30, march
-#: 38-42, step 80-89 (march before its seeding moved into A); N = 3·10^3: replicas 30-32, march 38-46;
-#: N = 10^4: replicas 32.5, march 44.5 (58 before), step 70-78. Two threads could not be timed here (a
-#: spinning task waits for a descheduled one: march 1328 ns wall on two threads against 132 on one,
-#: N = 10^3, load 3.4). Perfect scaling of march would give 19-23 (3·10^3) and 22 (10^4) against the
-#: replicas' 30-33 on one thread: a crossover only if two idle threads scale march by 1.4x or more,
-#: not measured, so the threshold stays above every measured N until the idle table (``python3.11 -m taifric.bench.layer --threads``, column "march 2 th. vs
-#: replicas 1 th." above 1) shows one.
-DISCS_PARALLEL_FROM = 100_000
+#: only the speed. Measured on the idle machine (renders/bench/LAYER-THREADS.md, commit f532b51, wall
+#: ns per particle-step, best of 3 interleaved, one replica): replicas on one thread against march on
+#: two, N = 3·10^3: 30.4 vs 34.3 (0.89x); 10^4: 33.0 vs 33.2 (1.00x); 3·10^4: 35.4 vs 30.6 (1.16x);
+#: 10^5: 37.8 vs 32.6 (1.16x). The smallest measured N where march on two threads wins: 3·10^4.
+DISCS_PARALLEL_FROM = 30_000
 PARALLEL = ("discs", "replicas")
 #: kernels of discs in parallel: "march" (the CPU's: one task per thread for a whole launch, meeting at
 #: spin barriers; half lists) and "step" (CUDA's: a parallel loop per phase, full lists)
