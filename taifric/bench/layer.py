@@ -33,10 +33,9 @@ SKIN = 0.25          # in units of r1, as the engine's default
 RADIUS = 0.425
 HEIGHT = 5.0
 VELOCITY = 0.05
-#: sizes of ``--threads`` (one replica, 1 against 2 threads: the crossover of the parallel modes).
-#: Larger N (``--sizes ...,30000,100000``) wait for geometry.build_wall_tables, whose cell table takes
-#: time ~ L² (measured: 150 s at L = 2000, N = 8000, loaded machine; hours at N = 10^5)
-THREAD_SIZES = (1000, 3000, 10000)
+#: sizes of ``--threads`` (one replica, 1 against 2 threads: the crossover of the parallel modes,
+#: between 10^4 and 3·10^4 on the idle machine; the run of these sizes took 245 s there)
+THREAD_SIZES = (3000, 10000, 30000, 100000)
 
 
 def layer_scene(n: int):
@@ -201,7 +200,7 @@ def main(argv=None):
     p.add_argument("--skins", default=None, help="comma-separated skins (units of r1) for a skin table at N = 1000, 10^4")
     p.add_argument("--threads", action="store_true",
                    help="only the wall-time table of 1 against 2 threads for both paths (for an idle machine; "
-                        "default sizes 1000,3000,10000, best of 3 by wall time)")
+                        "default sizes 3000,10000,30000,100000, best of 3 by wall time)")
     args = p.parse_args(argv)
     if args.worker:
         print(json.dumps(worker(json.loads(args.worker))))
