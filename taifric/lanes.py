@@ -54,6 +54,7 @@ from .errors import ParameterError
 from .geometry import BOX_ORIGIN, minimum_image
 from .noise import particle_kick
 from .scan import wall_table
+from .steppers import rk4_tableau
 
 #: Lane widths compiled (replicas per lane group); which one a run gets: ``width_for``.
 WIDTHS = (4, 8)
@@ -541,31 +542,41 @@ def _stage_flags(stage: int, frozen):
     return None if stage == 0 else frozen
 
 
+class _StageEnv(NamedTuple):
+    m: object
+    g: object
+    frozen: object
+
+
+class _Stages:
+    """The lanes' stages for :func:`taifric.steppers.rk4_tableau`: :func:`derivative` with the
+    contact rule of :func:`_stage_flags` (no tangential history in lanes)."""
+
+    @staticmethod
+    @ti.func
+    def derivative(env: ti.template(), stage: ti.template(), state: ti.template(), v_now, eta_t_now):
+        return derivative(env.m, env.g, state, v_now, ti.static(_stage_flags(stage, env.frozen)))
+
+    @staticmethod
+    @ti.func
+    def staged(env: ti.template(), stage: ti.template(), coeff):
+        pass
+
+    @staticmethod
+    @ti.func
+    def finish(env: ti.template(), sixth):
+        pass
+
+
 @ti.func
 def rk4(m: ti.template(), g: ti.template(), Y: ti.template(), h, v_now, frozen: ti.template()):
-    """Lane form of :func:`taifric.steppers.rk4`: (Y at the end, F at the start, δmax).
+    """Lane form of :func:`taifric.steppers.rk4` (the same tableau, :func:`taifric.steppers.rk4_tableau`):
+    (Y at the end, F at the start, δmax).
 
     ``frozen``: None, or (rk4-event) the :class:`Window` of Y: the contacts touching there act
     in every stage (in the first, that is δ > 0, so it takes the plain rule)."""
-    F = m.lane(0.0)
-    deep = m.lane(0.0)
-    stage_state = Y
-    weighted = m.state(0.0)
-    for stage in ti.static(range(4)):
-        k, F_s, _, deep_s, _ = derivative(m, g, stage_state, v_now, ti.static(_stage_flags(stage, frozen)))
-        if ti.static(stage == 0):
-            F = F_s
-            weighted = k
-        elif ti.static(stage < 3):
-            weighted = weighted + 2.0 * k
-        else:
-            weighted = weighted + k
-        deep = ti.max(deep, deep_s)
-        if ti.static(stage < 3):
-            coeff = (0.5 if stage < 2 else 1.0) * h
-            stage_state = Y + coeff * k
-    sixth = h / 6.0
-    return Y + sixth * weighted, F, deep
+    end, F, _, deep, _ = rk4_tableau(_Stages, ti.static(_StageEnv(m, g, frozen)), Y, h, v_now, 0.0)
+    return end, F, deep
 
 
 @ti.func

@@ -82,13 +82,76 @@ def assign_state(m: ti.template(), n: ti.template(), out: ti.template(), x: ti.t
 
 
 @ti.func
+def rk4_tableau(stages: ti.template(), env: ti.template(), y: ti.template(), h, v_now, eta_t_now):
+    """Classic RK4 in whole vectors: y + h/6 (k1 + 2 k2 + 2 k3 + k4), the k's taken at y, y + h/2 k1,
+    y + h/2 k2, y + h k3 and summed left to right. One tableau for the scalar engine (N compiled in:
+    ``y`` a state vector) and the lanes (:mod:`taifric.lanes`: ``y`` a W-wide state block), each
+    giving its right-hand side as ``stages``:
+
+    - ``stages.derivative(env, stage, state, v_now, eta_t_now)`` → (k, F, N, δmax, E_el) at stage
+      ``stage`` (0-3, compile time);
+    - ``stages.staged(env, stage, coeff)`` once the next stage's state y + coeff k_stage is formed
+      (the tangential history ξ follows it);
+    - ``stages.finish(env, sixth)`` before the end state is formed (ξ's end).
+
+    Returns (end state, F, N at y, δmax over the stages, E_el at y). The four stages are unrolled
+    (measured: 15 % faster than a loop around one inlined right-hand side)."""
+    k, F, N, deep_s, el = stages.derivative(env, 0, y, v_now, eta_t_now)
+    deep = ti.max(0.0, deep_s)
+    weighted = k  # k1 + 2 k2 + 2 k3 + k4, summed left to right
+    stage_state = y + (0.5 * h) * k
+    stages.staged(env, 0, 0.5 * h)
+    for stage in ti.static(range(1, 4)):
+        k, _, _, deep_s, _ = stages.derivative(env, stage, stage_state, v_now, eta_t_now)
+        if ti.static(stage < 3):
+            weighted = weighted + 2.0 * k
+        else:
+            weighted = weighted + k
+        deep = ti.max(deep, deep_s)
+        if ti.static(stage < 3):
+            coeff = ti.static(0.5 if stage < 2 else 1.0) * h
+            stage_state = y + coeff * k
+            stages.staged(env, stage, coeff)
+    sixth = h / 6.0
+    stages.finish(env, sixth)
+    return y + sixth * weighted, F, N, deep, el
+
+
+class _StageEnv(NamedTuple):
+    m: object
+    geo: object
+    rep: object
+
+
+class _Stages:
+    """The scalar engine's stages for :func:`rk4_tableau`: :func:`taifric.rhs.derivative` reading ξ
+    from S_STATE (stage 1) or S_TMP and writing its rate to S_K1 + stage."""
+
+    @staticmethod
+    @ti.func
+    def derivative(env: ti.template(), stage: ti.template(), state: ti.template(), v_now, eta_t_now):
+        src = ti.static(Lo.S_STATE if stage == 0 else Lo.S_TMP)
+        return derivative(env.m, env.geo, env.rep, state, src, ti.static(Lo.S_K1 + stage), v_now, eta_t_now)
+
+    @staticmethod
+    @ti.func
+    def staged(env: ti.template(), stage: ti.template(), coeff):
+        combine_xi(env.m, env.rep, Lo.S_TMP, Lo.S_STATE, coeff, ti.static(Lo.S_K1 + stage))
+
+    @staticmethod
+    @ti.func
+    def finish(env: ti.template(), sixth):
+        if ti.static(env.m.tangential_spring):
+            history.rk4_end(env.m, env.rep, sixth)
+
+
+@ti.func
 def rk4(m: ti.template(), geo: ti.template(), rep: ti.template(), y: ti.template(), out: ti.template(),
         work: ti.template(), h, v_now, eta_t_now):
     """Classic RK4 from y (ξ in S_STATE) over h into out (out may be y); ξ at the end goes to S_END.
 
-    Returns (F, N, E_el at the start, δmax over the stages). The four stages are unrolled
-    (measured: 15 % faster than a loop around one inlined right-hand side). N compiled in:
-    whole-vector expressions (scalarised; ``work`` unused); N a run-time number:
+    Returns (F, N at the start, δmax over the stages, E_el at the start). N compiled in:
+    :func:`rk4_tableau`'s whole-vector expressions (scalarised; ``work`` unused); N a run-time number:
     :func:`_rk4_in_place`, the same operations over the entries in use. (The element-wise form
     with N compiled in lost one stage's term under Taichi's full IR passes, measured, hence the
     two forms.)
@@ -100,30 +163,7 @@ def rk4(m: ti.template(), geo: ti.template(), rep: ti.template(), y: ti.template
     if ti.static(m.runtime):
         F, N, deep, el = _rk4_in_place(m, geo, rep, y, out, work, h, v_now, eta_t_now)
     else:
-        stage_state = y
-        weighted = m.state_vector(0.0)  # k1 + 2 k2 + 2 k3 + k4, summed left to right
-        for stage in ti.static(range(4)):
-            src = Lo.S_STATE if stage == 0 else Lo.S_TMP
-            k, F_s, N_s, deep_s, el_s = derivative(m, geo, rep, stage_state, src, Lo.S_K1 + stage, v_now,
-                                                   eta_t_now)
-            if ti.static(stage == 0):
-                F = F_s
-                N = N_s
-                el = el_s
-                weighted = k
-            elif ti.static(stage < 3):
-                weighted = weighted + 2.0 * k
-            else:
-                weighted = weighted + k
-            deep = ti.max(deep, deep_s)
-            if ti.static(stage < 3):
-                coeff = (0.5 if stage < 2 else 1.0) * h
-                stage_state = y + coeff * k
-                combine_xi(m, rep, Lo.S_TMP, Lo.S_STATE, coeff, Lo.S_K1 + stage)
-        sixth = h / 6.0
-        if ti.static(m.tangential_spring):
-            history.rk4_end(m, rep, sixth)
-        out = y + sixth * weighted
+        out, F, N, deep, el = rk4_tableau(_Stages, ti.static(_StageEnv(m, geo, rep)), y, h, v_now, eta_t_now)
     return F, N, deep, el
 
 
