@@ -31,7 +31,7 @@ from .event_rk4 import rk4_event_with
 from .flags import Log, init_flags, sync_flags
 from .loops import RunTimeRange
 from .noise import kick_registers
-from .rhs import Replica, _visitor, contact_tally, derivative, tally_visitor
+from .rhs import Replica, _visitor, contact_tally, derivative, derivative_into, tally_visitor
 from .runtime import compile_settings
 from .scan import Geometry, pair_separation, wall_keys, wall_table
 from .steppers import copy_xi, rk4, verlet, workspace
@@ -492,9 +492,9 @@ def _build_registers(m: Model, block: int):
                                                                    eta_t_now, tolerance, synced)
                         elif ti.static(m.verlet):
                             if refresh:
-                                dydt, _, _, _, _ = derivative(m, geo, rep, y, Lo.S_STATE, Lo.S_K1, v_now, eta_t_now)
+                                derivative_into(m, geo, rep, y, dydt, Lo.S_STATE, Lo.S_K1, v_now, eta_t_now)
                                 refresh = False
-                            F, _, deep, _ = verlet(m, geo, rep, y, dydt, dt, v_now, eta_t_now)
+                            F, _, deep, _ = verlet(m, geo, rep, y, dydt, work, dt, v_now, eta_t_now)
                             if ti.static(m.track):
                                 sync_flags(m, geo, rep, log, y, t + dt, 0.0)
                         else:
@@ -507,8 +507,7 @@ def _build_registers(m: Model, block: int):
                             kicked = kick_registers(m, y, geo.n, noise_sigma, noise_sigma_spin, noise_key[r], s, dt)
                             if ti.static(m.verlet):  # its stored dy/dt must see the kick
                                 if kicked:
-                                    dydt, _, _, _, _ = derivative(m, geo, rep, y, Lo.S_STATE, Lo.S_K1, v_now,
-                                                                  eta_t_now)
+                                    derivative_into(m, geo, rep, y, dydt, Lo.S_STATE, Lo.S_K1, v_now, eta_t_now)
                         if s >= stage_window:
                             f_max = ti.max(f_max, F)
                             f_min = ti.min(f_min, F)

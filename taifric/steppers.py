@@ -2,7 +2,7 @@
 
 ``rk4(m, geo, rep, y, out, work, h, v, eta_t)`` (the end state into out; ``work`` the
 :class:`Work` vectors of the replica, from :func:`workspace`) and ``verlet(m, geo, rep, y,
-dydt, h, v, eta_t)`` take the state y as a local vector (registers) and call the right-hand
+dydt, work, h, v, eta_t)`` take the state y as a local vector (registers) and call the right-hand
 side of :mod:`taifric.rhs`;
 the event-located RK4 is :mod:`taifric.event_rk4`. Names, defaults and the dt policy are
 in :mod:`taifric.integrators`.
@@ -39,7 +39,7 @@ class Work(NamedTuple):
     every step: with N a run-time number a vector made inside the step would be cleared (or
     copied) whole, padding and all, at every step."""
 
-    stage: object     # the state of stages 2-4 (run-time N)
+    stage: object     # the state of stages 2-4 (run-time N); Verlet's half-step velocities
     rates: object     # dy/dt of stages 2-4 (run-time N)
     weighted: object  # k1 + 2 k2 + 2 k3 + k4, summed left to right (run-time N)
     end: object       # the state at the end of a trial step (rk4_event)
@@ -196,38 +196,37 @@ def _rk4_in_place(m: ti.template(), geo: ti.template(), rep: ti.template(), y: t
 
 @ti.func
 def verlet(m: ti.template(), geo: ti.template(), rep: ti.template(), y: ti.template(), dydt: ti.template(),
-           h, v_now, eta_t_now):
+           work: ti.template(), h, v_now, eta_t_now):
     """Velocity Verlet over h, in place: y and dydt (dy/dt at y, kept between steps) advance.
 
-    Positions (x, y, θ, X) advance with the half-step velocities; forces are taken at the
-    new positions with the predicted velocity v + h a; ξ advances by h u_t; ∫F dt and ∫N dt
-    by the trapezoid rule. Returns (F, N, δmax, E_el): F, N at the start, δ, E at the end.
+    Positions (x, y, θ, X) advance with the half-step velocities (kept in ``work.stage``); forces
+    are taken at the new positions with the predicted velocity v + h a; ξ advances by h u_t;
+    ∫F dt and ∫N dt by the trapezoid rule. Entry by entry over the particles in use, so with N a
+    run-time number no step copies or clears a padded vector: the new dy/dt is written over the
+    old one, whose F and N the trapezoid has read first. Returns (F, N, δmax, E_el): F, N at the
+    start, δ, E at the end.
     """
     F = dydt[m.wb + Lo.WIF]
     N = dydt[m.wb + Lo.WIN]
-    moved = y
-    half = m.state_vector(0.0)
     for i in ti.static(m.particles(geo.n)):
         b = Lo.PARTICLE_STRIDE * i
         for c in ti.static([(Lo.PX, Lo.PVX), (Lo.PY, Lo.PVY), (Lo.PTH, Lo.POM)]):
-            half[b + c[1]] = y[b + c[1]] + 0.5 * h * dydt[b + c[1]]
-            moved[b + c[0]] = y[b + c[0]] + h * half[b + c[1]]
-            moved[b + c[1]] = half[b + c[1]] + 0.5 * h * dydt[b + c[1]]
+            work.stage[b + c[1]] = y[b + c[1]] + 0.5 * h * dydt[b + c[1]]
+            y[b + c[0]] = y[b + c[0]] + h * work.stage[b + c[1]]
+            y[b + c[1]] = work.stage[b + c[1]] + 0.5 * h * dydt[b + c[1]]
     half_wall = y[m.wb + Lo.WV] + 0.5 * h * dydt[m.wb + Lo.WV]
-    moved[m.wb + Lo.WX] = y[m.wb + Lo.WX] + h * half_wall
-    moved[m.wb + Lo.WV] = half_wall + 0.5 * h * dydt[m.wb + Lo.WV]
-    moved[m.wb + Lo.WP] = y[m.wb + Lo.WP] + h * v_now
+    y[m.wb + Lo.WX] = y[m.wb + Lo.WX] + h * half_wall
+    y[m.wb + Lo.WV] = half_wall + 0.5 * h * dydt[m.wb + Lo.WV]
+    y[m.wb + Lo.WP] = y[m.wb + Lo.WP] + h * v_now
     combine_xi(m, rep, Lo.S_TMP, Lo.S_STATE, h, Lo.S_K1)
-    k2, _, _, deep, el = derivative(m, geo, rep, moved, Lo.S_TMP, Lo.S_K2, v_now, eta_t_now)
+    _, _, deep, el = derivative_into(m, geo, rep, y, dydt, Lo.S_TMP, Lo.S_K2, v_now, eta_t_now)
     for i in ti.static(m.particles(geo.n)):
         b = Lo.PARTICLE_STRIDE * i
         for c in ti.static([Lo.PVX, Lo.PVY, Lo.POM]):
-            moved[b + c] = half[b + c] + 0.5 * h * k2[b + c]
-    moved[m.wb + Lo.WV] = half_wall + 0.5 * h * k2[m.wb + Lo.WV]
-    for c in ti.static([Lo.WIF, Lo.WIN]):
-        moved[m.wb + c] = y[m.wb + c] + 0.5 * h * (dydt[m.wb + c] + k2[m.wb + c])
-    y = moved
-    dydt = k2
+            y[b + c] = work.stage[b + c] + 0.5 * h * dydt[b + c]
+    y[m.wb + Lo.WV] = half_wall + 0.5 * h * dydt[m.wb + Lo.WV]
+    y[m.wb + Lo.WIF] = y[m.wb + Lo.WIF] + 0.5 * h * (F + dydt[m.wb + Lo.WIF])
+    y[m.wb + Lo.WIN] = y[m.wb + Lo.WIN] + 0.5 * h * (N + dydt[m.wb + Lo.WIN])
     copy_xi(m, rep, Lo.S_STATE, Lo.S_TMP)
     copy_xi(m, rep, Lo.S_K1, Lo.S_K2)
     return F, N, deep, el
