@@ -12,8 +12,8 @@ Inside ``advance`` the few contacts a replica can touch live in ``rep.hist``, a 
   ``used[e]`` whether a right-hand side touched it in the current step;
 - pair entries: one per pair, always held (after the wall entries).
 
-With N a run-time number (``m.runtime``) the struct has room for m.n = RUNTIME_MAX_PARTICLES
-particles; the entries in use are those of the state's N (``rep.n``): its wall entries,
+With N a run-time number (``m.runtime``) the struct has room for m.n (the kernel's capacity,
+``kernels.RUNTIME_CAPACITIES``) particles; the entries in use are those of the state's N (``rep.n``): its wall entries,
 then its pairs (:func:`wall_entries`, :func:`entries`), so every loop runs over them only.
 
 A contact key lives either in an entry (the entry is the truth) or only in the ndarray.

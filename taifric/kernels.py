@@ -5,9 +5,9 @@ replica of an :class:`~taifric.state.EngineState` from step ``step_begin`` to ``
 The outermost loop runs over replicas (one replica per task: see ``REPLICA_BLOCK``); a
 replica's state lives in local variables (registers) for the whole call and is written
 back once at its end. Up to ``MAX_COMPILED_PARTICLES`` N is compiled in, so every loop over
-particles is unrolled; from there up to ``RUNTIME_MAX_PARTICLES`` one kernel per Features
-serves every N, its local vectors sized for that maximum and its particle and pair loops
-run at run time (the same ``ti.func``s: :mod:`taifric.loops`). The order of one step is in
+particles is unrolled; from there up to ``RUNTIME_MAX_PARTICLES`` (64) one kernel per Features
+and capacity (``RUNTIME_CAPACITIES``: N up to 16, then up to 64) serves every N, its local vectors
+sized for that capacity and its particle and pair loops run at run time (the same ``ti.func``s: :mod:`taifric.loops`). The order of one step is in
 ARCHITECTURE.md ("One time step").
 
 The pieces, each a module of ``ti.func``s taking the compile-time model ``m`` as a template:
@@ -47,12 +47,18 @@ REPLICA_BLOCK = 1024
 #: "State in registers": compile time grows steeply with the unrolled particle loops, most
 #: for rk4-event); more particles, up to RUNTIME_MAX_PARTICLES, run on the same register
 #: engine with N a run-time number (its particle loops run at run time: taifric.loops), one
-#: kernel for all those N; the same bits.
+#: kernel per capacity of RUNTIME_CAPACITIES; the same bits.
 MAX_COMPILED_PARTICLES = {"rk4-event": 2, "rk4": 4, "verlet": 4}
 
-#: Largest N of the register engine with N a run-time number (its local vectors hold this many
-#: particles); more particles run on the general engine (kernels_v1), with the same bits.
-RUNTIME_MAX_PARTICLES = 16
+#: The run-time-N kernels' capacities: their local vectors hold this many particles, the state's
+#: N of them in use. A kernel of capacity 64 ran N = 10 1.16-1.19x slower than one of 16 (verlet,
+#: rk4-event; rk4 the same) and N = 32-64 1.3-1.6x faster than the general engine (ARCHITECTURE.md),
+#: so N up to 16 takes the first and N up to 64 (the small-N engine's largest scene) the second.
+RUNTIME_CAPACITIES = (16, 64)
+
+#: Largest N of the register engine with N a run-time number; more particles run on the general
+#: engine (kernels_v1), with the same bits.
+RUNTIME_MAX_PARTICLES = RUNTIME_CAPACITIES[-1]
 
 #: Most tangential-history entries per (disc, wall) kept in registers (taifric.history): the
 #: candidates of one wall lookup, 3 for the default discs; wider lookups (discs of several
@@ -79,6 +85,7 @@ class Features:
     noise: bool = False             # some replica has σ > 0: white-noise kicks (taifric.noise)
     replica_block: int = REPLICA_BLOCK  # 1 on CUDA (a GPU thread per replica)
     particles: int = 1              # N (compiled in up to MAX_COMPILED_PARTICLES); 0: N a run-time number
+    capacity: int = 0               # N a run-time number: the particles its local vectors hold (RUNTIME_CAPACITIES)
 
 
 class Model:
@@ -86,7 +93,7 @@ class Model:
     (disc, wall) (``history_slots``, tangential springs only) and the local types.
 
     ``features.particles == 0``: N is a run-time number (``runtime``), at most ``n`` =
-    RUNTIME_MAX_PARTICLES; the local vectors hold ``n`` particles (the wall block after them,
+    ``features.capacity``; the local vectors hold ``n`` particles (the wall block after them,
     at ``wb``), the state's N of them in use, and the particle loops run at run time
     (``particles``, ``partners``: taifric.loops). Otherwise N = ``n`` is compiled in.
     """
@@ -94,7 +101,9 @@ class Model:
     def __init__(self, f: Features, history_slots: int = 0):
         self.features = f
         self.runtime = int(f.particles) == 0
-        self.n = RUNTIME_MAX_PARTICLES if self.runtime else int(f.particles)
+        if self.runtime and f.capacity not in RUNTIME_CAPACITIES:
+            raise ValueError(f"capacity {f.capacity} of a run-time-N kernel: one of {RUNTIME_CAPACITIES}")
+        self.n = int(f.capacity) if self.runtime else int(f.particles)
         self.pairs = bool(f.pairs) and self.n > 1
         self.tangential = f.tangential
         self.tangential_spring = f.tangential_spring
@@ -144,13 +153,20 @@ class Model:
 def build(features: Features):
     """Kernels for ``features`` (cached): {"advance": f(state, step_begin, step_end, rec,
     rec_first), "probe": f(state, out)}. N up to MAX_COMPILED_PARTICLES: compiled in; up to
-    RUNTIME_MAX_PARTICLES: the register engine of run-time N (one kernel for all those N);
-    above: the general engine."""
+    RUNTIME_MAX_PARTICLES: the register engine of run-time N (one kernel for all N up to each of
+    RUNTIME_CAPACITIES); above: the general engine."""
     if features.particles > RUNTIME_MAX_PARTICLES or not _scalarized():
         return _general(features)
     if features.particles > MAX_COMPILED_PARTICLES[features.integrator]:
-        return _registers_for(dataclasses.replace(features, particles=0))
+        return _registers_for(run_time_features(features))
     return _registers_for(features)
+
+
+def run_time_features(features: Features) -> Features:
+    """The features of the run-time-N kernel that serves ``features.particles`` discs: the
+    smallest of RUNTIME_CAPACITIES that holds them."""
+    capacity = next(c for c in RUNTIME_CAPACITIES if features.particles <= c)
+    return dataclasses.replace(features, particles=0, capacity=capacity)
 
 
 def _scalarized() -> bool:
@@ -168,7 +184,7 @@ def _registers_for(features: Features):
     need (taifric.history.history_slots); above MAX_HISTORY_SLOTS the general engine serves."""
 
     def kernel_for(state):
-        if features.particles == 0 and state.n_particles > RUNTIME_MAX_PARTICLES:
+        if features.particles == 0 and state.n_particles > features.capacity:
             return None  # more particles than the local vectors hold
         slots = 0
         if features.tangential_spring:
@@ -218,7 +234,7 @@ def _register_kernel(features: Features, history_slots: int):
 def _general(features: Features):
     """The former engine (N a runtime number) behind the same calls."""
     from . import kernels_v1
-    old = kernels_v1.build(dataclasses.replace(features, particles=0))  # one kernel for any N
+    old = kernels_v1.build(dataclasses.replace(features, particles=0, capacity=0))  # one kernel for any N
 
     def advance(state, step_begin, step_end, rec, rec_first):
         s = state

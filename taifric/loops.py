@@ -8,7 +8,7 @@ The register engine's ``ti.func``s loop over particles and pairs as
 With N compiled in (``kernels.Model`` of N <= ``kernels.MAX_COMPILED_PARTICLES``) these are
 ``range(N)`` and ``range(i + 1, N)``: Taichi unrolls them, every index is a constant and the
 state vector is split into scalars (registers). For the run-time model (N from
-``MAX_COMPILED_PARTICLES`` + 1 to ``kernels.RUNTIME_MAX_PARTICLES``, one kernel for all) they
+``MAX_COMPILED_PARTICLES`` + 1 to ``kernels.RUNTIME_MAX_PARTICLES``, one kernel per capacity) they
 are :class:`RunTimeRange` objects, which Taichi's static-for machinery iterates once: the
 iteration opens a run-time range-for in the kernel being built, hands its loop variable to
 the body as ``i``, and closes the loop when the body is built. The body is the same code in

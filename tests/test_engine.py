@@ -149,12 +149,14 @@ def test_velocity_noise_gives_the_same_bits_in_both_engines(integrator):
 
 # ---------------------------------------------------------------------------- N a run-time number
 RUNTIME_NS = (3, 5, 10)
+#: N served by the run-time-N kernel of capacity 64 (kernels.RUNTIME_CAPACITIES)
+LARGE_RUNTIME_N = 20
 
 
 def _runtime_engine(sim):
     """Run ``sim`` on the register engine of run-time N (the one kernel for every N of its
     features; build() gives it for N > MAX_COMPILED_PARTICLES, forced here for N = 3 too)."""
-    engine = kernels._registers_for(dataclasses.replace(sim.features, particles=0))
+    engine = kernels._registers_for(kernels.run_time_features(sim.features))
     if sim.features.particles > kernels.MAX_COMPILED_PARTICLES[sim.features.integrator]:
         assert kernels.build(sim.features) is engine
     sim._advance, sim._probe = engine["advance"], engine["probe"]
@@ -162,17 +164,22 @@ def _runtime_engine(sim):
 
 
 def test_the_engine_for_each_particle_count():
-    """N <= MAX_COMPILED_PARTICLES compiled in, then one run-time-N engine up to
-    RUNTIME_MAX_PARTICLES, above it the general engine (no kernel is compiled here)."""
+    """N <= MAX_COMPILED_PARTICLES compiled in, then one run-time-N engine up to each of
+    RUNTIME_CAPACITIES (16, then the small-N engine's 64), above it the general engine (no kernel
+    is compiled here)."""
+    small, large = kernels.RUNTIME_CAPACITIES
+    assert large == kernels.RUNTIME_MAX_PARTICLES == tf.simulation.SMALL_ENGINE_MAX_PARTICLES
     for integrator, compiled in kernels.MAX_COMPILED_PARTICLES.items():
         f = kernels.Features(integrator=integrator, pairs=True)
         at = {n: kernels.build(dataclasses.replace(f, particles=n)) for n in
-              (compiled, compiled + 1, kernels.RUNTIME_MAX_PARTICLES, kernels.RUNTIME_MAX_PARTICLES + 1)}
-        runtime = kernels._registers_for(dataclasses.replace(f, particles=0))
+              (compiled, compiled + 1, small, small + 1, large, large + 1)}
+        runtime = {c: kernels._registers_for(dataclasses.replace(f, particles=0, capacity=c)) for c in (small, large)}
         assert at[compiled] is kernels._registers_for(dataclasses.replace(f, particles=compiled))
-        assert at[compiled + 1] is runtime and at[kernels.RUNTIME_MAX_PARTICLES] is runtime
-        assert at[kernels.RUNTIME_MAX_PARTICLES + 1] is kernels._general(
-            dataclasses.replace(f, particles=kernels.RUNTIME_MAX_PARTICLES + 1))
+        assert at[compiled + 1] is runtime[small] and at[small] is runtime[small]
+        assert at[small + 1] is runtime[large] and at[large] is runtime[large] and runtime[small] is not runtime[large]
+        assert at[large + 1] is kernels._general(dataclasses.replace(f, particles=large + 1))
+    with pytest.raises(ValueError, match="capacity"):
+        kernels.Model(kernels.Features(particles=0, capacity=20))
 
 
 #: (integrator, drive): a Latin square by default (each integrator and each drive once: three
@@ -184,10 +191,10 @@ _INTEGRATOR_DRIVE = [pytest.param(i, d, marks=() if (i, d) in _LATIN else pytest
 
 @pytest.mark.parametrize("integrator, drive", _INTEGRATOR_DRIVE)
 def test_runtime_particle_engine_gives_the_former_engines_bits(integrator, drive):
-    """N = 3, 5, 10 through one kernel (N a run-time number), every integrator and drive,
+    """N = 3, 5, 10 through one kernel (N a run-time number), 20 through the next, every integrator and drive,
     normal forces, the collision log and every record on, two replicas."""
     met = []
-    for n in RUNTIME_NS:
+    for n in RUNTIME_NS + (LARGE_RUNTIME_N,):
         scenes = [_scene(n, drive=drive, height=1.3, **DRIVES[drive]),
                   _scene(n, drive=drive, height=1.36, **DRIVES[drive])]
         a, b = _pair(scenes, tf.Protocol(t_end=3.0), integrator=integrator, collisions=True)
@@ -201,9 +208,9 @@ def test_runtime_particle_engine_gives_the_former_engines_bits(integrator, drive
 @pytest.mark.parametrize("integrator, lever", [("rk4-event", "contact"), ("rk4", "radius"), ("verlet", "contact")])
 def test_runtime_particle_engine_tangential_history_rotation_clamp_and_lever(integrator, lever):
     """K_t > 0 with rotation, the clamp and a lever: ξ in the history entries of the state's N
-    (their loops run over N's entries only), N = 3, 5, 10 through one kernel."""
+    (their loops run over N's entries only), N = 3, 5, 10 through one kernel, 20 through the next."""
     met = []
-    for n in RUNTIME_NS:
+    for n in RUNTIME_NS + (LARGE_RUNTIME_N,):
         scenes = [_scene(n, kt=42.0, eta_t=8.0, rotation=True, clamp=True, lever=lever, velocity=0.3, height=1.3,
                          perturb=0.1, seed=2),  # displaced from the valleys: pairs meet
                   _scene(n, kt=20.0, eta_t=4.0, rotation=True, clamp=True, lever=lever, height=1.36)]

@@ -235,7 +235,7 @@ def _problem(n: int, integrator: str, replicas: int, n_steps: int):
             common.use_former_engine(sim)
         elif engine == "runtime":  # the engine's register kernel of run-time N, also where N is compiled in
             from taifric import kernels
-            rt = kernels._registers_for(dataclasses.replace(sim.features, particles=0))
+            rt = kernels._registers_for(kernels.run_time_features(sim.features))
             sim._advance, sim._probe = rt["advance"], rt["probe"]
         return sim
 
