@@ -344,3 +344,21 @@ def test_runtime_loop_prototype_gives_the_c_models_bits(integrator):
         final = proto_runtime.run(problem)
         assert np.all(np.isfinite(final))
         assert np.array_equal(final, c_ref.run_model(problem))
+
+
+def test_a_partial_bench_run_says_which_cpu_made_each_section(tmp_path, monkeypatch):
+    """`taifric bench --only X` keeps the other sections of the folder's earlier run: the
+    provenance line names the CPU of each (the machine under a checkout can change between runs)."""
+    import json
+    from taifric.bench import startup, suite
+    old = {"machine": {"cpu": "Some Other CPU", "taifric engine": "abc1234", "load": "0.1"}, "quick": False,
+           "md": {"peers": "## Peers\n"}, "peers": {}}
+    (tmp_path / "results.json").write_text(json.dumps(old))
+    monkeypatch.setattr(startup, "section", lambda quick=False: ("## Start-up\n", {"rows": []}))
+    suite.run_all(out=str(tmp_path), only=["startup"])
+    text = (tmp_path / "RESULTS.md").read_text()
+    line = next(l for l in text.splitlines() if l.startswith("Sections and the run"))
+    here = suite.common.machine().get("cpu", "?")
+    assert "peers: abc1234, load 0.1, earlier run, Some Other CPU" in line
+    assert f"startup: " in line and line.rstrip(".").endswith(here)
+    assert json.loads((tmp_path / "results.json").read_text())["provenance"]["startup"]["cpu"] == here
