@@ -53,7 +53,7 @@ from .drives import wall_acceleration
 from .errors import ParameterError
 from .geometry import BOX_ORIGIN, minimum_image
 from .noise import particle_kick
-from .scan import wall_table
+from .scan import reach_squared, squared_distance, wall_table
 from .steppers import rk4_tableau
 
 #: Lane widths compiled (replicas per lane group); which one a run gets: ``width_for``.
@@ -260,31 +260,9 @@ class Window(NamedTuple):
 
 
 @ti.func
-def squared_distance(sx, sy):
-    """|s|² in every lane, the radicand of :func:`contact_distance` (the same operations)."""
-    return sx * sx + sy * sy + 0.0
-
-
-@ti.func
 def contact_distance(sx, sy):
     """|s| in every lane, as the scalar scan takes it (Matrix.norm(): sqrt(x² + y² + eps), eps = 0)."""
     return ti.sqrt(squared_distance(sx, sy))
-
-
-#: Relative margin of ``reach_squared`` over (r_i + r_j)²: above the rounding of |s|² and of the
-#: square itself in float32 and float64 (a few units of 6e-8 at most).
-REACH_SQUARED_MARGIN = 1e-6
-
-
-@ti.func
-def reach_squared(radius_sum):
-    """A bound on |s|² below which a contact of reach r_i + r_j = ``radius_sum`` may touch.
-
-    δ = radius_sum - |s| > 0 needs |s| < radius_sum, hence |s|² < radius_sum² (``|s|`` is the
-    rounded square root of the rounded |s|², and rounding is monotone): a contact whose |s|²
-    is at least this bound does not touch, in any precision, so a lane needs no square root
-    or division to know it."""
-    return radius_sum * radius_sum * (1.0 + REACH_SQUARED_MARGIN)
 
 
 @ti.func

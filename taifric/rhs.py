@@ -23,7 +23,7 @@ from . import layout as Lo
 from .contact import lever_arm, normal_force, slip_velocity, spring_energy, tangential_force
 from .drives import wall_acceleration
 from . import history
-from .scan import Visitor, scan_contacts
+from .scan import Visitor, may_touch, scan_contacts
 
 vec2 = ti.math.vec2
 
@@ -87,6 +87,17 @@ def _touching(m: ti.template(), env: ti.template(), key, overlap):
     return touching
 
 
+@ti.func
+def _may_act(m: ti.template(), sep, radius_sum):
+    """Whether a candidate contact may act, before its square root: where δ > 0 decides, only
+    within scan.may_touch's |s|² bound (a candidate out of reach costs no square root); under
+    rk4-event's frozen flags every candidate (a flagged contact acts at any δ)."""
+    may = True
+    if ti.static(not m.event):
+        may = may_touch(sep, radius_sum)
+    return may
+
+
 def tally_visitor(m):
     """Visitor: per particle, count the contacts that act and add |f_n| (contact.normal_force)."""
 
@@ -141,31 +152,32 @@ def _visitor(m):
         def wall(acc: ti.template(), env: ti.template(), key, i: ti.template(), w: ti.template(), sep, radius_j):
             b = Lo.PARTICLE_STRIDE * i
             radius_i = env.radius[i]
-            dist = sep.norm()
-            overlap = radius_i + radius_j - dist
-            if _touching(m, env, key, overlap):
-                vel_i = vec2(env.y[b + Lo.PVX], env.y[b + Lo.PVY])
-                spin_i = 0.0
-                if ti.static(m.rotation):
-                    spin_i = env.y[b + Lo.POM]
-                entry = -1
-                xi = 0.0
-                if ti.static(m.tangential_spring):
-                    entry = history.wall_entry(m, env.rep, i, w, key)
-                    xi = history.wall_get(env.rep, entry, env.xi_src)
-                f, slip, ft, energy = contact_force(
-                    m, sep / dist, overlap, vec2(env.wall_velocity * w, 0.0) - vel_i, radius_i, spin_i,
-                    radius_j, 0.0, xi, env.rep.stiffness, env.rep.damping, env.rep.stiffness_t, env.damping_t)
-                acc.elastic += energy
-                acc.deepest = ti.max(acc.deepest, overlap)
-                if ti.static(m.tangential_spring):
-                    history.wall_put(env.rep, entry, env.xi_dst, slip)
-                if ti.static(m.tangential and m.rotation):
-                    acc.torque += lever_arm(radius_i, overlap, m.contact_lever) * ft
-                acc.force += f
-                if ti.static(w == 1):
-                    acc.resistance += f.x
-                    acc.normal -= f.y
+            if _may_act(m, sep, radius_i + radius_j):
+                dist = sep.norm()
+                overlap = radius_i + radius_j - dist
+                if _touching(m, env, key, overlap):
+                    vel_i = vec2(env.y[b + Lo.PVX], env.y[b + Lo.PVY])
+                    spin_i = 0.0
+                    if ti.static(m.rotation):
+                        spin_i = env.y[b + Lo.POM]
+                    entry = -1
+                    xi = 0.0
+                    if ti.static(m.tangential_spring):
+                        entry = history.wall_entry(m, env.rep, i, w, key)
+                        xi = history.wall_get(env.rep, entry, env.xi_src)
+                    f, slip, ft, energy = contact_force(
+                        m, sep / dist, overlap, vec2(env.wall_velocity * w, 0.0) - vel_i, radius_i, spin_i,
+                        radius_j, 0.0, xi, env.rep.stiffness, env.rep.damping, env.rep.stiffness_t, env.damping_t)
+                    acc.elastic += energy
+                    acc.deepest = ti.max(acc.deepest, overlap)
+                    if ti.static(m.tangential_spring):
+                        history.wall_put(env.rep, entry, env.xi_dst, slip)
+                    if ti.static(m.tangential and m.rotation):
+                        acc.torque += lever_arm(radius_i, overlap, m.contact_lever) * ft
+                    acc.force += f
+                    if ti.static(w == 1):
+                        acc.resistance += f.x
+                        acc.normal -= f.y
 
         @staticmethod
         @ti.func
@@ -184,33 +196,34 @@ def _visitor(m):
             bj = Lo.PARTICLE_STRIDE * j
             radius_i = env.radius[i]
             radius_j = env.radius[j]
-            dist = sep.norm()
-            overlap = radius_i + radius_j - dist
-            if _touching(m, env, key, overlap):
-                spin_i = 0.0
-                spin_j = 0.0
-                if ti.static(m.rotation):
-                    spin_i = env.y[b + Lo.POM]
-                    spin_j = env.y[bj + Lo.POM]
-                vel_i = vec2(env.y[b + Lo.PVX], env.y[b + Lo.PVY])
-                vel_j = vec2(env.y[bj + Lo.PVX], env.y[bj + Lo.PVY])
-                xi = 0.0
-                if ti.static(m.tangential_spring):
-                    xi = env.rep.hist.val[env.xi_src, history.pair_entry(m, env.rep, i, j)]
-                f, slip, ft, energy = contact_force(
-                    m, sep / dist, overlap, vel_j - vel_i, radius_i, spin_i, radius_j, spin_j, xi,
-                    env.rep.stiffness, env.rep.damping, env.rep.stiffness_t, env.damping_t)
-                acc.elastic += energy
-                acc.deepest = ti.max(acc.deepest, overlap)
-                if ti.static(m.tangential_spring):
-                    env.rep.hist.val[env.xi_dst, history.pair_entry(m, env.rep, i, j)] = slip
-                if ti.static(m.tangential and m.rotation):
-                    env.dydt[b + Lo.POM] += lever_arm(radius_i, overlap, m.contact_lever) * ft
-                    env.dydt[bj + Lo.POM] += lever_arm(radius_j, overlap, m.contact_lever) * ft
-                env.dydt[b + Lo.PVX] += f.x
-                env.dydt[b + Lo.PVY] += f.y
-                env.dydt[bj + Lo.PVX] -= f.x
-                env.dydt[bj + Lo.PVY] -= f.y
+            if _may_act(m, sep, radius_i + radius_j):
+                dist = sep.norm()
+                overlap = radius_i + radius_j - dist
+                if _touching(m, env, key, overlap):
+                    spin_i = 0.0
+                    spin_j = 0.0
+                    if ti.static(m.rotation):
+                        spin_i = env.y[b + Lo.POM]
+                        spin_j = env.y[bj + Lo.POM]
+                    vel_i = vec2(env.y[b + Lo.PVX], env.y[b + Lo.PVY])
+                    vel_j = vec2(env.y[bj + Lo.PVX], env.y[bj + Lo.PVY])
+                    xi = 0.0
+                    if ti.static(m.tangential_spring):
+                        xi = env.rep.hist.val[env.xi_src, history.pair_entry(m, env.rep, i, j)]
+                    f, slip, ft, energy = contact_force(
+                        m, sep / dist, overlap, vel_j - vel_i, radius_i, spin_i, radius_j, spin_j, xi,
+                        env.rep.stiffness, env.rep.damping, env.rep.stiffness_t, env.damping_t)
+                    acc.elastic += energy
+                    acc.deepest = ti.max(acc.deepest, overlap)
+                    if ti.static(m.tangential_spring):
+                        env.rep.hist.val[env.xi_dst, history.pair_entry(m, env.rep, i, j)] = slip
+                    if ti.static(m.tangential and m.rotation):
+                        env.dydt[b + Lo.POM] += lever_arm(radius_i, overlap, m.contact_lever) * ft
+                        env.dydt[bj + Lo.POM] += lever_arm(radius_j, overlap, m.contact_lever) * ft
+                    env.dydt[b + Lo.PVX] += f.x
+                    env.dydt[b + Lo.PVY] += f.y
+                    env.dydt[bj + Lo.PVX] -= f.x
+                    env.dydt[bj + Lo.PVY] -= f.y
 
     return Forces
 

@@ -32,6 +32,12 @@ from .geometry import BOX_ORIGIN, minimum_image, parity, wrap
 
 vec2 = ti.math.vec2
 
+#: Candidates of one wall lookup that the scan unrolls (the paper's walls list 1 or 2 per disc,
+#: wider lookups run the rest in a loop): unrolled, a step's candidates are independent
+#: straight-line code that the CPU overlaps, where a loop of run-time length ran them one after
+#: another (measured: ARCHITECTURE.md, "State in registers").
+UNROLLED_CANDIDATES = 2
+
 
 class Geometry(NamedTuple):
     """What the scan reads (made once per replica inside the kernel)."""
@@ -89,33 +95,43 @@ def wall_frame(m: ti.template(), geo: ti.template(), y: ti.template(), i: ti.tem
 
 @ti.func
 def candidate_range(m: ti.template(), geo: ti.template(), w: ti.template(), u):
-    """The semicircles of wall w that a particle at wall-frame x = u can touch: (first, count).
+    """The semicircles of wall w that a particle at wall-frame x = u can touch: (first, count,
+    first_j).
 
     Regular walls (compiled in): semicircles j with |u - j p| <= reach, from floor()
-    arithmetic; otherwise the cell table's list for the particle's cell (first = cell).
+    arithmetic, j = first .. first + count - 1, and first_j the first j as a float (the
+    candidates' centres come from it: see :func:`wall_candidate`); otherwise the cell
+    table's list for the particle's cell (first = cell; first_j unused).
     """
     first = 0
     count = 0
+    first_j = 0.0
     if ti.static(m.regular):
         # u / p as u * (1 / p): at most one ulp apart, which moves a candidate only at the
         # edge of the reach, where no contact is (the reach has a margin)
         inverse_period = geo.walls[w, 4]
         reach = geo.walls[w, Lo.G_REACH]
-        first = ti.cast(ti.ceil((u - reach) * inverse_period), ti.i32)
+        first_j = ti.ceil((u - reach) * inverse_period)
+        first = ti.cast(first_j, ti.i32)
         count = ti.cast(ti.floor((u + reach) * inverse_period), ti.i32) - first + 1
     else:
         c = ti.cast(ti.floor(wrap(u, geo.box_length) / geo.cell_width), ti.i32)
         first = ti.min(ti.max(c, 0), geo.tab_count.shape[1] - 1)
         count = geo.tab_count[w, first]
-    return first, count
+    return first, count, first_j
 
 
 @ti.func
-def wall_candidate(m: ti.template(), geo: ti.template(), i: ti.template(), w: ti.template(), u, yy, first, q):
+def wall_candidate(m: ti.template(), geo: ti.template(), i: ti.template(), w: ti.template(), u, yy, first,
+                   first_j, q):
     """Candidate q of the range from ``candidate_range`` for a particle at (u, yy).
 
     Returns the contact key, the vector from the semicircle centre to the particle,
     and the semicircle radius; the key is the same whichever lookup found the semicircle.
+    A regular wall's centre is x = j p with j = first_j + q taken as a float: the number
+    the i32 j = first + q converts back to wherever that cast is defined (|j| < 2^31), so the
+    same bits, without a float-int-float round trip in the chain from the state to the
+    forces (measured: ARCHITECTURE.md, "State in registers"; the i32 j gives the key only).
     """
     image = 0
     k = 0
@@ -127,7 +143,7 @@ def wall_candidate(m: ti.template(), geo: ti.template(), i: ti.template(), w: ti
         n_wall = ti.cast(geo.walls[w, Lo.G_COUNT], ti.i32)
         image = j // n_wall
         k = j - image * n_wall
-        cx = j * geo.walls[w, Lo.G_PERIOD]
+        cx = (first_j + q) * geo.walls[w, Lo.G_PERIOD]
         radius = geo.walls[w, Lo.G_RADIUS]
     else:
         k = geo.tab_cells[w, first, q, 0]
@@ -150,13 +166,48 @@ def pair_separation(m: ti.template(), geo: ti.template(), y: ti.template(), i: t
 
 
 @ti.func
+def squared_distance(sx, sy):
+    """|s|² = s_x² + s_y², the radicand of ``Matrix.norm()`` (sqrt(x² + y² + eps), eps = 0: the
+    same operations); scalars or W-vectors (taifric.lanes)."""
+    return sx * sx + sy * sy + 0.0
+
+
+#: Relative margin of ``reach_squared`` over (r_i + r_j)²: above the rounding of |s|² and of the
+#: square itself in float32 and float64 (a few units of 6e-8 at most).
+REACH_SQUARED_MARGIN = 1e-6
+
+
+@ti.func
+def reach_squared(radius_sum):
+    """A bound on |s|² below which a contact of reach r_i + r_j = ``radius_sum`` may touch.
+
+    δ = radius_sum - |s| > 0 needs |s| < radius_sum, hence |s|² < radius_sum² (``|s|`` is the
+    rounded square root of the rounded |s|², and rounding is monotone): a contact whose |s|²
+    is at least this bound does not touch, in any precision, so no square root or division
+    is needed to know it (the lanes' acting slots, the force visitor of :mod:`taifric.rhs`)."""
+    return radius_sum * radius_sum * (1.0 + REACH_SQUARED_MARGIN)
+
+
+@ti.func
+def may_touch(sep, radius_sum):
+    """False only where the contact of separation ``sep`` (a vec2) and reach ``radius_sum``
+    cannot touch (δ <= 0): :func:`reach_squared`."""
+    return squared_distance(sep.x, sep.y) < reach_squared(radius_sum)
+
+
+@ti.func
 def scan_walls(m: ti.template(), geo: ti.template(), y: ti.template(), i: ti.template(), w: ti.template(),
                visitor: ti.template(), ctx: ti.template(), env: ti.template()):
-    """Visit the candidate semicircles of wall w for particle i."""
+    """Visit the candidate semicircles of wall w for particle i, in lookup order: the first
+    UNROLLED_CANDIDATES unrolled (each visited if the lookup lists it), the rest in a loop."""
     u, yy = wall_frame(m, geo, y, i, w)
-    first, count = candidate_range(m, geo, w, u)
-    for q in range(count):
-        key, sep, radius_j = wall_candidate(m, geo, i, w, u, yy, first, q)
+    first, count, first_j = candidate_range(m, geo, w, u)
+    for q in ti.static(range(UNROLLED_CANDIDATES)):
+        if q < count:
+            key, sep, radius_j = wall_candidate(m, geo, i, w, u, yy, first, first_j, q)
+            visitor.wall(ctx, env, key, i, w, sep, radius_j)
+    for q in range(UNROLLED_CANDIDATES, count):
+        key, sep, radius_j = wall_candidate(m, geo, i, w, u, yy, first, first_j, q)
         visitor.wall(ctx, env, key, i, w, sep, radius_j)
 
 
