@@ -5,6 +5,7 @@ same contact law, packing, dt, skin; one MPI rank) as an optional peer.
 
     python3.11 -m taifric.bench.layer [--quick] [--out renders/bench/LAYER.md] [--baseline OLD_TREE]
     python3.11 -m taifric.bench.layer --threads     # 1 against 2 threads, wall time (an idle machine)
+    python3.11 -m taifric.bench.layer --threads --one-thread [--baseline OLD_TREE]   # march vs replicas, CPU
 
 ``--baseline OLD_TREE`` (a checkout of an older commit, e.g. ``git archive main | tar -x -C /tmp/old``)
 runs the same jobs with that tree's engine as well, interleaved with this one's: the "before"
@@ -89,6 +90,31 @@ def worker(job: dict) -> dict:
                 mode=getattr(sim, "parallel", "replicas"), rebuilds=int(rebuilds))
 
 
+def pair_worker(job: dict) -> dict:
+    """One thread, one process: the replicas path and march on the same scene, their timed blocks
+    alternating (``rounds`` each), the least CPU time of each kept: both see the same load."""
+    import taifric as tf
+    from taifric.layer import LayerSimulation
+    tf.init(threads=1)
+    n = job["n"]
+    scene, *_ = layer_scene(n)
+    steps = _steps(n, job["budget"])
+    rounds = job.get("rounds", 5)
+    protocol = tf.Protocol(t_end=(steps * rounds + 100) * DT)
+    sims = {path: LayerSimulation([scene], protocol, dt=DT, skin=SKIN, parallel=parallel, discs_kernel=form)
+            for path, parallel, form in (("replicas", "replicas", None), ("march", "discs", "march"))}
+    for sim in sims.values():
+        sim.advance(100)  # compile and warm
+    best = dict.fromkeys(sims, math.inf)
+    for k in range(rounds):
+        for path, sim in sims.items():
+            c0 = time.process_time()
+            sim.advance(100 + (k + 1) * steps)
+            best[path] = min(best[path], time.process_time() - c0)
+    return dict(job, steps=steps, **{f"{path}_cpu_ns": t / (steps * n) * 1e9 for path, t in best.items()},
+                cpu_ns=best["march"] / best["replicas"])
+
+
 LAMMPS_INPUT = """units lj
 dimension 2
 atom_style sphere
@@ -161,7 +187,9 @@ def lammps_job(job: dict) -> dict:
 def run_job(job: dict) -> dict:
     """One worker process, in this checkout or (job["tree"]) another one's engine."""
     tree = job.get("tree") or REPO
-    cmd = [sys.executable, "-m", "taifric.bench.layer", "--worker", json.dumps(job)]
+    # a pair job runs this file's pair_worker on the tree's engine (an older tree may not have it)
+    cmd = [sys.executable] + ([os.path.abspath(__file__)] if job.get("pair") else ["-m", "taifric.bench.layer"]) + \
+        ["--worker", json.dumps(job)]
     out = subprocess.run(cmd, cwd=tree, capture_output=True, text=True,
                          env=dict(os.environ, PYTHONPATH=tree))
     if out.returncode != 0:
@@ -201,10 +229,19 @@ def main(argv=None):
     p.add_argument("--threads", action="store_true",
                    help="only the wall-time table of 1 against 2 threads for both paths (for an idle machine; "
                         "default sizes 3000,10000,30000,100000, best of 3 by wall time)")
+    p.add_argument("--one-thread", action="store_true",
+                   help="with --threads: only one thread, march against the replicas path by CPU time (what a "
+                        "shared machine can measure; with --baseline, that tree's as well, interleaved)")
+    p.add_argument("--rounds", type=int, default=5, help="with --one-thread: alternating timed blocks per path")
     args = p.parse_args(argv)
     if args.worker:
-        print(json.dumps(worker(json.loads(args.worker))))
+        job = json.loads(args.worker)
+        print(json.dumps(pair_worker(job) if job.get("pair") else worker(job)))
         return 0
+    if args.one_thread and not args.threads:
+        p.error("--one-thread goes with --threads")
+    if args.threads and args.one_thread:
+        return _one_thread_main(args)
     if args.threads:
         return _threads_main(args)
     args.repeat = args.repeat or 2
@@ -308,10 +345,58 @@ def _threads_main(args):
         ratio = c(n, "march", 1, 2) / c(n, "march", 1, 1)
         lines.append(f"| {n} | {r1:.1f} | {r21:.1f} | {r22:.1f} | {r21 / r22:.2f} | {d1:.1f} | {d2:.1f} | "
                      f"{d1 / d2:.2f} | {s2:.1f} | {r1 / d2:.2f} | {ratio:.2f} |")
+    return _write_thread_table(args, "LAYER-THREADS.md", lines, tab)
+
+
+def _one_thread_main(args):
+    """One replica on one thread: march's CPU ns per particle-step against the replicas path's
+    (``advance``), both in one process, their blocks alternating (pair_worker: the least of
+    ``--rounds`` each); the process of median march / replicas of ``--repeat`` kept; with
+    ``--baseline`` the other tree's engine as well, its processes interleaved with these (before/after
+    in one run). What a shared machine can measure of march's overhead; its two-thread scaling needs
+    the idle machine (``--threads``)."""
+    sizes = [int(x) for x in args.sizes.split(",")] if args.sizes else [10000, 30000]
+    budget = args.budget or 6e6
+    repeat = args.repeat or 3
+    base = os.path.abspath(args.baseline) if args.baseline else None
+    trees = (("before", base), ("now", None)) if base else (("now", None),)
+    jobs = [((n, name), dict(engine="layer", pair=True, n=n, budget=budget, rounds=args.rounds, tree=tree))
+            for n in sizes for name, tree in trees]
+    t0, load0 = time.time(), os.getloadavg()
+    runs = {}
+    for _ in range(repeat):
+        for key, job in jobs:
+            res = run_job(job)
+            print(json.dumps(dict(key=list(key), **res)), file=sys.stderr, flush=True)   # progress
+            runs.setdefault(key, []).append(res)
+    # per row the process of median march / replicas (cpu_ns of a pair job: that ratio)
+    tab = {key: sorted(rs, key=lambda r: r.get("cpu_ns", math.inf))[(len(rs) - 1) // 2] for key, rs in runs.items()}
+    load1 = os.getloadavg()
+    c = lambda n, m, path: _get(tab, (n, m), f"{path}_cpu_ns")
+    head = "| N | " + " | ".join(f"{m} replicas | {m} march | {m} march / replicas" for m, _ in trees) + " |"
+    lines = ["# Many-disc engine: march on one thread against the replicas path (CPU time)", "",
+             f"CPU ns per particle-step, one replica, one thread; in each process both paths, their timed blocks "
+             f"alternating ({args.rounds} each, least CPU time kept); of {repeat} interleaved processes per row the "
+             f"one of median march / replicas (load average {load0[0]:.1f}/{load0[1]:.1f} at the start, {load1[0]:.1f}/{load1[1]:.1f} "
+             f"at the end (1/5 min), {time.time() - t0:.0f} s). `python3.11 -m taifric.bench.layer --threads "
+             f"--one-thread --rounds {args.rounds}" + (f" --sizes {args.sizes}" if args.sizes else "") + (" --baseline <tree>" if base else "")
+             + (f" --budget {args.budget:g}" if args.budget else "") + f" --repeat {repeat}`.", "",
+             head, "|" + " --- |" * (head.count("|") - 1)]
+    for n in sizes:
+        row = [str(n)]
+        for m, _ in trees:
+            rep, mar = c(n, m, "replicas"), c(n, m, "march")
+            row += [f"{rep:.1f}", f"{mar:.1f}", f"{mar / rep:.2f}"]
+        lines.append("| " + " | ".join(row) + " |")
+    return _write_thread_table(args, "LAYER-ONE-THREAD.md", lines, tab)
+
+
+def _write_thread_table(args, name, lines, tab):
+    """The table (and the errors) into ``name`` beside ``--out``, the runs into its .json; printed."""
     errors = [r for r in tab.values() if "error" in r]
     if errors:
         lines += ["", "Errors: " + "; ".join(f"N={e['n']} {e.get('parallel')}: {e['error']}" for e in errors[:5])]
-    out = os.path.join(os.path.dirname(args.out), "LAYER-THREADS.md")
+    out = os.path.join(os.path.dirname(args.out), name)
     os.makedirs(os.path.dirname(out), exist_ok=True)
     with open(out, "w") as f:
         f.write("\n".join(lines) + "\n")

@@ -90,6 +90,14 @@ NC = 11
 # march's exported pair terms pe[r, j, b, :] (b: the place of k in j's lower list): force on k, touching, torque on j
 PE_X, PE_Y, PE_HIT, PE_TORQUE = range(4)
 NPE = 4
+# march's share lists ml[r, :, :] (int) and mf[r, :, :] (float), one segment per task w: its slots
+# [lo, hi) of replica r. Rows lo.. of ml[r, :, ML_EXPORTERS] / ml[r, :, ML_IMPORTERS]: the discs whose
+# half list holds a j >= hi / whose lower list holds a k < lo (made at a launch's start and with the
+# lists); rows lo.. of mf[r, :, 0:2]: the upper-wall forces (f_x, f_y) of the step, nonzero ones only,
+# in slot order. Rows n + w: the segment's counts ml[r, n + w, ML_*] and its deepest overlap of the
+# step mf[r, n + w, 0].
+ML_EXPORTERS, ML_IMPORTERS, ML_UPPER = range(3)
+NML = 3
 # pair-event log ev[r, e, :] (``collisions``): time, the two memory slots (lower first), +1 begin / -1 end
 EV_T, EV_I, EV_J, EV_SIGN = range(4)
 # neighbour lists nb[b, r, i, :] (b = 0 the list, b = 1 the previous one while rebuilding):
@@ -820,29 +828,52 @@ def build(features: LayerFeatures):
             close_launch(ps, cells, wall, ctl, r, n, dt, half_skin2, SPL)
 
     @ti.func
+    def exports(nb: ti.template(), r, i, hi):
+        """March: does i's half list hold a disc of a later task's share (j >= hi; the list is sorted)?"""
+        count = nb[0, r, i, COUNT]
+        return count > 0 and nb[0, r, i, ti.max(count - 1, 0)] // 2 >= hi   # (Taichi's `and` reads both)
+
+    @ti.func
+    def imports(nb: ti.template(), r, j, lo):
+        """March: does j's lower list hold a disc of an earlier task's share (k < lo; ascending)?"""
+        return nb[0, r, j, LOW_COUNT] > 0 and nb[0, r, j, LOW] < lo
+
+    @ti.func
+    def file_share_disc(nb: ti.template(), ml: ti.template(), r, i, lo, hi, exporters, importers):
+        """March: disc i of the segment [lo, hi) into its exporters and importers (ml, from row lo),
+        given the counts so far; returns the new counts."""
+        e = exporters
+        m = importers
+        if exports(nb, r, i, hi):
+            ml[r, lo + e, ML_EXPORTERS] = i
+            e += 1
+        if imports(nb, r, i, lo):
+            ml[r, lo + m, ML_IMPORTERS] = i
+            m += 1
+        return e, m
+
+    @ti.func
     def export_pairs(ps: ti.template(), nb: ti.template(), nx_: ti.template(), ctl: ti.template(), wall: ti.template(),
                      pe: ti.template(), r, i, hi, box_length, h_xi, bad_slot):
         """March: the pairs (i, j) of i's half list whose j is another task's (j >= hi), evaluated as
         half_pairs evaluates them again in i's turn (the same inputs, nothing updated: the same
         bits) into pe[r, j, b] (b: i's place in j's lower list), for j's task to add to j's sums
         before the pairs of its own k < j (import_pairs)."""
-        count = nb[0, r, i, COUNT]
-        if count > 0 and nb[0, r, i, count - 1] // 2 >= hi:
-            for a in range(count):
-                j = nb[0, r, i, a] // 2
-                if j >= hi:
-                    hit, f, _, _, ft, overlap = pair_contact(ps, nb, nx_, wall, r, i, a, j, box_length, h_xi)
-                    lower = nb[0, r, j, LOW_COUNT]
-                    b = 0
-                    while b < lower and nb[0, r, j, LOW + b] != i:
-                        b += 1
-                    if b == lower:   # not in j's lower list: it overflowed (j crowded)
-                        ti.atomic_max(ctl[r, bad_slot], STATUS_CROWDED)
-                    else:
-                        pe[r, j, b, PE_HIT] = 1.0 if hit else 0.0
-                        pe[r, j, b, PE_X] = f.x
-                        pe[r, j, b, PE_Y] = f.y
-                        pe[r, j, b, PE_TORQUE] = reaction_torque(ps, r, j, overlap, ft)
+        for a in range(nb[0, r, i, COUNT]):
+            j = nb[0, r, i, a] // 2
+            if j >= hi:
+                hit, f, _, _, ft, overlap = pair_contact(ps, nb, nx_, wall, r, i, a, j, box_length, h_xi)
+                lower = nb[0, r, j, LOW_COUNT]
+                b = 0
+                while b < lower and nb[0, r, j, LOW + b] != i:
+                    b += 1
+                if b == lower:   # not in j's lower list: it overflowed (j crowded)
+                    ti.atomic_max(ctl[r, bad_slot], STATUS_CROWDED)
+                else:
+                    pe[r, j, b, PE_HIT] = 1.0 if hit else 0.0
+                    pe[r, j, b, PE_X] = f.x
+                    pe[r, j, b, PE_Y] = f.y
+                    pe[r, j, b, PE_TORQUE] = reaction_torque(ps, r, j, overlap, ft)
 
     @ti.func
     def import_pairs(ps: ti.template(), nb: ti.template(), pe: ti.template(), r, j, lo):
@@ -853,6 +884,33 @@ def build(features: LayerFeatures):
                 break
             if pe[r, j, b, PE_HIT] != 0.0:
                 push_pair(ps, r, j, AX, vec2(pe[r, j, b, PE_X], pe[r, j, b, PE_Y]), pe[r, j, b, PE_TORQUE])
+
+    @ti.func
+    def share(w, R, n, tasks):
+        """March: task w's share, the slots first..last-1 of the R n (replica, slot) pairs."""
+        return w * (R * n) // tasks, (w + 1) * (R * n) // tasks
+
+    @ti.func
+    def finish_march_step(ml: ti.template(), mf: ti.template(), cells: ti.template(), wall: ti.template(),
+                          ctl: ti.template(), r, n, R, tasks, h, half_skin2, parity):
+        """March: G of the step of this parity (by the task of slot 0), as finish_step but from the
+        segments' lists: F = Σ f_x, N = -Σ f_y over the upper-wall forces in slot order (segment after
+        segment: the order of wall_sums, whose other terms are ±0, which leave F and N as they are:
+        both start at +0 and, in round-to-nearest, never become -0), the deepest overlap the largest
+        of the segments' (a maximum: any order)."""
+        F = 0.0
+        N = 0.0
+        deep = 0.0
+        for w in range(tasks):
+            first, last = share(w, R, n, tasks)
+            lo = ti.max(first - r * n, 0)
+            if lo < ti.min(last - r * n, n):
+                for c in range(ml[r, n + w, ML_UPPER]):
+                    F += mf[r, lo + c, 0]
+                    N -= mf[r, lo + c, 1]
+                deep = ti.max(deep, mf[r, n + w, 0])
+        close_step(cells, wall, ctl, r, h, half_skin2, F, N, deep, wall[r, W_D2 + parity], C_BAD + parity,
+                   1 - parity, True)
 
     @ti.func
     def barrier(sync: ti.template(), tasks, met):
@@ -867,22 +925,29 @@ def build(features: LayerFeatures):
     def march(ps: Arr, nb: Arr, nx_: Arr, wx: Arr, cells: Arr, wall: Arr, ctl: Arr, ev: Arr,
               box_length: float, cell_x: float, nx: ti.i32, cell_y: float, ny: ti.i32, skin: float,
               dt: float, overlap_limit: float, finite_bound: float, n_steps: ti.i32, tasks: ti.i32, sync: Arr,
-              pe: Arr):
+              pe: Arr, ml: Arr, mf: Arr):
         """``n_steps`` steps, discs in parallel on the CPU, half lists: one task per thread (``tasks``:
         no more than Taichi's pool has threads, since each task waits for all the others), each
         holding a contiguous share of the (replica, slot) pairs for the whole launch and running the
         time loop; the tasks meet at a spin barrier after each phase, not at the end of a Taichi
-        loop (whose threads sleep and must be woken: tens of µs per loop on an idle machine). A
-        step of parity p, in the share [lo, hi) of a replica:
+        loop (whose threads sleep and must be woken: tens of µs per loop on an idle machine). Each
+        task keeps, per replica, the lists of its segment [lo, hi) in ml, mf (ML_EXPORTERS): its
+        exporters and importers (made at the launch's start and with the lists: only these are
+        swept in E and in S's imports) and the step's nonzero upper-wall forces and deepest overlap
+        (G sums these, not every disc). A step of parity p:
 
-            A  the task of slot 0: G of the step before, the wall moves (sync[1] counts the
-               walls moved; every task waits for all); every disc: drift (binning if due), its
-               walls' forces start its sums (seed_sums)
-            L  (only if some replica rebuilds) lists of the share: half and lower lists
-            E  export_pairs: the pairs (i, j >= hi) into pe, for j's task
-            S  every disc: the imported pairs (k < lo); then in slot order its own pairs (pushed
-               to j < hi) and the kick: ``advance``'s order of every sum, so the bits are
-               ``advance``'s and do not depend on ``tasks``.
+            A  the task of slot 0: G of the step before (finish_march_step), the wall moves
+               (sync[1] counts the walls moved; every task waits for all); every disc: drift
+               (binning if due), its walls' forces start its sums (seed_sums), a nonzero
+               upper-wall force filed in mf
+            L  (only if some replica rebuilds) lists of the share: half and lower lists; the
+               exporters and importers filed again
+            E  export_pairs of the exporters: their pairs (i, j >= hi) into pe, for j's task
+            S  the importers: their imported pairs (k < lo); then every disc in slot order: its own
+               pairs (pushed to j < hi) and the kick: ``advance``'s order of every sum, so the bits
+               are ``advance``'s and do not depend on ``tasks``.
+
+        ``tasks`` must be the count ml and mf were made for (their rows n + w).
         """
         ti.static_assert(HALF and LOWER, "march needs half lists with lower lists")
         R = ps.shape[0]
@@ -895,16 +960,24 @@ def build(features: LayerFeatures):
         for it in range(tasks * REPLICA_BLOCK):
             if it % REPLICA_BLOCK == 0:
                 w = it // REPLICA_BLOCK
-                first = w * (R * n) // tasks   # the share: slots first..last-1 of the R n (replica, slot)
-                last = (w + 1) * (R * n) // tasks
+                first, last = share(w, R, n, tasks)
                 met = 0
+                for r in range(first // n, (last + n - 1) // n):   # the lists may have changed between launches
+                    lo = ti.max(first - r * n, 0)
+                    hi = ti.min(last - r * n, n)
+                    exporters = 0
+                    importers = 0
+                    for i in range(lo, hi):
+                        exporters, importers = file_share_disc(nb, ml, r, i, lo, hi, exporters, importers)
+                    ml[r, n + w, ML_EXPORTERS] = exporters
+                    ml[r, n + w, ML_IMPORTERS] = importers
                 for k in range(n_steps):
                     for r in range(first // n, (last + n - 1) // n):
                         q = 1 - (ctl[r, C_PARITY] + k) % 2
                         if first <= r * n:   # slot 0's task: G of the step before, then the wall moves
                             if ctl[r, C_STATUS] == STATUS_OK:
                                 if k > 0:
-                                    finish_step(ps, cells, wall, ctl, r, n, dt, half_skin2, q)
+                                    finish_march_step(ml, mf, cells, wall, ctl, r, n, R, tasks, dt, half_skin2, q)
                                 if ctl[r, C_BAD + q] == 0:
                                     move_wall(wall, r, dt)
                             ti.atomic_add(sync[1], 1)
@@ -913,10 +986,17 @@ def build(features: LayerFeatures):
                     for r in range(first // n, (last + n - 1) // n):
                         p = (ctl[r, C_PARITY] + k) % 2
                         if ctl[r, C_STATUS] == STATUS_OK and ctl[r, C_BAD + 1 - p] == 0:
-                            for i in range(ti.max(first - r * n, 0), ti.min(last - r * n, n)):
+                            lo = ti.max(first - r * n, 0)
+                            upper_count = 0
+                            for i in range(lo, ti.min(last - r * n, n)):
                                 drift_disc(ps, nb, nx_, cells, wall, ctl, r, i, dt, box_length, cell_x, nx, cell_y,
                                            ny, wall[r, W_D2 + 1 - p] > half_skin2, p * C, C_BAD + p)
-                                seed_sums(ps, wx, wall, r, i, dt)
+                                upper = seed_sums(ps, wx, wall, r, i, dt)
+                                if upper.x != 0.0 or upper.y != 0.0:
+                                    mf[r, lo + upper_count, 0] = upper.x
+                                    mf[r, lo + upper_count, 1] = upper.y
+                                    upper_count += 1
+                            ml[r, n + w, ML_UPPER] = upper_count
                     met = barrier(sync, tasks, met)
                     rebuilding = 0
                     for r in range(R):
@@ -926,16 +1006,26 @@ def build(features: LayerFeatures):
                         for r in range(first // n, (last + n - 1) // n):
                             p = (ctl[r, C_PARITY] + k) % 2
                             if ctl[r, C_STATUS] == STATUS_OK and ctl[r, C_REBUILD] == 1:
-                                for i in range(ti.max(first - r * n, 0), ti.min(last - r * n, n)):
+                                lo = ti.max(first - r * n, 0)
+                                hi = ti.min(last - r * n, n)
+                                exporters = 0
+                                importers = 0
+                                for i in range(lo, hi):
                                     list_disc(ps, nb, nx_, cells, ctl, r, i, box_length, cell_x, nx, cell_y, ny,
                                               skin, p * C, C_BAD + p)
+                                    exporters, importers = file_share_disc(nb, ml, r, i, lo, hi, exporters,
+                                                                           importers)
+                                ml[r, n + w, ML_EXPORTERS] = exporters
+                                ml[r, n + w, ML_IMPORTERS] = importers
                         met = barrier(sync, tasks, met)
                     for r in range(first // n, (last + n - 1) // n):
                         p = (ctl[r, C_PARITY] + k) % 2
                         if ctl[r, C_STATUS] == STATUS_OK:
+                            lo = ti.max(first - r * n, 0)
                             hi = ti.min(last - r * n, n)
-                            for i in range(ti.max(first - r * n, 0), hi):
-                                export_pairs(ps, nb, nx_, ctl, wall, pe, r, i, hi, box_length, dt, C_BAD + p)
+                            for e in range(ml[r, n + w, ML_EXPORTERS]):
+                                export_pairs(ps, nb, nx_, ctl, wall, pe, r, ml[r, lo + e, ML_EXPORTERS], hi,
+                                             box_length, dt, C_BAD + p)
                     met = barrier(sync, tasks, met)
                     for r in range(first // n, (last + n - 1) // n):
                         p = (ctl[r, C_PARITY] + k) % 2
@@ -943,20 +1033,26 @@ def build(features: LayerFeatures):
                         if ctl[r, C_STATUS] == STATUS_OK:
                             lo = ti.max(first - r * n, 0)
                             hi = ti.min(last - r * n, n)
-                            for i in range(lo, hi):
-                                import_pairs(ps, nb, pe, r, i, lo)
+                            for m in range(ml[r, n + w, ML_IMPORTERS]):
+                                import_pairs(ps, nb, pe, r, ml[r, lo + m, ML_IMPORTERS], lo)
+                            deep = 0.0
                             for i in range(lo, hi):
                                 force, torque, upper, elastic, deepest = close_sums(ps, nb, nx_, ctl, ev, wall, r, i,
                                                                                     box_length, dt, hi)
                                 kick_in_parallel(ps, cells, wall, ctl, r, i, n, p, C, dt, overlap_limit, finite_bound,
                                                  half_skin2, force, torque, upper, elastic, deepest)
+                                deep = ti.max(deep, deepest)
+                            mf[r, n + w, 0] = deep
                             if lo == 0:
                                 ctl[r, C_BAD + q] = 0
                                 wall[r, W_D2 + q] = 0.0
                     met = barrier(sync, tasks, met)
                 for r in range(first // n, (last + n - 1) // n):
-                    if first <= r * n:
-                        close_launch(ps, cells, wall, ctl, r, n, dt, half_skin2, n_steps)
+                    if first <= r * n:   # G of the launch's last step; the parity the next launch starts with
+                        p = (ctl[r, C_PARITY] + n_steps - 1) % 2
+                        if ctl[r, C_STATUS] == STATUS_OK:
+                            finish_march_step(ml, mf, cells, wall, ctl, r, n, R, tasks, dt, half_skin2, p)
+                        ctl[r, C_PARITY] = (p + 1) % 2
 
     @ti.kernel
     def advance(ps: Arr, nb: Arr, nx_: Arr, wx: Arr, cells: Arr, wall: Arr, ctl: Arr, ev: Arr,

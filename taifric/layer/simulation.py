@@ -333,6 +333,10 @@ class LayerSimulation:
         self.a_sync = ti.ndarray(ti.i32, (2,))
         # march: the pairs one task evaluated for another's discs (kernels.export_pairs)
         self.a_pe = ti.ndarray(f, (R, n, Kn, K.NPE) if self.features.lower_lists else (1, 1, 1, K.NPE))
+        # march: each task's segment lists (exporters, importers, upper-wall forces; kernels.ML_EXPORTERS)
+        rows = n + self.tasks if self.tasks else 1
+        self.a_ml = ti.ndarray(ti.i32, (R if self.tasks else 1, rows, K.NML))
+        self.a_mf = ti.ndarray(f, (R if self.tasks else 1, rows, 2))
         #: the log so far, per replica: arrays [E, 3] (t, pair index, +1 begin / -1 end), as the small engine's
         self._event_chunks = [[] for _ in range(R)]
         self.events_lost = np.zeros(R, np.int64)
@@ -652,7 +656,7 @@ class LayerSimulation:
             while self.step < target and (self.parallel == "replicas" or self.tasks):
                 count = min(target - self.step, most)
                 if self.tasks:
-                    self._kernels["march"](*args, count, self.tasks, self.a_sync, self.a_pe)
+                    self._kernels["march"](*args, count, self.tasks, self.a_sync, self.a_pe, self.a_ml, self.a_mf)
                 else:
                     self._kernels["advance"](*args, count)
                 self.step += count
