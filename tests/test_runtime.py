@@ -368,3 +368,32 @@ def test_a_tangential_run_with_pairs_prints_no_taichi_warnings(tmp_path):
                        capture_output=True, text=True, env=env)
     assert p.returncode == 0, p.stderr
     assert "non-taichi" not in p.stderr
+
+
+_FRONT_END_NODES = textwrap.dedent("""
+    import taifric as tf
+    tf.init()
+    from taichi.lang.ast import ast_transformer_utils as utils
+    counted = [0]
+    step = utils.Builder.__call__
+    def call(self, ctx, node):
+        counted[0] += 1
+        return step(self, ctx, node)
+    utils.Builder.__call__ = call
+    tf.Simulation([tf.Scene()], tf.Protocol(t_end=10.0))  # its probe loads (or compiles) the kernel
+    print(counted[0])
+""")
+
+#: AST nodes of the default kernel's front end (N = 1 rk4-event, records compiled in), which Taichi
+#: 1.7 runs again on every offline-cache hit: ~13 ms of every command's start-up per 1000 nodes
+#: (ARCHITECTURE.md, "Start-up"). 21 900 at this test's writing; unrolling the scan's candidates
+#: took it to 47 000 (+0.5 s of CPU for a short `taifric simulate`), which this bound refuses.
+FRONT_END_NODES_BUDGET = 26_000
+
+
+def test_the_default_kernels_front_end_stays_small():
+    """Start-up is mostly Taichi's front end re-run over the kernel's inlined ti.funcs: code
+    growth there (unrolled scans, more inlined call sites) costs every short command."""
+    p = subprocess.run([sys.executable, "-c", _FRONT_END_NODES], check=True, capture_output=True, text=True)
+    nodes = int(p.stdout.strip().splitlines()[-1])
+    assert 5_000 < nodes < FRONT_END_NODES_BUDGET, nodes
