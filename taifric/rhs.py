@@ -147,6 +147,10 @@ def _visitor(m):
     """The force visitor of the contact scan (one per compiled model: it reads m's flags)."""
 
     class Forces:
+        # the scan unrolls the first candidates of a wall for this visitor (scan.UNROLLED_CANDIDATES),
+        # not under rk4-event or tangential springs: there it cost compile time, not saved run time
+        unrolled = not (m.event or m.tangential_spring)
+
         @staticmethod
         @ti.func
         def wall(acc: ti.template(), env: ti.template(), key, i: ti.template(), w: ti.template(), sep, radius_j):

@@ -32,10 +32,12 @@ from .geometry import BOX_ORIGIN, minimum_image, parity, wrap
 
 vec2 = ti.math.vec2
 
-#: Candidates of one wall lookup that the scan unrolls (the paper's walls list 1 or 2 per disc,
-#: wider lookups run the rest in a loop): unrolled, a step's candidates are independent
-#: straight-line code that the CPU overlaps, where a loop of run-time length ran them one after
-#: another (measured: ARCHITECTURE.md, "State in registers").
+#: Candidates of one wall lookup that the scan unrolls for a visitor with ``unrolled = True``
+#: (the force visitor of rk4 and verlet without tangential springs; the paper's walls list 1 or
+#: 2 per disc, wider lookups run the rest in a loop): unrolled, a step's candidates are
+#: independent straight-line code that the CPU overlaps, where a loop of run-time length ran
+#: them one after another. Every visitor unrolled made the rk4-event K_t kernel's cold compile
+#: 9x longer (measured: ARCHITECTURE.md, "State in registers").
 UNROLLED_CANDIDATES = 2
 
 
@@ -198,15 +200,16 @@ def may_touch(sep, radius_sum):
 @ti.func
 def scan_walls(m: ti.template(), geo: ti.template(), y: ti.template(), i: ti.template(), w: ti.template(),
                visitor: ti.template(), ctx: ti.template(), env: ti.template()):
-    """Visit the candidate semicircles of wall w for particle i, in lookup order: the first
-    UNROLLED_CANDIDATES unrolled (each visited if the lookup lists it), the rest in a loop."""
+    """Visit the candidate semicircles of wall w for particle i, in lookup order; for a visitor
+    whose ``unrolled`` is True the first UNROLLED_CANDIDATES unrolled (each visited if the
+    lookup lists it), the rest in a loop."""
     u, yy = wall_frame(m, geo, y, i, w)
     first, count, first_j = candidate_range(m, geo, w, u)
-    for q in ti.static(range(UNROLLED_CANDIDATES)):
+    for q in ti.static(range(UNROLLED_CANDIDATES if getattr(visitor, "unrolled", False) else 0)):
         if q < count:
             key, sep, radius_j = wall_candidate(m, geo, i, w, u, yy, first, first_j, q)
             visitor.wall(ctx, env, key, i, w, sep, radius_j)
-    for q in range(UNROLLED_CANDIDATES, count):
+    for q in range(ti.static(UNROLLED_CANDIDATES if getattr(visitor, "unrolled", False) else 0), count):
         key, sep, radius_j = wall_candidate(m, geo, i, w, u, yy, first, first_j, q)
         visitor.wall(ctx, env, key, i, w, sep, radius_j)
 
