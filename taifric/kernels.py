@@ -158,7 +158,12 @@ def build(features: Features):
     if features.particles > RUNTIME_MAX_PARTICLES or not _scalarized():
         return _general(features)
     if features.particles > MAX_COMPILED_PARTICLES[features.integrator]:
-        return _registers_for(run_time_features(features))
+        run_time = run_time_features(features)
+        if run_time.capacity > RUNTIME_CAPACITIES[0] and features.tangential_spring:
+            # ξ of 64 discs' walls and 2016 pairs in local arrays: a cold compile of minutes
+            # (rk4 with rotation: 114 s of CPU, light build) against kernels_v1's seconds
+            return _general(features)
+        return _registers_for(run_time)
     return _registers_for(features)
 
 

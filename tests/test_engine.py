@@ -178,6 +178,11 @@ def test_the_engine_for_each_particle_count():
         assert at[compiled + 1] is runtime[small] and at[small] is runtime[small]
         assert at[small + 1] is runtime[large] and at[large] is runtime[large] and runtime[small] is not runtime[large]
         assert at[large + 1] is kernels._general(dataclasses.replace(f, particles=large + 1))
+        spring = dataclasses.replace(f, tangential=True, tangential_spring=True)
+        assert kernels.build(dataclasses.replace(spring, particles=small)) is kernels._registers_for(
+            dataclasses.replace(spring, particles=0, capacity=small))
+        assert kernels.build(dataclasses.replace(spring, particles=small + 1)) is kernels._general(
+            dataclasses.replace(spring, particles=small + 1))
     with pytest.raises(ValueError, match="capacity"):
         kernels.Model(kernels.Features(particles=0, capacity=20))
 
@@ -208,9 +213,10 @@ def test_runtime_particle_engine_gives_the_former_engines_bits(integrator, drive
 @pytest.mark.parametrize("integrator, lever", [("rk4-event", "contact"), ("rk4", "radius"), ("verlet", "contact")])
 def test_runtime_particle_engine_tangential_history_rotation_clamp_and_lever(integrator, lever):
     """K_t > 0 with rotation, the clamp and a lever: ξ in the history entries of the state's N
-    (their loops run over N's entries only), N = 3, 5, 10 through one kernel, 20 through the next."""
+    (their loops run over N's entries only), N = 3, 5, 10 through one kernel (above 16 discs
+    tangential springs run on the general engine: test_the_engine_for_each_particle_count)."""
     met = []
-    for n in RUNTIME_NS + (LARGE_RUNTIME_N,):
+    for n in RUNTIME_NS:
         scenes = [_scene(n, kt=42.0, eta_t=8.0, rotation=True, clamp=True, lever=lever, velocity=0.3, height=1.3,
                          perturb=0.1, seed=2),  # displaced from the valleys: pairs meet
                   _scene(n, kt=20.0, eta_t=4.0, rotation=True, clamp=True, lever=lever, height=1.36)]
