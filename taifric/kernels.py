@@ -52,7 +52,7 @@ MAX_COMPILED_PARTICLES = {"rk4-event": 2, "rk4": 4, "verlet": 4}
 
 #: The run-time-N kernels' capacities: their local vectors hold this many particles, the state's
 #: N of them in use. A kernel of capacity 64 ran N = 10 1.16-1.19x slower than one of 16 (verlet,
-#: rk4-event; rk4 the same) and N = 32-64 1.3-1.6x faster than the general engine (ARCHITECTURE.md),
+#: rk4-event; rk4 the same) and N = 20-64 1.2-1.9x faster than the general engine (ARCHITECTURE.md),
 #: so N up to 16 takes the first and N up to 64 (the small-N engine's largest scene) the second.
 RUNTIME_CAPACITIES = (16, 64)
 
