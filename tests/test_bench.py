@@ -362,3 +362,26 @@ def test_a_partial_bench_run_says_which_cpu_made_each_section(tmp_path, monkeypa
     assert "peers: abc1234, load 0.1, earlier run, Some Other CPU" in line
     assert f"startup: " in line and line.rstrip(".").endswith(here)
     assert json.loads((tmp_path / "results.json").read_text())["provenance"]["startup"]["cpu"] == here
+
+
+def test_the_many_disc_two_thread_table_times_both_paths_in_one_process(tmp_path):
+    """`python -m taifric.bench.layer --threads --two-threads` at a tiny size: one two-thread
+    process runs the replicas path and march (two tasks) on the same scene, and the table row
+    holds both paths' positive wall times, their ratio as the speed-up, and the process's."""
+    import json
+    from taifric.runtime import available_cores
+    if available_cores() < 2:
+        pytest.skip("needs two CPU threads")
+    out = tmp_path / "LAYER.md"
+    done = subprocess.run([sys.executable, "-m", "taifric.bench.layer", "--threads", "--two-threads", "--sizes", "400",
+                           "--budget", "2e4", "--rounds", "2", "--repeat", "1", "--out", str(out)],
+                          capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr[-2000:]
+    table = (tmp_path / "LAYER-TWO-THREADS.md").read_text()
+    assert "Errors" not in table, table
+    row = next(line for line in table.splitlines() if line.startswith("| 400 |"))
+    replicas, march, speed_up, cpu_ratio, each = (c.strip() for c in row.strip("|").split("|")[1:])
+    assert float(replicas) > 0 and float(march) > 0 and float(cpu_ratio) > 0
+    assert float(speed_up) == pytest.approx(float(replicas) / float(march), abs=0.01) and each == speed_up
+    (run,) = json.loads((tmp_path / "LAYER-TWO-THREADS.json").read_text())
+    assert run["threads"] == 2 and run["tasks"] == 2 and run["steps"] > 0

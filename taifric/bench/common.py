@@ -100,20 +100,27 @@ def run_job(name: str, params: dict, env: dict | None = None, timeout: float = 9
     raise RuntimeError(f"benchmark job {name} failed (rc {proc.returncode}):\n{proc.stderr[-3000:]}")
 
 
+def cpu_name() -> str:
+    """The CPU's model name (/proc/cpuinfo), "" where unknown: each table says which CPU made it."""
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return ""
+
+
 def machine() -> dict:
     import numpy
     import taichi
     info = {"python": platform.python_version(), "numpy": numpy.__version__,
             "taichi": taichi.__version__ if hasattr(taichi, "__version__") else "1.7.4",
             "platform": platform.platform(), "cores": os.cpu_count()}
-    try:
-        with open("/proc/cpuinfo") as f:
-            for line in f:
-                if line.startswith("model name"):
-                    info["cpu"] = line.split(":", 1)[1].strip()
-                    break
-    except OSError:
-        pass
+    name = cpu_name()
+    if name:
+        info["cpu"] = name
     try:
         import numba
         info["numba"] = numba.__version__

@@ -6,6 +6,7 @@ same contact law, packing, dt, skin; one MPI rank) as an optional peer.
     python3.11 -m taifric.bench.layer [--quick] [--out renders/bench/LAYER.md] [--baseline OLD_TREE]
     python3.11 -m taifric.bench.layer --threads     # 1 against 2 threads, wall time (an idle machine)
     python3.11 -m taifric.bench.layer --threads --one-thread [--baseline OLD_TREE]   # march vs replicas, CPU
+    python3.11 -m taifric.bench.layer --threads --two-threads   # march on 2 threads vs replicas on 1, one process
 
 ``--baseline OLD_TREE`` (a checkout of an older commit, e.g. ``git archive main | tar -x -C /tmp/old``)
 runs the same jobs with that tree's engine as well, interleaved with this one's: the "before"
@@ -91,11 +92,15 @@ def worker(job: dict) -> dict:
 
 
 def pair_worker(job: dict) -> dict:
-    """One thread, one process: the replicas path and march on the same scene, their timed blocks
-    alternating (``rounds`` each), the least CPU time of each kept: both see the same load."""
+    """One process on ``job["threads"]`` threads (default 1): the replicas path (one replica: one
+    task, so one thread works whatever the count) and march (one task per thread) on the same
+    scene, their timed blocks alternating (``rounds`` each), the least CPU time and the least wall
+    time of each kept: both see the same load. On one thread the CPU ratio is march's overhead; on
+    two the wall ratio is one replica's speed-up from the second thread."""
     import taifric as tf
     from taifric.layer import LayerSimulation
-    tf.init(threads=1)
+    threads = job.get("threads", 1)
+    tf.init(threads=threads)
     n = job["n"]
     scene, *_ = layer_scene(n)
     steps = _steps(n, job["budget"])
@@ -106,13 +111,18 @@ def pair_worker(job: dict) -> dict:
     for sim in sims.values():
         sim.advance(100)  # compile and warm
     best = dict.fromkeys(sims, math.inf)
+    best_wall = dict.fromkeys(sims, math.inf)
     for k in range(rounds):
         for path, sim in sims.items():
-            c0 = time.process_time()
+            t0, c0 = time.perf_counter(), time.process_time()
             sim.advance(100 + (k + 1) * steps)
             best[path] = min(best[path], time.process_time() - c0)
-    return dict(job, steps=steps, **{f"{path}_cpu_ns": t / (steps * n) * 1e9 for path, t in best.items()},
-                cpu_ns=best["march"] / best["replicas"])
+            best_wall[path] = min(best_wall[path], time.perf_counter() - t0)
+    per = steps * n
+    return dict(job, steps=steps, tasks=sims["march"].tasks,
+                **{f"{path}_cpu_ns": t / per * 1e9 for path, t in best.items()},
+                **{f"{path}_ns": t / per * 1e9 for path, t in best_wall.items()},
+                cpu_ns=best["march"] / best["replicas"], ns=best_wall["march"] / best_wall["replicas"])
 
 
 LAMMPS_INPUT = """units lj
@@ -232,16 +242,25 @@ def main(argv=None):
     p.add_argument("--one-thread", action="store_true",
                    help="with --threads: only one thread, march against the replicas path by CPU time (what a "
                         "shared machine can measure; with --baseline, that tree's as well, interleaved)")
-    p.add_argument("--rounds", type=int, default=5, help="with --one-thread: alternating timed blocks per path")
+    p.add_argument("--two-threads", action="store_true",
+                   help="with --threads: one process on two threads, one replica's replicas path (one thread "
+                        "works) against march (two tasks), their blocks alternating: the speed-up by wall time, "
+                        "both paths under the same load")
+    p.add_argument("--rounds", type=int, default=5,
+                   help="with --one-thread or --two-threads: alternating timed blocks per path")
     args = p.parse_args(argv)
     if args.worker:
         job = json.loads(args.worker)
         print(json.dumps(pair_worker(job) if job.get("pair") else worker(job)))
         return 0
-    if args.one_thread and not args.threads:
-        p.error("--one-thread goes with --threads")
+    if (args.one_thread or args.two_threads) and not args.threads:
+        p.error("--one-thread and --two-threads go with --threads")
+    if args.one_thread and args.two_threads:
+        p.error("--one-thread or --two-threads, not both")
     if args.threads and args.one_thread:
         return _one_thread_main(args)
+    if args.threads and args.two_threads:
+        return _two_threads_main(args)
     if args.threads:
         return _threads_main(args)
     args.repeat = args.repeat or 2
@@ -389,6 +408,51 @@ def _one_thread_main(args):
             row += [f"{rep:.1f}", f"{mar:.1f}", f"{mar / rep:.2f}"]
         lines.append("| " + " | ".join(row) + " |")
     return _write_thread_table(args, "LAYER-ONE-THREAD.md", lines, tab)
+
+
+def _two_threads_main(args):
+    """One replica: march on two threads against the replicas path (on one of them), both in one
+    two-thread process, their blocks alternating (pair_worker: the least wall time of ``--rounds``
+    each); of ``--repeat`` processes per row the one of median speed-up kept. The speed-up is the
+    issue's target (1.8 on two threads); side by side in one process, so the load on the machine
+    slows both paths alike."""
+    from taifric.bench.common import cpu_name   # (here, not at the top: pair jobs run this file by path)
+    sizes = [int(x) for x in args.sizes.split(",")] if args.sizes else list(THREAD_SIZES)
+    budget = args.budget or 4e6
+    repeat = args.repeat or 3
+    jobs = [((n,), dict(engine="layer", pair=True, n=n, budget=budget, rounds=args.rounds, threads=2)) for n in sizes]
+    t0, load0 = time.time(), os.getloadavg()
+    runs = {}
+    for _ in range(repeat):
+        for key, job in jobs:
+            res = run_job(job)
+            print(json.dumps(dict(key=list(key), **res)), file=sys.stderr, flush=True)   # progress
+            runs.setdefault(key, []).append(res)
+    # per row the process of median march / replicas wall time
+    tab = {key: sorted(rs, key=lambda r: r.get("ns", math.inf))[(len(rs) - 1) // 2] for key, rs in runs.items()}
+    load1 = os.getloadavg()
+    lines = ["# Many-disc engine: one replica on two threads (march) against one thread (replicas path)", "",
+             f"Wall ns per particle-step, one replica, in one process of two threads: the replicas path (one "
+             f"replica is one task: one thread works) and march (a task per thread), their timed blocks "
+             f"alternating ({args.rounds} each, least wall time kept); of {repeat} interleaved processes per row "
+             f"the one of median speed-up (load average {load0[0]:.1f}/{load0[1]:.1f} at the start, "
+             f"{load1[0]:.1f}/{load1[1]:.1f} at the end (1/5 min), {time.time() - t0:.0f} s, "
+             f"{cpu_name() or platform.machine()}). Speed-up: replicas' wall time / march's (the target: 1.8). CPU ratio: march's "
+             f"CPU time (both threads, spinning at barriers included) / the replicas path's. "
+             f"`python3.11 -m taifric.bench.layer --threads --two-threads --rounds {args.rounds}"
+             + (f" --sizes {args.sizes}" if args.sizes else "") + (f" --budget {args.budget:g}" if args.budget else "")
+             + f" --repeat {repeat}`.", "",
+             "| N | replicas, 1 thread | march, 2 threads | speed-up | CPU ratio | speed-ups of the processes |",
+             "|" + " --- |" * 6]
+    for n in sizes:
+        row = tab[(n,)]
+        if "error" in row:
+            lines.append(f"| {n} | error: {row['error']} | | | | |")
+            continue
+        ups = ", ".join(f"{1 / r['ns']:.2f}" for r in runs[(n,)] if "ns" in r)
+        lines.append(f"| {n} | {row['replicas_ns']:.1f} | {row['march_ns']:.1f} | {1 / row['ns']:.2f} | "
+                     f"{row['march_cpu_ns'] / row['replicas_cpu_ns']:.2f} | {ups} |")
+    return _write_thread_table(args, "LAYER-TWO-THREADS.md", lines, tab)
 
 
 def _write_thread_table(args, name, lines, tab):
