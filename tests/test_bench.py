@@ -385,3 +385,22 @@ def test_the_many_disc_two_thread_table_times_both_paths_in_one_process(tmp_path
     assert float(speed_up) == pytest.approx(float(replicas) / float(march), abs=0.01) and each == speed_up
     (run,) = json.loads((tmp_path / "LAYER-TWO-THREADS.json").read_text())
     assert run["threads"] == 2 and run["tasks"] == 2 and run["steps"] > 0
+
+
+def test_the_many_disc_kernel_ab_runs_both_kernel_sets_on_one_simulation(tmp_path):
+    """`python -m taifric.bench.layer_ab OLD_TREE` with this checkout as the old tree: every row
+    (normal and tangential forces, one and two threads) has both timings and the same bits (the
+    same kernels), and a tree without kernels is a one-line error."""
+    from taifric.bench import layer_ab
+    out = tmp_path / "AB.md"
+    cmd = [sys.executable, "-m", "taifric.bench.layer_ab"]
+    done = subprocess.run(cmd + [layer_ab.REPO, "--sizes", "300", "--rounds", "1", "--repeat", "1", "--budget", "3e4",
+                                 "--out", str(out)], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr[-2000:]
+    rows = [line for line in out.read_text().splitlines() if line.startswith("| 300 |")]
+    assert len(rows) == (3 if os.cpu_count() >= 2 else 2)
+    for row in rows:
+        _, forces, threads, old, now, ratio, same, _ = (c.strip() for c in row.strip("|").split("|"))
+        assert float(old) > 0 and float(now) > 0 and same == "yes", row
+    bad = subprocess.run(cmd + [str(tmp_path)], capture_output=True, text=True)
+    assert bad.returncode == 2 and "OLD_TREE" in bad.stderr and "Traceback" not in bad.stderr

@@ -297,48 +297,55 @@ def build(features: LayerFeatures):
                 # the same floor() rule as the small-N engine's regular walls
                 first = ti.cast(ti.ceil((u - reach) / period), ti.i32)
                 count = ti.cast(ti.floor((u + reach) / period), ti.i32) - first + 1
-            old_key = ti.Vector([0.0] * MW)
-            old_xi = ti.Vector([0.0] * MW)
-            old_slip = ti.Vector([0.0] * MW)
+            # a disc with no candidate of this wall and no history of it kept (slots below the last
+            # count hold keys, the rest NO_KEY, 0, 0: slot 0 tells) skips it: its history stays as the
+            # stores would write it (tangential layers: 12 loads and 12 stores a wall saved per disc)
+            active = count > 0
             if ti.static(TANG):
-                for s in ti.static(range(MW)):
-                    old_key[s] = wx[r, i, w, s, 0]
-                    old_xi[s] = wx[r, i, w, s, 1]
-                    old_slip[s] = wx[r, i, w, s, 2]
-            for q in ti.static(range(MW)):
-                key = NO_KEY
-                xi_new = 0.0
-                slip_new = 0.0
-                if q < count:
-                    j = first + q
-                    key = ti.cast(j, ti.f64)
-                    sep = vec2(u - j * period, pos_i.y - centre_y)
-                    dist = sep.norm()
-                    overlap = radius_i + radius_w - dist
-                    if overlap > 0.0:
-                        xi_used = 0.0
-                        if ti.static(TANG):
-                            for s in ti.static(range(MW)):
-                                if old_key[s] == key:
-                                    xi_used = old_xi[s] + h_xi * old_slip[s]
-                        f, slip, ft = contact_force(sep / dist, overlap, wall_velocity - vel_i, radius_i,
-                                                    spin_i, radius_w, 0.0, xi_used, stiffness, damping,
-                                                    stiffness_t, damping_t, CLAMP, TANG)
-                        force += f
-                        if ti.static(w == 1):
-                            upper += f
-                        elastic += spring_energy(overlap, stiffness)
-                        deepest = ti.max(deepest, overlap)
-                        if ti.static(TANG):
-                            xi_new = xi_used
-                            slip_new = slip
-                            elastic += spring_energy(xi_used, stiffness_t)
-                            if ti.static(ROT):
-                                torque += lever_arm(radius_i, overlap, CPOINT) * ft
-                if ti.static(TANG and update):
-                    wx[r, i, w, q, 0] = key
-                    wx[r, i, w, q, 1] = xi_new
-                    wx[r, i, w, q, 2] = slip_new
+                active = active or wx[r, i, w, 0, 0] != NO_KEY
+            if active:
+                old_key = ti.Vector([0.0] * MW)
+                old_xi = ti.Vector([0.0] * MW)
+                old_slip = ti.Vector([0.0] * MW)
+                if ti.static(TANG):
+                    for s in ti.static(range(MW)):
+                        old_key[s] = wx[r, i, w, s, 0]
+                        old_xi[s] = wx[r, i, w, s, 1]
+                        old_slip[s] = wx[r, i, w, s, 2]
+                for q in ti.static(range(MW)):
+                    key = NO_KEY
+                    xi_new = 0.0
+                    slip_new = 0.0
+                    if q < count:
+                        j = first + q
+                        key = ti.cast(j, ti.f64)
+                        sep = vec2(u - j * period, pos_i.y - centre_y)
+                        dist = sep.norm()
+                        overlap = radius_i + radius_w - dist
+                        if overlap > 0.0:
+                            xi_used = 0.0
+                            if ti.static(TANG):
+                                for s in ti.static(range(MW)):
+                                    if old_key[s] == key:
+                                        xi_used = old_xi[s] + h_xi * old_slip[s]
+                            f, slip, ft = contact_force(sep / dist, overlap, wall_velocity - vel_i, radius_i,
+                                                        spin_i, radius_w, 0.0, xi_used, stiffness, damping,
+                                                        stiffness_t, damping_t, CLAMP, TANG)
+                            force += f
+                            if ti.static(w == 1):
+                                upper += f
+                            elastic += spring_energy(overlap, stiffness)
+                            deepest = ti.max(deepest, overlap)
+                            if ti.static(TANG):
+                                xi_new = xi_used
+                                slip_new = slip
+                                elastic += spring_energy(xi_used, stiffness_t)
+                                if ti.static(ROT):
+                                    torque += lever_arm(radius_i, overlap, CPOINT) * ft
+                    if ti.static(TANG and update):
+                        wx[r, i, w, q, 0] = key
+                        wx[r, i, w, q, 1] = xi_new
+                        wx[r, i, w, q, 2] = slip_new
         return force, torque, upper, elastic, deepest
 
     @ti.func
