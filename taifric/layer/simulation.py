@@ -50,11 +50,12 @@ SORT_FROM = 500
 #: on the CPU, when the machine has those threads idle (``default_parallel``; always on CUDA); below it,
 #: with one thread, and for as many replicas as threads, "replicas" (one task per replica, the time
 #: loop inside). Both give the same bits (march sums in the replicas' order), so the choice changes
-#: only the speed. Measured on the idle machine (renders/bench/LAYER-THREADS.md, commit f532b51, wall
-#: ns per particle-step, best of 3 interleaved, one replica): replicas on one thread against march on
-#: two, N = 3·10^3: 30.4 vs 34.3 (0.89x); 10^4: 33.0 vs 33.2 (1.00x); 3·10^4: 35.4 vs 30.6 (1.16x);
-#: 10^5: 37.8 vs 32.6 (1.16x). The smallest measured N where march on two threads wins: 3·10^4.
-DISCS_PARALLEL_FROM = 30_000
+#: only the speed. Measured idle, one replica, replicas on one thread against march on two. The Xeon
+#: (renders/bench/LAYER-THREADS.md history, f532b51, before march's one-thread cut): 0.89/1.00/1.16/1.16x
+#: at N = 3·10^3/10^4/3·10^4/10^5. The AMD VM after it (renders/bench/LAYER-TWO-THREADS.md, both paths
+#: in one process, median of 3): 0.74x at 300, 1.25-1.89x from 10^3 to 10^5 (1.40x at 10^4). 10^4: won
+#: on the AMD VM by 1.4x, level on the Xeon before the cut (which took 1.15-1.25x off march's time).
+DISCS_PARALLEL_FROM = 10_000
 PARALLEL = ("discs", "replicas")
 #: kernels of discs in parallel: "march" (the CPU's: one task per thread for a whole launch, meeting at
 #: spin barriers; half lists) and "step" (CUDA's: a parallel loop per phase, full lists)
