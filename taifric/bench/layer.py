@@ -232,6 +232,9 @@ def main(argv=None):
     p.add_argument("--out", default=os.path.join(REPO, "renders", "bench", "LAYER.md"))
     p.add_argument("--worker", default=None, help=argparse.SUPPRESS)
     p.add_argument("--only-lammps", action="store_true", help="only the first tables (cost against N, LAMMPS, threads)")
+    p.add_argument("--one-core", action="store_true",
+                   help="with --only-lammps: only the one-core table (the replicas path and LAMMPS), so that more "
+                        "--repeat passes fit (on a noisy machine the best of many processes)")
     p.add_argument("--budget", type=float, default=None, help="particle-steps per timed block (default 2e6)")
     p.add_argument("--sizes", default=None, help="comma-separated N of the first table (default 100,...,10000)")
     p.add_argument("--baseline", default=None, help="another checkout: its engine in the 'before' columns")
@@ -263,6 +266,8 @@ def main(argv=None):
         return _two_threads_main(args)
     if args.threads:
         return _threads_main(args)
+    if args.one_core and not args.only_lammps:
+        p.error("--one-core goes with --only-lammps")
     args.repeat = args.repeat or 2
     budget = args.budget or (2e5 if args.quick else 2e6)
     sizes = [100, 1000] if args.quick else [100, 300, 1000, 3000, 10000]
@@ -287,7 +292,7 @@ def main(argv=None):
             if name == "before" and not base:
                 continue
             jobs.append(((n, name, "replicas", 1), dict(common, threads=1, parallel="replicas", tree=tree)))
-            for threads in (1, 2):
+            for threads in (() if args.one_core else (1, 2)):
                 jobs.append(((n, name, "discs", threads), dict(common, threads=threads, parallel="discs", tree=tree)))
         if have_lammps:
             jobs.append(((n, "lammps", "", 1), dict(engine="lammps", n=n, threads=1, budget=budget)))
@@ -303,7 +308,8 @@ def main(argv=None):
     if not args.only_lammps:
         cross, launch = _other_tables(args, budget, small_sizes)
     lines = _header(args, t0, load0)
-    lines += _cost_lines(scaling, sizes, base, have_lammps) + _thread_lines(scaling, sizes, base)
+    lines += _cost_lines(scaling, sizes, base, have_lammps) + ([] if args.one_core else
+                                                                _thread_lines(scaling, sizes, base))
     if skins:
         lines += _skin_lines(scaling, skins)
     if not args.only_lammps:
@@ -416,7 +422,6 @@ def _two_threads_main(args):
     each); of ``--repeat`` processes per row the one of median speed-up kept. The speed-up is the
     issue's target (1.8 on two threads); side by side in one process, so the load on the machine
     slows both paths alike."""
-    from taifric.bench.common import cpu_name   # (here, not at the top: pair jobs run this file by path)
     sizes = [int(x) for x in args.sizes.split(",")] if args.sizes else list(THREAD_SIZES)
     budget = args.budget or 4e6
     repeat = args.repeat or 3
@@ -437,7 +442,7 @@ def _two_threads_main(args):
              f"alternating ({args.rounds} each, least wall time kept); of {repeat} interleaved processes per row "
              f"the one of median speed-up (load average {load0[0]:.1f}/{load0[1]:.1f} at the start, "
              f"{load1[0]:.1f}/{load1[1]:.1f} at the end (1/5 min), {time.time() - t0:.0f} s, "
-             f"{cpu_name() or platform.machine()}). Speed-up: replicas' wall time / march's (the target: 1.8). CPU ratio: march's "
+             f"{_cpu()}). Speed-up: replicas' wall time / march's (the target: 1.8). CPU ratio: march's "
              f"CPU time (both threads, spinning at barriers included) / the replicas path's. "
              f"`python3.11 -m taifric.bench.layer --threads --two-threads --rounds {args.rounds}"
              + (f" --sizes {args.sizes}" if args.sizes else "") + (f" --budget {args.budget:g}" if args.budget else "")
@@ -528,16 +533,22 @@ def _skin_lines(scaling, skins):
     return lines
 
 
+def _cpu():
+    from taifric.bench.common import cpu_name   # (not at the top: pair jobs run this file by path)
+    return cpu_name() or platform.processor() or platform.machine()
+
+
 def _header(args, t0, load0):
     return ["# Many-disc engine: ns per particle-step", "",
-            f"Machine: {platform.processor() or platform.machine()}, {os.cpu_count()} CPU threads, shared with "
-            f"other agents' jobs (load average {load0:.1f} at the start, {os.getloadavg()[0]:.1f} at the end): "
+            f"Machine: {_cpu()}, {os.cpu_count()} CPU threads, possibly shared with "
+            f"other jobs (load average {load0:.1f} at the start, {os.getloadavg()[0]:.1f} at the end): "
             "absolute numbers are slow and noisy; compare only the ratios, each table measured side by side "
             f"(interleaved, best of {args.repeat}) in one run. Scene: N discs, L = N/4, h = 5, v = 0.05, "
             f"r1 = 0.425, dt = {DT}, skin {SKIN} r1 unless stated, same jittered-lattice packing and velocities "
             f"for every engine. Total time {time.time() - t0:.0f} s. `python3.11 -m taifric.bench.layer"
             + (f" --baseline <tree>" if args.baseline else "") + (f" --skins {args.skins}" if args.skins else "")
-            + (" --only-lammps" if args.only_lammps else "") + (f" --sizes {args.sizes}" if args.sizes else "")
+            + (" --only-lammps" if args.only_lammps else "") + (" --one-core" if args.one_core else "")
+            + (f" --sizes {args.sizes}" if args.sizes else "")
             + (f" --budget {args.budget:g}" if args.budget else "") + f" --repeat {args.repeat}`.", ""]
 
 
