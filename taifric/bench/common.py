@@ -112,6 +112,17 @@ def cpu_name() -> str:
     return ""
 
 
+def write_table(out: str, lines: list, records: list) -> None:
+    """A benchmark's markdown table into ``out`` (its folder made), its runs (JSON-able dicts) into
+    the .json beside it, and the table printed."""
+    os.makedirs(os.path.dirname(os.path.abspath(out)), exist_ok=True)
+    with open(out, "w") as f:
+        f.write("\n".join(lines) + "\n")
+    with open(os.path.splitext(out)[0] + ".json", "w") as f:
+        json.dump(records, f, indent=1)
+    print("\n".join(lines))
+
+
 def machine() -> dict:
     import numpy
     import taichi

@@ -317,12 +317,8 @@ def main(argv=None):
     errors = [r for tab in (scaling, cross, launch) for r in tab.values() if "error" in r]
     if errors:
         lines += ["", "Errors: " + "; ".join(f"{e['engine']} N={e['n']}: {e['error']}" for e in errors[:5])]
-    os.makedirs(os.path.dirname(args.out), exist_ok=True)
-    with open(args.out, "w") as f:
-        f.write("\n".join(lines) + "\n")
-    with open(os.path.splitext(args.out)[0] + ".json", "w") as f:
-        json.dump([dict(key=list(k), **v) for k, v in scaling.items()], f, indent=1)
-    print("\n".join(lines))
+    from taifric.bench.common import write_table   # (not at the top: pair jobs run this file by path)
+    write_table(args.out, lines, [dict(key=list(k), **v) for k, v in scaling.items()])
     return 0
 
 
@@ -388,14 +384,8 @@ def _one_thread_main(args):
     jobs = [((n, name), dict(engine="layer", pair=True, n=n, budget=budget, rounds=args.rounds, tree=tree))
             for n in sizes for name, tree in trees]
     t0, load0 = time.time(), os.getloadavg()
-    runs = {}
-    for _ in range(repeat):
-        for key, job in jobs:
-            res = run_job(job)
-            print(json.dumps(dict(key=list(key), **res)), file=sys.stderr, flush=True)   # progress
-            runs.setdefault(key, []).append(res)
     # per row the process of median march / replicas (cpu_ns of a pair job: that ratio)
-    tab = {key: sorted(rs, key=lambda r: r.get("cpu_ns", math.inf))[(len(rs) - 1) // 2] for key, rs in runs.items()}
+    runs, tab = _median_processes(jobs, repeat, "cpu_ns")
     load1 = os.getloadavg()
     c = lambda n, m, path: _get(tab, (n, m), f"{path}_cpu_ns")
     head = "| N | " + " | ".join(f"{m} replicas | {m} march | {m} march / replicas" for m, _ in trees) + " |"
@@ -427,14 +417,7 @@ def _two_threads_main(args):
     repeat = args.repeat or 3
     jobs = [((n,), dict(engine="layer", pair=True, n=n, budget=budget, rounds=args.rounds, threads=2)) for n in sizes]
     t0, load0 = time.time(), os.getloadavg()
-    runs = {}
-    for _ in range(repeat):
-        for key, job in jobs:
-            res = run_job(job)
-            print(json.dumps(dict(key=list(key), **res)), file=sys.stderr, flush=True)   # progress
-            runs.setdefault(key, []).append(res)
-    # per row the process of median march / replicas wall time
-    tab = {key: sorted(rs, key=lambda r: r.get("ns", math.inf))[(len(rs) - 1) // 2] for key, rs in runs.items()}
+    runs, tab = _median_processes(jobs, repeat, "ns")   # per row the process of median march / replicas wall time
     load1 = os.getloadavg()
     lines = ["# Many-disc engine: one replica on two threads (march) against one thread (replicas path)", "",
              f"Wall ns per particle-step, one replica, in one process of two threads: the replicas path (one "
@@ -460,18 +443,25 @@ def _two_threads_main(args):
     return _write_thread_table(args, "LAYER-TWO-THREADS.md", lines, tab)
 
 
+def _median_processes(jobs, repeat, by):
+    """Every pair job ``repeat`` times, interleaved: (all runs by key, per key the run of median ``by``)."""
+    runs = {}
+    for _ in range(repeat):
+        for key, job in jobs:
+            res = run_job(job)
+            print(json.dumps(dict(key=list(key), **res)), file=sys.stderr, flush=True)   # progress
+            runs.setdefault(key, []).append(res)
+    tab = {key: sorted(rs, key=lambda r: r.get(by, math.inf))[(len(rs) - 1) // 2] for key, rs in runs.items()}
+    return runs, tab
+
+
 def _write_thread_table(args, name, lines, tab):
     """The table (and the errors) into ``name`` beside ``--out``, the runs into its .json; printed."""
     errors = [r for r in tab.values() if "error" in r]
     if errors:
         lines += ["", "Errors: " + "; ".join(f"N={e['n']} {e.get('parallel')}: {e['error']}" for e in errors[:5])]
-    out = os.path.join(os.path.dirname(args.out), name)
-    os.makedirs(os.path.dirname(out), exist_ok=True)
-    with open(out, "w") as f:
-        f.write("\n".join(lines) + "\n")
-    with open(os.path.splitext(out)[0] + ".json", "w") as f:
-        json.dump([dict(key=list(k), **v) for k, v in tab.items()], f, indent=1)
-    print("\n".join(lines))
+    from taifric.bench.common import write_table
+    write_table(os.path.join(os.path.dirname(args.out), name), lines, [dict(key=list(k), **v) for k, v in tab.items()])
     return 0
 
 

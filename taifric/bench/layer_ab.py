@@ -143,7 +143,7 @@ def main(argv=None):
                        dict(job, error=(out.stderr.strip().splitlines() or ["failed"])[-1]))
                 print(json.dumps(dict(key=list(key), **res)), file=sys.stderr, flush=True)   # progress
                 runs.setdefault(key, []).append(res)
-    from .common import cpu_name
+    from .common import cpu_name, write_table
     load1 = os.getloadavg()
     lines = ["# Many-disc kernels: this tree's against another's on the same arrays", "",
              f"ns per particle-step (one thread: CPU time of the replicas path; two threads: wall time of march), "
@@ -169,12 +169,7 @@ def main(argv=None):
         ratios = ", ".join(f"{r['ratio']:.3f}" for r in good)
         lines.append(f"| {n} | {form} | {threads} | {row['old_ns']:.1f} | {row['now_ns']:.1f} | {row['ratio']:.3f} | "
                      f"{same} | {ratios} |")
-    os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
-    with open(args.out, "w") as f:
-        f.write("\n".join(lines) + "\n")
-    with open(os.path.splitext(args.out)[0] + ".json", "w") as f:
-        json.dump([dict(key=list(k), **v) for k, v in tab.items()], f, indent=1)
-    print("\n".join(lines))
+    write_table(args.out, lines, [dict(key=list(k), **v) for k, v in tab.items()])
     return 0
 
 
