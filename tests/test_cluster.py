@@ -129,7 +129,8 @@ def test_the_paper_runner_uses_the_active_client(client):
 
 
 def _executing(dask_worker):
-    return len(dask_worker.state.executing)
+    """The indices of the taifric tasks a worker runs now (Dask keys f"{topic}-{index}")."""
+    return [int(str(ts.key).rsplit("-", 1)[1]) for ts in dask_worker.state.executing]
 
 
 def test_a_worker_killed_mid_run_is_recomputed_from_its_checkpoint_with_the_same_bits(client, tmp_path):
@@ -153,14 +154,20 @@ def test_a_worker_killed_mid_run_is_recomputed_from_its_checkpoint_with_the_same
     while thread.is_alive() and not started.wait(0.1):
         pass
     assert started.is_set(), out
-    busy = []
-    for _ in range(600):  # both running tasks have written a checkpoint
-        busy = [w for w, n in client.run(_executing).items() if n]
-        if busy and len(list(tmp_path.glob("task-*.npz"))) >= 2:
+    # the worker to kill runs a task that has written a checkpoint, not one that started after another
+    # finished (that one is recomputed from the start: seen once in a fresh clone, the check being two
+    # checkpoint files in the folder, one of them the finished task's)
+    files = {i: tmp_path / f"task-{cluster.task_key(sim, a, b)}.npz"
+             for i, (a, b) in enumerate(cluster.plan_tasks(sim, 2, 2, task_replicas=1))}
+    victim = None
+    for _ in range(600):
+        victim = next((w for w, running in client.run(_executing).items()
+                       if any(files[i].exists() for i in running)), None)
+        if victim:
             break
         time.sleep(0.05)
-    assert busy, "no task running"
-    pid = client.run(os.getpid)[busy[0]]
+    assert victim, "no running task with a checkpoint"
+    pid = client.run(os.getpid)[victim]
     os.kill(pid, signal.SIGKILL)  # the worker process dies with its task mid-run
     thread.join(300)
     assert "error" not in out, out.get("error")
