@@ -404,3 +404,21 @@ def test_the_many_disc_kernel_ab_runs_both_kernel_sets_on_one_simulation(tmp_pat
         assert float(old) > 0 and float(now) > 0 and same == "yes", row
     bad = subprocess.run(cmd + [str(tmp_path)], capture_output=True, text=True)
     assert bad.returncode == 2 and "OLD_TREE" in bad.stderr and "Traceback" not in bad.stderr
+
+
+def test_the_many_disc_spin_table_counts_march_barriers_in_each_launch(tmp_path):
+    """`python -m taifric.bench.layer --threads --spins` at a tiny size: launches of both paths in one
+    two-thread process; the row's barrier shares (wall, A, L, E, S) add up to 1 and every launch was
+    counted."""
+    from taifric.runtime import available_cores
+    if available_cores() < 2:
+        pytest.skip("needs two CPU threads")
+    out = tmp_path / "LAYER.md"
+    done = subprocess.run([sys.executable, "-m", "taifric.bench.layer", "--threads", "--spins", "--sizes", "400",
+                           "--budget", "2e4", "--rounds", "3", "--out", str(out)], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr[-2000:]
+    row = next(line for line in (tmp_path / "LAYER-SPINS.md").read_text().splitlines() if line.startswith("| 400 |"))
+    cells = [c.strip() for c in row.strip("|").split("|")]
+    assert cells[1] == "3" and float(cells[2]) > 0 and cells[-1].endswith("of 3")
+    shares = [float(c) for c in cells[5:10]]
+    assert min(shares) >= 0 and sum(shares) == pytest.approx(1.0, abs=0.03)

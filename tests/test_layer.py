@@ -287,7 +287,7 @@ for form in ("march", "step"):
     runs.update({f"{form} {key}": value for key, value in dict(
         final=res.final_state, F=res.F_mean, N=res.N_mean, events=res.events[0], energy=res.series["energy"],
         height=res.observables["final_height"], rebuilds=sim.state()["rebuilds"],
-        status=np.array(res.status[0] == "ok"), tasks=sim.tasks).items()})
+        status=np.array(res.status[0] == "ok"), tasks=sim.tasks, spins=sim.barrier_spins()).items()})
 np.savez(sys.argv[2], threads=ti.lang.impl.current_cfg().cpu_max_num_threads, **runs)
 """
 
@@ -318,6 +318,11 @@ def test_discs_in_parallel_give_the_same_numbers_on_one_and_two_threads(tmp_path
     for key in ("final", "F", "N", "events", "energy", "height", "rebuilds"):
         for form in ("march", "step"):
             assert np.array_equal(one[f"{form} {key}"], two[f"{form} {key}"]), (key, form)
+    # the spin counts of march's last launch (kernels.SPIN_PHASES): none with one task, none at the
+    # wall for task 0 (it moves the wall itself); "step" has no barriers of its own
+    assert one["march spins"].shape == (1, 5) and not one["march spins"].any()
+    assert two["march spins"].shape == (2, 5) and two["march spins"].min() >= 0 and two["march spins"][0, 0] == 0
+    assert one["step spins"].shape == two["step spins"].shape == (0, 5)
 
 
 @pytest.mark.parametrize("options", [{}, dict(kt=42.0, eta_t=8.39, rotation=True, normal_load=30.0)],

@@ -125,6 +125,33 @@ def pair_worker(job: dict) -> dict:
                 cpu_ns=best["march"] / best["replicas"], ns=best_wall["march"] / best_wall["replicas"])
 
 
+def spins_worker(job: dict) -> dict:
+    """One two-thread process: launches of one replica alternating between the replicas path and march
+    (``rounds`` each, ``steps`` per launch), each launch's wall time and march's spin counts per task and
+    barrier (LayerSimulation.barrier_spins)."""
+    import taifric as tf
+    from taifric.layer import LayerSimulation
+    tf.init(threads=2)
+    n = job["n"]
+    scene, *_ = layer_scene(n)
+    steps = _steps(n, job["budget"])
+    rounds = job["rounds"]
+    protocol = tf.Protocol(t_end=(steps * rounds + 100) * DT)
+    march = LayerSimulation([scene], protocol, dt=DT, skin=SKIN, parallel="discs", discs_kernel="march")
+    replicas = LayerSimulation([scene], protocol, dt=DT, skin=SKIN, parallel="replicas")
+    for sim in (march, replicas):
+        sim.advance(100)  # compile and warm
+    launches = []
+    for k in range(rounds):
+        times = []
+        for sim in (replicas, march):
+            t0 = time.perf_counter()
+            sim.advance(100 + (k + 1) * steps)
+            times.append(time.perf_counter() - t0)
+        launches.append(dict(speed_up=times[0] / times[1], spins=march.barrier_spins().tolist()))
+    return dict(job, steps=steps, tasks=march.tasks, launches=launches)
+
+
 LAMMPS_INPUT = """units lj
 dimension 2
 atom_style sphere
@@ -249,17 +276,25 @@ def main(argv=None):
                    help="with --threads: one process on two threads, one replica's replicas path (one thread "
                         "works) against march (two tasks), their blocks alternating: the speed-up by wall time, "
                         "both paths under the same load")
+    p.add_argument("--spins", action="store_true",
+                   help="with --threads: where two threads lose time: march's spin counts per task and barrier "
+                        "in each launch, launches alternating with the replicas path (use --rounds 24)")
     p.add_argument("--rounds", type=int, default=5,
                    help="with --one-thread or --two-threads: alternating timed blocks per path")
     args = p.parse_args(argv)
     if args.worker:
         job = json.loads(args.worker)
-        print(json.dumps(pair_worker(job) if job.get("pair") else worker(job)))
+        run = spins_worker if job.get("spins") else pair_worker if job.get("pair") else worker
+        print(json.dumps(run(job)))
         return 0
-    if (args.one_thread or args.two_threads) and not args.threads:
-        p.error("--one-thread and --two-threads go with --threads")
-    if args.one_thread and args.two_threads:
-        p.error("--one-thread or --two-threads, not both")
+    if (args.one_thread or args.two_threads or args.spins) and not args.threads:
+        p.error("--one-thread, --two-threads and --spins go with --threads")
+    if args.one_thread + args.two_threads + args.spins > 1:
+        p.error("one of --one-thread, --two-threads, --spins")
+    if args.rounds < 1:
+        p.error(f"--rounds: {args.rounds} must be an integer >= 1")
+    if args.threads and args.spins:
+        return _spins_main(args)
     if args.threads and args.one_thread:
         return _one_thread_main(args)
     if args.threads and args.two_threads:
@@ -441,6 +476,51 @@ def _two_threads_main(args):
         lines.append(f"| {n} | {row['replicas_ns']:.1f} | {row['march_ns']:.1f} | {1 / row['ns']:.2f} | "
                      f"{row['march_cpu_ns'] / row['replicas_cpu_ns']:.2f} | {ups} |")
     return _write_thread_table(args, "LAYER-TWO-THREADS.md", lines, tab)
+
+
+def _spins_main(args):
+    """Where two threads lose time, one replica: per N one two-thread process, launches alternating
+    between the replicas path and march (spins_worker); per launch march's speed-up over the replicas
+    path and its spin counts (the turns of each task's spin loops, by barrier). The table: the median
+    speed-up, that of the third of launches with the fewest and with the most turns, each barrier's
+    share of the turns, and in how many launches task 0 waited more than task 1."""
+    from taifric.layer.kernels import SPIN_PHASES
+    sizes = [int(x) for x in args.sizes.split(",")] if args.sizes else [10000, 30000]
+    budget = args.budget or 4e6
+    t0, load0 = time.time(), os.getloadavg()
+    tab = {}
+    for n in sizes:
+        res = run_job(dict(engine="layer", spins=True, n=n, budget=budget, rounds=args.rounds))
+        print(json.dumps(dict(key=[n], **{k: v for k, v in res.items() if k != "launches"})), file=sys.stderr, flush=True)
+        tab[(n,)] = res
+    load1 = os.getloadavg()
+    lines = ["# Many-disc engine: where one replica on two threads loses time (march's spin counts)", "",
+             f"One two-thread process per N: {args.rounds} launches of the replicas path (one thread works) and "
+             f"{args.rounds} of march (two tasks) alternating, {budget:g} particle-steps each; after each march "
+             f"launch the turns of each task's spin loops by barrier (LayerSimulation.barrier_spins; 'wall': "
+             f"waiting for G and the wall's move, then the barriers after A, L, E, S). Speed-up: the replicas "
+             f"launch's wall time / march's. {_cpu()}, load average {load0[0]:.1f} at the start, {load1[0]:.1f} "
+             f"at the end, {time.time() - t0:.0f} s. `python3.11 -m taifric.bench.layer --threads --spins "
+             f"--rounds {args.rounds}" + (f" --sizes {args.sizes}" if args.sizes else "")
+             + (f" --budget {args.budget:g}" if args.budget else "") + "`.", "",
+             "| N | launches | speed-up, median | fewest turns (third) | most turns (third) | "
+             + " | ".join(f"{p} share" for p in SPIN_PHASES) + " | task 0 waited more |",
+             "|" + " --- |" * (6 + len(SPIN_PHASES))]
+    for (n,), res in tab.items():
+        if "error" in res:
+            lines.append(f"| {n} | error: {res['error']} |" + " |" * (5 + len(SPIN_PHASES)))
+            continue
+        rows = sorted(res["launches"], key=lambda r: sum(map(sum, r["spins"])))
+        third = max(1, len(rows) // 3)
+        ups = sorted(r["speed_up"] for r in rows)
+        mean = lambda rs: sum(r["speed_up"] for r in rs) / len(rs)
+        phase = [sum(r["spins"][w][p] for r in rows for w in range(len(r["spins"]))) for p in range(len(SPIN_PHASES))]
+        total = max(1, sum(phase))
+        task0 = sum(1 for r in rows if len(r["spins"]) > 1 and sum(r["spins"][0]) > sum(r["spins"][1]))
+        lines.append(f"| {n} | {len(rows)} | {ups[len(ups) // 2]:.2f} | {mean(rows[:third]):.2f} | "
+                     f"{mean(rows[-third:]):.2f} | " + " | ".join(f"{x / total:.2f}" for x in phase)
+                     + f" | {task0} of {len(rows)} |")
+    return _write_thread_table(args, "LAYER-SPINS.md", lines, tab)
 
 
 def _median_processes(jobs, repeat, by):

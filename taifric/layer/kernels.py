@@ -97,6 +97,12 @@ NPE = 4
 # in slot order. Rows n + w: the segment's counts ml[r, n + w, ML_*] and its deepest overlap of the
 # step mf[r, n + w, 0].
 ML_EXPORTERS, ML_IMPORTERS, ML_UPPER = range(3)
+# march's sync[:]: sync[0] the barrier's arrivals, sync[1] the walls moved, then per task w the turns of
+# its spin loops in the last launch, sync[SYNC_SPINS + NSPIN w + p], after phase p: waiting for the
+# wall (G and the wall's move by slot 0's task), then at the barriers after A, L, E and S
+SPIN_PHASES = ("wall", "A", "L", "E", "S")
+NSPIN = len(SPIN_PHASES)
+SYNC_SPINS = 2
 NML = 3
 # pair-event log ev[r, e, :] (``collisions``): time, the two memory slots (lower first), +1 begin / -1 end
 EV_T, EV_I, EV_J, EV_SIGN = range(4)
@@ -920,12 +926,15 @@ def build(features: LayerFeatures):
                    1 - parity, True)
 
     @ti.func
-    def barrier(sync: ti.template(), tasks, met):
+    def barrier(sync: ti.template(), tasks, met, w, phase: ti.template()):
         """Wait until every one of ``tasks`` tasks has reached its (met + 1)-th barrier of this
-        launch (sync[0] counts arrivals; a task spins on it); returns met + 1."""
+        launch (sync[0] counts arrivals; a task spins on it); returns met + 1. The turns of the
+        spin loop are added to task w's count for the barrier after ``phase`` (SPIN_PHASES)."""
         ti.atomic_add(sync[0], 1)
+        spins = 0
         while ti.atomic_add(sync[0], 0) < tasks * (met + 1):
-            pass
+            spins += 1
+        sync[SYNC_SPINS + NSPIN * w + phase] += spins
         return met + 1
 
     @ti.kernel
@@ -969,6 +978,8 @@ def build(features: LayerFeatures):
                 w = it // REPLICA_BLOCK
                 first, last = share(w, R, n, tasks)
                 met = 0
+                for c in ti.static(range(NSPIN)):   # this launch's spin counts of the task
+                    sync[SYNC_SPINS + NSPIN * w + c] = 0
                 for r in range(first // n, (last + n - 1) // n):   # the lists may have changed between launches
                     lo = ti.max(first - r * n, 0)
                     hi = ti.min(last - r * n, n)
@@ -988,8 +999,10 @@ def build(features: LayerFeatures):
                                 if ctl[r, C_BAD + q] == 0:
                                     move_wall(wall, r, dt)
                             ti.atomic_add(sync[1], 1)
+                    spins = 0
                     while ti.atomic_add(sync[1], 0) < R * (k + 1):   # every wall has moved (and G is done)
-                        pass
+                        spins += 1
+                    sync[SYNC_SPINS + NSPIN * w] += spins
                     for r in range(first // n, (last + n - 1) // n):
                         p = (ctl[r, C_PARITY] + k) % 2
                         if ctl[r, C_STATUS] == STATUS_OK and ctl[r, C_BAD + 1 - p] == 0:
@@ -1004,7 +1017,7 @@ def build(features: LayerFeatures):
                                     mf[r, lo + upper_count, 1] = upper.y
                                     upper_count += 1
                             ml[r, n + w, ML_UPPER] = upper_count
-                    met = barrier(sync, tasks, met)
+                    met = barrier(sync, tasks, met, w, 1)
                     rebuilding = 0
                     for r in range(R):
                         if ctl[r, C_STATUS] == STATUS_OK and ctl[r, C_REBUILD] == 1:
@@ -1024,7 +1037,7 @@ def build(features: LayerFeatures):
                                                                            importers)
                                 ml[r, n + w, ML_EXPORTERS] = exporters
                                 ml[r, n + w, ML_IMPORTERS] = importers
-                        met = barrier(sync, tasks, met)
+                        met = barrier(sync, tasks, met, w, 2)
                     for r in range(first // n, (last + n - 1) // n):
                         p = (ctl[r, C_PARITY] + k) % 2
                         if ctl[r, C_STATUS] == STATUS_OK:
@@ -1033,7 +1046,7 @@ def build(features: LayerFeatures):
                             for e in range(ml[r, n + w, ML_EXPORTERS]):
                                 export_pairs(ps, nb, nx_, ctl, wall, pe, r, ml[r, lo + e, ML_EXPORTERS], hi,
                                              box_length, dt, C_BAD + p)
-                    met = barrier(sync, tasks, met)
+                    met = barrier(sync, tasks, met, w, 3)
                     for r in range(first // n, (last + n - 1) // n):
                         p = (ctl[r, C_PARITY] + k) % 2
                         q = 1 - p
@@ -1053,7 +1066,7 @@ def build(features: LayerFeatures):
                             if lo == 0:
                                 ctl[r, C_BAD + q] = 0
                                 wall[r, W_D2 + q] = 0.0
-                    met = barrier(sync, tasks, met)
+                    met = barrier(sync, tasks, met, w, 4)
                 for r in range(first // n, (last + n - 1) // n):
                     if first <= r * n:   # G of the launch's last step; the parity the next launch starts with
                         p = (ctl[r, C_PARITY] + n_steps - 1) % 2

@@ -331,7 +331,7 @@ class LayerSimulation:
         self.a_ctl = ti.ndarray(ti.i32, (R, K.NC))
         self.a_ev = ti.ndarray(f, (R, self.max_events, 4))   # pair events of the launch (collisions)
         # march: arrivals of its tasks at barriers in this launch, walls moved (kernels.march)
-        self.a_sync = ti.ndarray(ti.i32, (2,))
+        self.a_sync = ti.ndarray(ti.i32, (K.SYNC_SPINS + K.NSPIN * max(self.tasks, 1),))
         # march: the pairs one task evaluated for another's discs (kernels.export_pairs)
         self.a_pe = ti.ndarray(f, (R, n, Kn, K.NPE) if self.features.lower_lists else (1, 1, 1, K.NPE))
         # march: each task's segment lists (exporters, importers, upper-wall forces; kernels.ML_EXPORTERS)
@@ -786,6 +786,17 @@ class LayerSimulation:
         self.wall = self.a_wall.to_numpy()
 
     # ------------------------------------------------------------------ state views
+    def barrier_spins(self) -> np.ndarray:
+        """Discs in parallel on the CPU (march): int array [tasks, len(kernels.SPIN_PHASES)], how many
+        turns each task's spin loop made in the last launch while it waited for the wall (G and the
+        wall's move by slot 0's task) and at the barriers after phases A, L, E and S (kernels.march):
+        where a second thread loses time. Zeros with one task (and, with one replica, at task 0's wall
+        wait: it moves the wall itself); an empty array without march."""
+        if not self.tasks:
+            return np.zeros((0, K.NSPIN), np.int64)
+        counts = self.a_sync.to_numpy()[K.SYNC_SPINS:].astype(np.int64)
+        return counts.reshape(self.tasks, K.NSPIN)
+
     def state(self) -> dict:
         """Current state as NumPy arrays: positions [R, N, 2] (x̃, y), velocities, angles, spins,
         accelerations [R, N, 2], pair contacts per disc [R, N], wall [R, NW], status [R]."""
