@@ -205,11 +205,12 @@ def scan_walls(m: ti.template(), geo: ti.template(), y: ti.template(), i: ti.tem
     lookup lists it), the rest in a loop."""
     u, yy = wall_frame(m, geo, y, i, w)
     first, count, first_j = candidate_range(m, geo, w, u)
-    for q in ti.static(range(UNROLLED_CANDIDATES if getattr(visitor, "unrolled", False) else 0)):
+    unrolled = ti.static(UNROLLED_CANDIDATES if getattr(visitor, "unrolled", False) else 0)
+    for q in ti.static(range(unrolled)):
         if q < count:
             key, sep, radius_j = wall_candidate(m, geo, i, w, u, yy, first, first_j, q)
             visitor.wall(ctx, env, key, i, w, sep, radius_j)
-    for q in range(ti.static(UNROLLED_CANDIDATES if getattr(visitor, "unrolled", False) else 0), count):
+    for q in range(unrolled, count):
         key, sep, radius_j = wall_candidate(m, geo, i, w, u, yy, first, first_j, q)
         visitor.wall(ctx, env, key, i, w, sep, radius_j)
 

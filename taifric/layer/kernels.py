@@ -97,13 +97,13 @@ NPE = 4
 # in slot order. Rows n + w: the segment's counts ml[r, n + w, ML_*] and its deepest overlap of the
 # step mf[r, n + w, 0].
 ML_EXPORTERS, ML_IMPORTERS, ML_UPPER = range(3)
+NML = 3
 # march's sync[:]: sync[0] the barrier's arrivals, sync[1] the walls moved, then per task w the turns of
 # its spin loops in the last launch, sync[SYNC_SPINS + NSPIN w + p], after phase p: waiting for the
 # wall (G and the wall's move by slot 0's task), then at the barriers after A, L, E and S
 SPIN_PHASES = ("wall", "A", "L", "E", "S")
 NSPIN = len(SPIN_PHASES)
 SYNC_SPINS = 2
-NML = 3
 # pair-event log ev[r, e, :] (``collisions``): time, the two memory slots (lower first), +1 begin / -1 end
 EV_T, EV_I, EV_J, EV_SIGN = range(4)
 # neighbour lists nb[b, r, i, :] (b = 0 the list, b = 1 the previous one while rebuilding):
