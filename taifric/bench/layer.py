@@ -7,6 +7,8 @@ same contact law, packing, dt, skin; one MPI rank) as an optional peer.
     python3.11 -m taifric.bench.layer --threads     # 1 against 2 threads, wall time (an idle machine)
     python3.11 -m taifric.bench.layer --threads --one-thread [--baseline OLD_TREE]   # march vs replicas, CPU
     python3.11 -m taifric.bench.layer --threads --two-threads   # march on 2 threads vs replicas on 1, one process
+    python3.11 -m taifric.bench.layer --threads --spins --rounds 24   # where march's two threads wait
+    python3.11 -m taifric.bench.layer --only-lammps --one-core --repeat 6   # the one-core LAMMPS table alone
 
 ``--baseline OLD_TREE`` (a checkout of an older commit, e.g. ``git archive main | tar -x -C /tmp/old``)
 runs the same jobs with that tree's engine as well, interleaved with this one's: the "before"
@@ -91,25 +93,31 @@ def worker(job: dict) -> dict:
                 mode=getattr(sim, "parallel", "replicas"), rebuilds=int(rebuilds))
 
 
-def pair_worker(job: dict) -> dict:
-    """One process on ``job["threads"]`` threads (default 1): the replicas path (one replica: one
-    task, so one thread works whatever the count) and march (one task per thread) on the same
-    scene, their timed blocks alternating (``rounds`` each), the least CPU time and the least wall
-    time of each kept: both see the same load. On one thread the CPU ratio is march's overhead; on
-    two the wall ratio is one replica's speed-up from the second thread."""
+def _both_paths(job: dict, threads: int, rounds: int):
+    """One replica of the scene of ``job["n"]`` discs on ``threads`` threads, as the replicas path
+    (one replica: one task, so one thread works whatever the count) and as march (a task per
+    thread), each warmed (compiled) by 100 steps; their steps per timed block."""
     import taifric as tf
     from taifric.layer import LayerSimulation
-    threads = job.get("threads", 1)
     tf.init(threads=threads)
     n = job["n"]
     scene, *_ = layer_scene(n)
     steps = _steps(n, job["budget"])
-    rounds = job.get("rounds", 5)
     protocol = tf.Protocol(t_end=(steps * rounds + 100) * DT)
     sims = {path: LayerSimulation([scene], protocol, dt=DT, skin=SKIN, parallel=parallel, discs_kernel=form)
             for path, parallel, form in (("replicas", "replicas", None), ("march", "discs", "march"))}
     for sim in sims.values():
         sim.advance(100)  # compile and warm
+    return sims, steps
+
+
+def pair_worker(job: dict) -> dict:
+    """One process on ``job["threads"]`` threads (default 1): both paths (_both_paths), their timed
+    blocks alternating (``rounds`` each), the least CPU time and the least wall time of each kept:
+    both see the same load. On one thread the CPU ratio is march's overhead; on two the wall ratio
+    is one replica's speed-up from the second thread."""
+    rounds = job.get("rounds", 5)
+    sims, steps = _both_paths(job, job.get("threads", 1), rounds)
     best = dict.fromkeys(sims, math.inf)
     best_wall = dict.fromkeys(sims, math.inf)
     for k in range(rounds):
@@ -118,7 +126,7 @@ def pair_worker(job: dict) -> dict:
             sim.advance(100 + (k + 1) * steps)
             best[path] = min(best[path], time.process_time() - c0)
             best_wall[path] = min(best_wall[path], time.perf_counter() - t0)
-    per = steps * n
+    per = steps * job["n"]
     return dict(job, steps=steps, tasks=sims["march"].tasks,
                 **{f"{path}_cpu_ns": t / per * 1e9 for path, t in best.items()},
                 **{f"{path}_ns": t / per * 1e9 for path, t in best_wall.items()},
@@ -126,30 +134,19 @@ def pair_worker(job: dict) -> dict:
 
 
 def spins_worker(job: dict) -> dict:
-    """One two-thread process: launches of one replica alternating between the replicas path and march
-    (``rounds`` each, ``steps`` per launch), each launch's wall time and march's spin counts per task and
-    barrier (LayerSimulation.barrier_spins)."""
-    import taifric as tf
-    from taifric.layer import LayerSimulation
-    tf.init(threads=2)
-    n = job["n"]
-    scene, *_ = layer_scene(n)
-    steps = _steps(n, job["budget"])
-    rounds = job["rounds"]
-    protocol = tf.Protocol(t_end=(steps * rounds + 100) * DT)
-    march = LayerSimulation([scene], protocol, dt=DT, skin=SKIN, parallel="discs", discs_kernel="march")
-    replicas = LayerSimulation([scene], protocol, dt=DT, skin=SKIN, parallel="replicas")
-    for sim in (march, replicas):
-        sim.advance(100)  # compile and warm
+    """One two-thread process: launches of both paths (_both_paths) alternating (``rounds`` each,
+    ``steps`` per launch), each launch's wall time and march's spin counts per task and barrier
+    (LayerSimulation.barrier_spins)."""
+    sims, steps = _both_paths(job, 2, job["rounds"])
     launches = []
-    for k in range(rounds):
-        times = []
-        for sim in (replicas, march):
+    for k in range(job["rounds"]):
+        times = {}
+        for path, sim in sims.items():
             t0 = time.perf_counter()
             sim.advance(100 + (k + 1) * steps)
-            times.append(time.perf_counter() - t0)
-        launches.append(dict(speed_up=times[0] / times[1], spins=march.barrier_spins().tolist()))
-    return dict(job, steps=steps, tasks=march.tasks, launches=launches)
+            times[path] = time.perf_counter() - t0
+        launches.append(dict(speed_up=times["replicas"] / times["march"], spins=sims["march"].barrier_spins().tolist()))
+    return dict(job, steps=steps, tasks=sims["march"].tasks, launches=launches)
 
 
 LAMMPS_INPUT = """units lj
@@ -280,7 +277,7 @@ def main(argv=None):
                    help="with --threads: where two threads lose time: march's spin counts per task and barrier "
                         "in each launch, launches alternating with the replicas path (use --rounds 24)")
     p.add_argument("--rounds", type=int, default=5,
-                   help="with --one-thread or --two-threads: alternating timed blocks per path")
+                   help="with --one-thread, --two-threads or --spins: alternating timed blocks (launches) per path")
     args = p.parse_args(argv)
     if args.worker:
         job = json.loads(args.worker)
