@@ -32,3 +32,14 @@ def run(scenes, t_end, **kw):
     import taifric as tf
     average_from = kw.pop("average_from", None)
     return tf.Simulation(scenes, tf.Protocol(t_end=t_end, average_from=average_from), **kw).run()
+
+
+def analytic_restitution(mass, stiffness=None, damping=None):
+    """Restitution of the linear spring-dashpot (paper eq. 1) for an underdamped contact of
+    effective mass ``mass``: e = exp(-ζπ/√(1-ζ²)), ζ = η / (2√(K m)); defaults K, η of the model."""
+    import math
+    from taifric.contact import NORMAL_DAMPING, NORMAL_STIFFNESS
+    stiffness = NORMAL_STIFFNESS if stiffness is None else stiffness
+    damping = NORMAL_DAMPING if damping is None else damping
+    zeta = damping / (2 * math.sqrt(stiffness * mass))
+    return math.exp(-zeta * math.pi / math.sqrt(1 - zeta ** 2))

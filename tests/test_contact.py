@@ -1,6 +1,5 @@
 """Contact laws, one small test each (paper eqs. 1-4 as fixed in docs/MODEL.md), and the
 analytic restitution of the linear spring-dashpot."""
-import math
 
 import numpy as np
 import pytest
@@ -8,9 +7,8 @@ import taichi as ti
 
 import taifric as tf
 
-from conftest import free_scene, run
-from taifric.contact import (NORMAL_DAMPING, NORMAL_STIFFNESS, lever_arm, normal_force,
-                             slip_velocity, spring_energy, tangential_force)
+from conftest import analytic_restitution, free_scene, run
+from taifric.contact import lever_arm, normal_force, slip_velocity, spring_energy, tangential_force
 
 
 @ti.kernel
@@ -35,11 +33,6 @@ def test_contact_laws_read_like_their_equations():
     assert out[4] == pytest.approx(42 * 0.02 + 8.39 * 0.3)
     assert out[5] == pytest.approx(0.425) and out[6] == pytest.approx(0.415)
     assert out[7] == pytest.approx(0.5 * 4200 * 1e-4)
-
-
-def analytic_restitution(mass, stiffness=NORMAL_STIFFNESS, damping=NORMAL_DAMPING):
-    zeta = damping / (2 * math.sqrt(stiffness * mass))
-    return math.exp(-zeta * math.pi / math.sqrt(1 - zeta ** 2))
 
 
 @pytest.mark.parametrize("integrator, dt", [("rk4-event", None), ("rk4", 5e-4), ("verlet", 2.5e-4)])

@@ -9,6 +9,8 @@ from taifric.layer import kernels as K
 from taifric.layer.packing import MAX_OVERLAP, capacity, place, settled_packing
 from taifric.simulation import Simulation
 
+from conftest import analytic_restitution
+
 
 def random_discs(n, box_length, height, radius=0.425, spread=0.2, min_gap=-0.3, seed=1, margin=1.2):
     """Random positions with overlaps up to -min_gap r (a dense, jammed-looking set), some x̃ shifted
@@ -116,6 +118,68 @@ def test_energy_never_rises_undriven():
     E = res.series["energy"][0, :, 0]
     assert np.all(np.diff(E) <= 1e-9 * E[0])
     assert E[-1] < 0.5 * E[0]
+
+
+def test_an_elastic_layer_conserves_energy_to_second_order_in_dt():
+    """η = 0, walls at rest: Verlet keeps E = kinetic + spring energy to O(dt²), pairs and walls
+    alike (the discs start 0.95 from the walls' centre lines and reach them). Measured, seeds 5-7:
+    max |E - E_0| / E_0 = 4-7e-4 at dt = 1e-3, 6-9e-6 at 1.25e-4 (61-85x over three halvings:
+    second order gives 64, first order 8)."""
+    pos, vel, radii = random_discs(30, 12.0, 4.5, margin=0.95, min_gap=0.0, seed=5)
+    scene = layer_scene(pos, 2 * vel, radii, height=4.5, box_length=12.0, damping=0.0)
+    deviation = []
+    for dt in (1e-3, 1.25e-4):
+        res = LayerSimulation(scene, tf.Protocol(t_end=1.0), dt=dt, record=("energy", "position", "contacts"),
+                              record_every=1e-3).run()
+        E = res.series["energy"][0, :, 0]
+        deviation.append(np.max(np.abs(E - E[0])) / E[0])
+        y = res.series["position"][0][:, 1::2]
+        assert np.any(y < radii + 0.5) and np.any(y > 4.5 - radii - 0.5)   # both walls were touched
+        assert res.series["contacts"][0].sum() > 100                       # and pairs
+    assert deviation[1] < 2e-5
+    assert deviation[0] / deviation[1] > 30
+
+
+def test_an_overdamped_pair_contact_follows_the_analytic_overlap_to_second_order():
+    """Two discs head on, free of the walls: while they overlap the overlap δ obeys
+    m_eff δ'' = -(K δ + η δ'), m_eff = m/2, overdamped at the paper's K and η (ζ = 1.08), so
+    from δ(0) = 0.002, δ'(0) = 1 it stays positive and the solution A e^{λ₁t} + B e^{λ₂t} holds
+    for all t. Verlet with the predicted velocity in the dashpot is second order: measured
+    error at t = 0.05: 8.2e-6, 2.0e-6, 4.9e-7, 1.2e-7 for dt = 1e-3 … 1.25e-4 (4.15, 4.07, 4.03
+    per halving). The total momentum stays zero and the discs stay on their line."""
+    from taifric.contact import NORMAL_DAMPING as eta, NORMAL_STIFFNESS as k
+    m_eff = 0.5 * 4 * 0.425 ** 2
+    root = np.sqrt((eta / m_eff) ** 2 - 4 * k / m_eff)
+    lam1, lam2 = (-eta / m_eff + root) / 2, (-eta / m_eff - root) / 2
+    d0, v0, t = 0.002, 1.0, 0.05
+    B = (v0 - lam1 * d0) / (lam2 - lam1)
+    exact = (d0 - B) * np.exp(lam1 * t) + B * np.exp(lam2 * t)
+    scene = layer_scene(np.array([[5.0, 5.0], [5.85 - d0, 5.0]]), np.array([[0.5 * v0, 0.0], [-0.5 * v0, 0.0]]))
+    error = []
+    for dt in (1e-3, 5e-4, 2.5e-4):
+        sim = LayerSimulation(scene, tf.Protocol(t_end=t), dt=dt)
+        sim.run()
+        state = sim.state()
+        p, v = state["positions"][0], state["velocities"][0]
+        error.append(abs(0.85 - (p[1, 0] - p[0, 0]) - exact))
+        assert np.array_equal(v.sum(axis=0), [0.0, 0.0]) and np.array_equal(p[:, 1], [5.0, 5.0])
+    assert error[-1] < 1e-6
+    assert 3.5 < error[0] / error[1] < 4.6 and 3.5 < error[1] / error[2] < 4.6
+
+
+def test_a_disc_leaves_a_wall_semicircle_with_the_analytic_restitution():
+    """A disc dropped onto the top of a lower semicircle (m against the fixed wall: ζ = 0.76):
+    e = exp(-ζπ/√(1-ζ²)) ≈ 0.025, within 1 % at dt = 2.5e-4 and 1.25e-4 (measured 0.95 % and
+    -0.56 %: the dashpot's jumps at the contact's ends keep Verlet first order here, as in the
+    small engine's test_contact), and no sideways velocity."""
+    e = analytic_restitution(4 * 0.425 ** 2)
+    for dt in (2.5e-4, 1.25e-4):
+        sim = LayerSimulation(layer_scene(np.array([[1.0, 0.95]]), np.array([[0.0, -1.0]]), height=3.0,
+                                          box_length=4.0), tf.Protocol(t_end=0.2), dt=dt)
+        sim.run()
+        vx, vy = sim.state()["velocities"][0, 0]
+        assert vx == 0.0
+        assert vy == pytest.approx(e, rel=0.01)
 
 
 @pytest.mark.parametrize("options", [{}, dict(kt=42.0, eta_t=8.39, rotation=True)], ids=["normal", "tangential"])
