@@ -489,6 +489,21 @@ def test_recurring_blocks_are_averaged_over_whole_cycles():
     assert recurrence(np.random.default_rng(1).standard_normal(20)) is None
 
 
+def test_settle_reruns_only_the_unsettled_monodisperse_points_five_times_longer():
+    from taifric.layer.friction import block_statistics, unsettled
+    rng = np.random.default_rng(2)
+
+    def point(h0, v, t_end, blocks, poly=0.0):
+        return dict(h0=h0, pressure=2.0, v=v, t_end=t_end, polydispersity=poly, block_F=list(blocks),
+                    F=block_statistics(blocks))
+    steady = 1.0 + 0.01 * rng.standard_normal(20)
+    noisy = 1.0 + 2.0 * rng.standard_normal(20)            # s.e. ~ 0.5 of the mean
+    ramp = np.linspace(1.0, 2.0, 20) + 0.01 * rng.standard_normal(20)
+    cycle = np.tile([-0.057, 0.141, -0.169, 0.177, -0.014], 4) + 1e-6 * np.arange(20)   # sem large, recurs
+    points = [point(3, 0.1, 300, steady), point(3, 0.01, 300, noisy), point(3, 0.01, 1500, steady),
+              point(4.5, 0.01, 400, ramp), point(6, 0.003, 800, cycle), point(6, 0.01, 300, noisy, poly=0.2)]
+    assert unsettled(points) == [dict(h0=4.5, pressure=2.0, v=0.01, t_end=2000.0)]
+
 # ---------------------------------------------------------------------------- the pair-event log
 def pair_index(a, b, n):
     """The small engine's pair index of discs a < b: row order (0, 1), (0, 2), ..."""

@@ -3,6 +3,7 @@
     python3.11 -m taifric.layer.friction [--smoke] [--json renders/layer/friction.json]
     python3.11 -m taifric.layer.friction --report-only      # plot + markdown from the JSON
     python3.11 -m taifric.layer.friction --poly             # only the polydisperse layer (3 seeds)
+    python3.11 -m taifric.layer.friction --settle           # the unsettled points again, 5x longer
 
 One run per (thickness h0, load P per wall period, v): N = packing.capacity(L, h0) discs of
 r1 (frictionless unless asked: K_t = η_t = 0), the upper wall free in y under P L (mass 5),
@@ -135,6 +136,34 @@ def plan_poly(smoke: bool):
     return [(v, seed, t) for v, t in POLY["t_end"].items() for seed in POLY["seeds"]]
 
 
+#: a point is settled when its best estimate's s.e. is at most this fraction of the mean and its two
+#: halves agree (|z| <= SETTLED_Z; recurring blocks count as settled: the cycles give the mean)
+SETTLED_SEM, SETTLED_Z = 0.2, 2.0
+#: ``--settle`` reruns an unsettled point this many times longer than its longest run
+SETTLE_LONGER = 5.0
+
+
+def unsettled(points):
+    """The monodisperse points (h0, P, v) whose longest run is not settled (SETTLED_SEM, SETTLED_Z),
+    as reruns SETTLE_LONGER times as long: [dict(h0, pressure, v, t_end)], in the order of the JSON."""
+    longest = {}
+    for p in points:
+        if p.get("polydispersity", 0.0):
+            continue
+        k = (p["h0"], p["pressure"], p["v"])
+        if k not in longest or p["t_end"] > longest[k]["t_end"]:
+            longest[k] = p
+    todo = []
+    for (h0, P, v), p in longest.items():
+        rec = recurrence(p["block_F"]) if "block_F" in p else None
+        if rec and rec["lag"] > 1:
+            continue
+        mean, sem = best_estimate(p, "F")
+        if sem > SETTLED_SEM * abs(mean) or abs(p["F"]["halves_z"]) > SETTLED_Z:
+            todo.append(dict(h0=h0, pressure=P, v=v, t_end=SETTLE_LONGER * p["t_end"]))
+    return todo
+
+
 def point_key(d):
     return (d["h0"], d["pressure"], d["v"], d["t_end"], d.get("polydispersity", 0.0), d.get("seed", 1))
 
@@ -243,7 +272,12 @@ def main(argv=None):
     p.add_argument("--threads", type=int, default=1)
     p.add_argument("--report-only", action="store_true")
     p.add_argument("--poly", action="store_true", help="only the polydisperse layer (POLY: 3 seeds, 4 velocities)")
+    p.add_argument("--settle", action="store_true",
+                   help=f"only reruns, {SETTLE_LONGER:g}x longer, of the monodisperse points in the JSON that are not "
+                        f"settled (s.e. > {SETTLED_SEM:g} of the mean or |z of halves| > {SETTLED_Z:g}; not recurring)")
     args = p.parse_args(argv)
+    if args.settle and args.poly:
+        p.error("--settle and --poly: pick one")
     done = []
     if os.path.exists(args.json):
         with open(args.json) as f:
@@ -257,6 +291,9 @@ def main(argv=None):
             todo = [dict(h0=POLY["h0"], pressure=POLY["pressure"], v=v, t_end=t_end, seed=seed,
                           polydispersity=POLY["polydispersity"], particles=POLY["particles"])
                      for v, seed, t_end in plan_poly(args.smoke)]
+        if args.settle:
+            todo = unsettled(done)
+            print(f"{len(todo)} unsettled points to rerun: {todo}", flush=True)
         for point in todo:
             if point_key(point) in have:
                 continue
