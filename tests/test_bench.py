@@ -422,3 +422,20 @@ def test_the_many_disc_spin_table_counts_march_barriers_in_each_launch(tmp_path)
     assert cells[1] == "3" and float(cells[2]) > 0 and cells[-1].endswith("of 3")
     shares = [float(c) for c in cells[5:10]]
     assert min(shares) >= 0 and sum(shares) == pytest.approx(1.0, abs=0.03)
+
+
+def test_fastcache_toy_runs_on_taichi_twice_from_its_cache_and_options_are_checked(tmp_path):
+    """python -m taifric.bench.fastcache: the Taichi 1.7 variant of its toy (tiny) runs, the second
+    process from the offline cache the first wrote, with the same result; bad options are one line."""
+    from taifric.bench import fastcache
+    script = fastcache.write_toy(str(tmp_path), 0, calls=2)
+    cold = fastcache.run_toy(sys.executable, script)
+    warm = fastcache.run_toy(sys.executable, script)
+    assert os.listdir(tmp_path / "cache0")
+    assert warm["x"] == cold["x"] and 0.99 < warm["x"] < 1.0          # x'' = -x + ... from x = 1, v = 0
+    assert all(warm[k] > 0 for k in ("imports", "init", "first_call", "total"))
+    for argv, name in ((["--gstaichi-python", str(tmp_path / "none")], "--gstaichi-python"),
+                       (["--gstaichi-python", sys.executable, "--repeat", "0"], "--repeat")):
+        out = subprocess.run([sys.executable, "-m", "taifric.bench.fastcache", *argv], capture_output=True, text=True,
+                             timeout=60)
+        assert out.returncode == 2 and name in out.stderr and out.stdout == ""
