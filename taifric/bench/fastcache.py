@@ -49,18 +49,10 @@ def advance(x: ti.types.ndarray(), v: ti.types.ndarray(), n: ti.i32, h: ti.f64, 
         xr = x[r]
         vr = v[r]
         for _ in range(n):
-            k1 = rhs(xr, vr, k)
-            xr += h * vr
-            vr += h * k1
-            k2 = rhs(xr, vr, k)
-            xr += h * vr
-            vr += h * k2
-            k3 = rhs(xr, vr, k)
-            xr += h * vr
-            vr += h * k3
-            k4 = rhs(xr, vr, k)
-            xr += h * vr
-            vr += h * k4
+            for stage in ti.static(range(4)):   # four inlined copies of rhs, as RK4's stages
+                a = rhs(xr, vr, k)
+                xr += h * vr
+                vr += h * a
         x[r] = xr
         v[r] = vr
 
