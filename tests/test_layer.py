@@ -504,6 +504,38 @@ def test_settle_reruns_only_the_unsettled_monodisperse_points_five_times_longer(
               point(4.5, 0.01, 400, ramp), point(6, 0.003, 800, cycle), point(6, 0.01, 300, noisy, poly=0.2)]
     assert unsettled(points) == [dict(h0=4.5, pressure=2.0, v=0.01, t_end=2000.0)]
 
+
+def test_the_dt_check_reruns_the_steadiest_points_at_half_the_dt_and_reports_them(tmp_path):
+    """friction --smoke, then --dt-check on its JSON: the two points again at dt/2 over the same t,
+    kept out of the study's own aggregates, in a table of their own; --settle then reruns only
+    the default-dt runs (both smoke points are still in their transient: z of halves -4.4, or
+    s.e. 0.65 of the mean)."""
+    import json
+    import subprocess
+    import sys
+    from taifric.layer import friction
+    out = str(tmp_path / "study.json")
+
+    def study(*argv):   # its own process: it initialises Taichi on one thread
+        return subprocess.run([sys.executable, "-m", "taifric.layer.friction", *argv, "--json", out],
+                              capture_output=True, text=True, timeout=600).returncode
+    assert study("--smoke") == 0
+    assert study("--dt-check") == 0
+    rows = json.load(open(out))
+    base = [r for r in rows if r["dt_factor"] == 1.0]
+    checks = [r for r in rows if r["dt_factor"] == 0.5]
+    assert len(base) == 2 and len(checks) == 2
+    assert {(r["v"], r["t_end"]) for r in checks} == {(r["v"], r["t_end"]) for r in base}
+    assert all(c["dt"] == 0.5 * base[0]["dt"] for c in checks)
+    assert friction.main_rows(rows) == base and friction.dt_check_points(rows + checks)[0]["dt_factor"] == 0.5
+    md = open(str(tmp_path / "study.md")).read()
+    assert "Time step: the same runs at half the dt" in md
+    assert md.count(f"| {0.5 * base[0]['dt']:.3g} |") == 2 + 2    # the check table and the runs table
+    assert study("--dt-check") == 0 and len(json.load(open(out))) == 4   # nothing twice
+    assert study("--settle") == 0
+    longer = [r for r in json.load(open(out)) if r["t_end"] == 5 * base[0]["t_end"]]
+    assert len(longer) == 2 and all(r["dt_factor"] == 1.0 for r in longer)
+
 # ---------------------------------------------------------------------------- the pair-event log
 def pair_index(a, b, n):
     """The small engine's pair index of discs a < b: row order (0, 1), (0, 2), ..."""

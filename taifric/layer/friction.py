@@ -4,6 +4,7 @@
     python3.11 -m taifric.layer.friction --report-only      # plot + markdown from the JSON
     python3.11 -m taifric.layer.friction --poly             # only the polydisperse layer (3 seeds)
     python3.11 -m taifric.layer.friction --settle           # the unsettled points again, 5x longer
+    python3.11 -m taifric.layer.friction --dt-check         # the two steadiest points at half the dt
 
 One run per (thickness h0, load P per wall period, v): N = packing.capacity(L, h0) discs of
 r1 (frictionless unless asked: K_t = η_t = 0), the upper wall free in y under P L (mass 5),
@@ -80,27 +81,28 @@ def recurrence(block_means, discard: float = 0.2, tolerance: float = 0.1):
 
 
 def run_point(h0, pressure, v, box_length=30.0, t_end=1000.0, blocks=20, discard=0.2, seed=1, kt=0.0,
-              eta_t=0.0, rotation=False, particles=None, polydispersity=0.0):
+              eta_t=0.0, rotation=False, particles=None, polydispersity=0.0, dt_factor=1.0):
     """One loaded, sheared layer: block statistics of F/L and μ, ⟨h⟩, collision rate, z.
     particles: default packing.capacity(L, h0) (monodisperse); h0 is the start height (the
-    load then sets h); polydispersity: radii uniform in r1 (1 ± p), drawn from ``seed``."""
+    load then sets h); polydispersity: radii uniform in r1 (1 ± p), drawn from ``seed``;
+    dt_factor: dt is the engine's default times this (``--dt-check``: 0.5)."""
     import taifric as tf
     from .packing import capacity
-    from .simulation import LayerSimulation
+    from .simulation import LayerSimulation, layer_default_dt
     n = capacity(box_length, h0, RADIUS) if particles is None else int(particles)
     scene = tf.Scene(particles=n, box_length=box_length, height=h0, seed=seed, normal_load=pressure * box_length,
                      velocity=v, kt=kt, eta_t=eta_t, rotation=rotation, polydispersity=polydispersity)
     protocol = tf.Protocol(t_end=t_end, stage_duration=t_end / blocks, stage_discard=0.0)
     t0 = time.perf_counter()
-    sim = LayerSimulation(scene, protocol, observe=("collisions", "height"), record=("height",),
-                          record_every=t_end / (10 * blocks))
+    sim = LayerSimulation(scene, protocol, dt=layer_default_dt(scene) * dt_factor, observe=("collisions", "height"),
+                          record=("height",), record_every=t_end / (10 * blocks))
     res = sim.run()
     F = res.stage_F_mean[0] / box_length
     mu = res.stage_mu[0]
     h = res.series["height"][0, :, 0]
     keep = res.times >= math.ceil(discard * blocks) * t_end / blocks
     return dict(h0=h0, pressure=pressure, v=v, particles=n, box_length=box_length, t_end=t_end, dt=sim.dt,
-                polydispersity=polydispersity, seed=seed,
+                polydispersity=polydispersity, seed=seed, dt_factor=dt_factor,
                 status=res.status[0], F=block_statistics(F, discard), mu=block_statistics(mu, discard),
                 block_F=F.tolist(), height=float(h[keep].mean()), height_sd=float(h[keep].std()),
                 collision_rate=float(np.nanmean(res.observables["collision_rate"][0, int(math.ceil(discard * blocks)):])),
@@ -147,7 +149,7 @@ def unsettled(points):
     """The monodisperse points (h0, P, v) whose longest run is not settled (SETTLED_SEM, SETTLED_Z),
     as reruns SETTLE_LONGER times as long: [dict(h0, pressure, v, t_end)], in the order of the JSON."""
     longest = {}
-    for p in points:
+    for p in main_rows(points):
         if p.get("polydispersity", 0.0):
             continue
         k = (p["h0"], p["pressure"], p["v"])
@@ -164,8 +166,31 @@ def unsettled(points):
     return todo
 
 
+def main_rows(points):
+    """The runs at the engine's default dt (the study; ``--dt-check`` runs only check it)."""
+    return [p for p in points if p.get("dt_factor", 1.0) == 1.0]
+
+
+def dt_check_points(points, count=2):
+    """The ``count`` steadiest monodisperse runs (not recurring; settled points first, then the
+    smallest relative s.e.), as reruns at half the dt over the same time:
+    [dict(h0, pressure, v, t_end, dt_factor=0.5)]."""
+    todo = {(p["h0"], p["pressure"], p["v"]) for p in unsettled(points)}
+    candidates = []
+    for p in main_rows(points):
+        rec = recurrence(p["block_F"]) if "block_F" in p else None
+        if p.get("polydispersity", 0.0) or (rec and rec["lag"] > 1):
+            continue
+        candidates.append(((p["h0"], p["pressure"], p["v"]) in todo, p["F"]["sem"] / abs(p["F"]["mean"]),
+                           -p["t_end"], p))
+    candidates.sort(key=lambda c: c[:3])
+    return [dict(h0=p["h0"], pressure=p["pressure"], v=p["v"], t_end=p["t_end"], dt_factor=0.5)
+            for *_, p in candidates[:count]]
+
+
 def point_key(d):
-    return (d["h0"], d["pressure"], d["v"], d["t_end"], d.get("polydispersity", 0.0), d.get("seed", 1))
+    return (d["h0"], d["pressure"], d["v"], d["t_end"], d.get("polydispersity", 0.0), d.get("seed", 1),
+            d.get("dt_factor", 1.0))
 
 
 def seed_average(rows, key="F"):
@@ -201,7 +226,7 @@ def report(points, png, md, note=""):
     import matplotlib.pyplot as plt
     fig, axes = plt.subplots(1, 2, figsize=(8.4, 3.4), dpi=90)
     groups = {}
-    for p in points:
+    for p in main_rows(points):
         groups.setdefault((p["h0"], p["pressure"], p.get("polydispersity", 0.0)), []).append(p)
     for (h0, P, poly), rows in sorted(groups.items()):
         by_v = {}
@@ -224,28 +249,44 @@ def report(points, png, md, note=""):
     fig.tight_layout()
     fig.savefig(png)
     plt.close(fig)
-    lines = ["| h0 | N | radii | seed | P/period | v | t | ⟨F⟩/L ± s.e. (blocks) | recurring blocks: lag, cycles, ⟨F⟩/L ± s.e. | "
+    lines = ["| h0 | N | radii | seed | P/period | v | t | dt | ⟨F⟩/L ± s.e. (blocks) | recurring blocks: lag, cycles, ⟨F⟩/L ± s.e. | "
              "μ ± s.e. | halves (F/L) | z of halves | ⟨h⟩ ± sd | collisions per disc per time | status |",
-             "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+             "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
     for p in sorted(points, key=lambda r: (r.get("polydispersity", 0.0), r["pressure"] != 2.0, r["h0"], r["pressure"],
-                                           r["v"], r.get("seed", 1))):
+                                           r["v"], r.get("seed", 1), r["t_end"], -r.get("dt_factor", 1.0))):
         F, mu = p["F"], p["mu"]
         rec = recurrence(p["block_F"]) if "block_F" in p else None
         cyc = (f"{rec['lag']}, {rec['cycles']}, {rec['mean']:.4f} ± {rec['sem']:.4f}" if rec and rec["lag"] > 1
                else "–")
         poly = p.get("polydispersity", 0.0)
         lines.append(f"| {p['h0']:g} | {p['particles']} | {'±%.0f %%' % (100 * poly) if poly else 'r1'} | "
-                     f"{p.get('seed', 1)} | {p['pressure']:g} | {p['v']:g} | {p['t_end']:g} | "
+                     f"{p.get('seed', 1)} | {p['pressure']:g} | {p['v']:g} | {p['t_end']:g} | {p['dt']:.3g} | "
                      f"{F['mean']:.4f} ± {F['sem']:.4f} | {cyc} | {mu['mean']:.4f} ± {mu['sem']:.4f} | "
                      f"{F['first_half']:.4f} / {F['second_half']:.4f} | {F['halves_z']:+.1f} | "
                      f"{p['height']:.3f} ± {p['height_sd']:.3f} | {p['collision_rate']:.3g} | {p['status']} |")
+    checks = [p for p in points if p.get("dt_factor", 1.0) != 1.0]
+    if checks:
+        lines += ["", "Time step: the same runs at half the dt (`--dt-check`: the steadiest points), ⟨F⟩/L ± s.e.; "
+                  "'z' = the difference over its combined s.e.:", "",
+                  "| h0 | P/period | v | t | dt | ⟨F⟩/L | dt / 2 | ⟨F⟩/L | relative difference | z |",
+                  "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+        for c in checks:
+            base = [p for p in main_rows(points) if not p.get("polydispersity", 0.0) and
+                    (p["h0"], p["pressure"], p["v"], p["t_end"]) == (c["h0"], c["pressure"], c["v"], c["t_end"])]
+            if not base:
+                continue
+            b, F, G = base[0], base[0]["F"], c["F"]
+            z = (G["mean"] - F["mean"]) / math.hypot(F["sem"], G["sem"])
+            lines.append(f"| {c['h0']:g} | {c['pressure']:g} | {c['v']:g} | {c['t_end']:g} | {b['dt']:.3g} | "
+                         f"{F['mean']:.4f} ± {F['sem']:.4f} | {c['dt']:.3g} | {G['mean']:.4f} ± {G['sem']:.4f} | "
+                         f"{(G['mean'] - F['mean']) / F['mean']:+.3f} | {z:+.1f} |")
     poly_rows = [p for p in points if p.get("polydispersity", 0.0)]
     if poly_rows:
         lines += ["", "Polydisperse layer, seed averages (s.e. from the spread between seeds), beside the "
                   "monodisperse layer of the same N and load:", "",
                   "| v | seeds | ±20 % radii: ⟨F⟩/L ± s.e. | μ ± s.e. | ⟨h⟩ | monodisperse N = 136: ⟨F⟩/L ± s.e. |",
                   "| --- | --- | --- | --- | --- | --- |"]
-        mono = {p["v"]: p for p in sorted(points, key=lambda r: r["t_end"]) if not p.get("polydispersity", 0.0)
+        mono = {p["v"]: p for p in sorted(main_rows(points), key=lambda r: r["t_end"]) if not p.get("polydispersity", 0.0)
                 and p["particles"] == POLY["particles"] and p["pressure"] == POLY["pressure"]}
         by_v = {}
         for p in poly_rows:
@@ -272,12 +313,14 @@ def main(argv=None):
     p.add_argument("--threads", type=int, default=1)
     p.add_argument("--report-only", action="store_true")
     p.add_argument("--poly", action="store_true", help="only the polydisperse layer (POLY: 3 seeds, 4 velocities)")
+    p.add_argument("--dt-check", action="store_true",
+                   help="only reruns of the two steadiest monodisperse points at half the dt over the same time")
     p.add_argument("--settle", action="store_true",
                    help=f"only reruns, {SETTLE_LONGER:g}x longer, of the monodisperse points in the JSON that are not "
                         f"settled (s.e. > {SETTLED_SEM:g} of the mean or |z of halves| > {SETTLED_Z:g}; not recurring)")
     args = p.parse_args(argv)
-    if args.settle and args.poly:
-        p.error("--settle and --poly: pick one")
+    if args.settle + args.poly + args.dt_check > 1:
+        p.error("--settle, --poly, --dt-check: pick one")
     done = []
     if os.path.exists(args.json):
         with open(args.json) as f:
@@ -294,6 +337,8 @@ def main(argv=None):
         if args.settle:
             todo = unsettled(done)
             print(f"{len(todo)} unsettled points to rerun: {todo}", flush=True)
+        if args.dt_check:
+            todo = dt_check_points(done)
         for point in todo:
             if point_key(point) in have:
                 continue
