@@ -182,6 +182,37 @@ def test_a_disc_leaves_a_wall_semicircle_with_the_analytic_restitution():
         assert vy == pytest.approx(e, rel=0.01)
 
 
+@pytest.mark.parametrize("kind, lever", [(k, "contact") for k in LIST_KINDS["argvalues"]] + [({}, "radius")],
+                         ids=[f"contact-{i}" for i in LIST_KINDS["ids"]] + ["radius-half-lists"])
+def test_angular_momentum_of_an_oblique_spinning_pair_collision(kind, lever):
+    """test_contact's oblique pair on the many-disc engine, every list kind: with the contact-point
+    lever r - δ/2 the two arms add up to the centres' distance and each pair's f_t acts once with
+    both signs, so Verlet keeps Σ m x × v + I ω to round-off (measured 4e-15 to 2e-13 for
+    dt = 5e-4 … 1.25e-4); with the paper's lever r it changes by ∫ δ f_t dt (1.39-1.45e-4, as the
+    small engine's 1.43e-4; each lever a kernel of its own, so the paper's on one list kind only).
+    Linear momentum does not change at all."""
+    radius = 0.425
+    mass, inertia = 4 * radius ** 2, 0.5 * 4 * radius ** 4
+    scene = layer_scene(np.array([(1.3, 1.35), (2.5, 1.65)]), np.array([(1.0, 0.0), (-1.0, 0.0)]), height=3.0,
+                        box_length=4.0, kt=42.0, eta_t=8.39, rotation=True, lever=lever)
+    scene = scene.replace(initial=tf.InitialState.make(scene.initial.positions, scene.initial.velocities,
+                                                       spins=[2.0, -1.0]))
+    res = LayerSimulation(scene, tf.Protocol(t_end=1.0), dt=2.5e-4, record=("position", "velocity", "spin"),
+                          record_every=0.05, **kind).run()
+    x = res.series["position"][0].reshape(len(res.times), -1, 2)
+    v = res.series["velocity"][0].reshape(len(res.times), -1, 2)
+    spin = res.series["spin"][0]
+    L = (mass * (x[..., 0] * v[..., 1] - x[..., 1] * v[..., 0])).sum(axis=1) + inertia * spin.sum(axis=1)
+    assert np.all(np.abs(spin[-1] - spin[0]) > 0.1)                 # the collision did exchange spin
+    assert np.array_equal(v.sum(axis=1), np.zeros_like(v.sum(axis=1)))
+    assert np.all((x[..., 1] > 1.0) & (x[..., 1] < 2.0))             # no wall touched
+    change = np.max(np.abs(L - L[0]))
+    if lever == "contact":
+        assert change < 1e-11
+    else:
+        assert 5e-5 < change < 1e-3
+
+
 @pytest.mark.parametrize("options", [{}, dict(kt=42.0, eta_t=8.39, rotation=True)], ids=["normal", "tangential"])
 def test_small_and_large_paths_give_the_same_trajectory_for_ten_discs(options):
     """Same forces, same Verlet scheme; only the order of the force sums differs (round-off). A
