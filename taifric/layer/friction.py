@@ -278,8 +278,8 @@ def report(points, png, md, note=""):
             b, F, G = base[0], base[0]["F"], c["F"]
             z = (G["mean"] - F["mean"]) / math.hypot(F["sem"], G["sem"])
             lines.append(f"| {c['h0']:g} | {c['pressure']:g} | {c['v']:g} | {c['t_end']:g} | {b['dt']:.3g} | "
-                         f"{F['mean']:.4f} ± {F['sem']:.4f} | {c['dt']:.3g} | {G['mean']:.4f} ± {G['sem']:.4f} | "
-                         f"{(G['mean'] - F['mean']) / F['mean']:+.3f} | {z:+.1f} |")
+                         f"{F['mean']:.5f} ± {F['sem']:.5f} | {c['dt']:.3g} | {G['mean']:.5f} ± {G['sem']:.5f} | "
+                         f"{(G['mean'] - F['mean']) / F['mean']:+.1e} | {z:+.1f} |")
     poly_rows = [p for p in points if p.get("polydispersity", 0.0)]
     if poly_rows:
         lines += ["", "Polydisperse layer, seed averages (s.e. from the spread between seeds), beside the "
