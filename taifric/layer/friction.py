@@ -224,7 +224,7 @@ def report(points, png, md, note=""):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    fig, axes = plt.subplots(1, 2, figsize=(8.4, 3.4), dpi=90)
+    fig, axes = plt.subplots(1, 2, figsize=(8.4, 3.9), dpi=90)
     groups = {}
     for p in main_rows(points):
         groups.setdefault((p["h0"], p["pressure"], p.get("polydispersity", 0.0)), []).append(p)
@@ -244,9 +244,10 @@ def report(points, png, md, note=""):
         ax.set_yscale("log")
         ax.set_xlabel("v")
         ax.set_ylabel(lab)
-    axes[0].legend(fontsize=6)
+    handles, labels = axes[0].get_legend_handles_labels()
+    fig.legend(handles, labels, fontsize=6, loc="lower center", ncol=3, frameon=False)   # below: no data hidden
     axes[0].set_title("±2 s.e.; whole recurrence cycles where the blocks recur", fontsize=8)
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0.12, 1, 1))
     fig.savefig(png)
     plt.close(fig)
     lines = ["| h0 | N | radii | seed | P/period | v | t | dt | ⟨F⟩/L ± s.e. (blocks) | recurring blocks: lag, cycles, ⟨F⟩/L ± s.e. | "
