@@ -536,6 +536,26 @@ def test_settle_reruns_only_the_unsettled_monodisperse_points_five_times_longer(
     assert unsettled(points) == [dict(h0=4.5, pressure=2.0, v=0.01, t_end=2000.0)]
 
 
+def test_short_runs_are_rerun_to_a_wall_displacement_in_balanced_shares_and_merged():
+    from taifric.layer.friction import block_statistics, merge, point_key, short_of_displacement, split_plan
+    rng = np.random.default_rng(3)
+
+    def point(h0, v, t_end, blocks=None, **kw):
+        blocks = 1.0 + 0.01 * rng.standard_normal(20) if blocks is None else blocks
+        return dict(h0=h0, pressure=2.0, v=v, t_end=t_end, block_F=list(blocks), F=block_statistics(blocks), **kw)
+    cycle = np.tile([-0.057, 0.141, -0.169, 0.177, -0.014], 4) + 1e-6 * np.arange(20)
+    points = [point(3, 0.1, 300), point(3, 0.1, 3000), point(3, 0.01, 1000), point(4.5, 0.3, 300),
+              point(6, 0.003, 800, cycle), point(6, 0.01, 100, polydispersity=0.2), point(6, 0.1, 100, dt_factor=0.5)]
+    todo = short_of_displacement(points, 250)
+    assert todo == [dict(h0=3, pressure=2.0, v=0.01, t_end=25000.0), dict(h0=4.5, pressure=2.0, v=0.3, t_end=250 / 0.3)]
+    plan = [dict(h0=3.0, v=v, t_end=t) for v, t in ((0.01, 9000), (0.03, 3000), (0.1, 3000), (0.3, 3000))]
+    assert split_plan(plan, 2) == [plan[:1], plan[1:]]                       # 9000 against 3 x 3000
+    assert sorted(map(point_key, sum(split_plan(points, 3), []))) == sorted(map(point_key, points))
+    extra = point(3, 0.01, 25000)
+    assert merge(points, points[:2] + [extra]) == points + [extra]
+    assert merge(points, points) == points
+
+
 def test_the_dt_check_reruns_the_steadiest_points_at_half_the_dt_and_reports_them(tmp_path):
     """friction --smoke, then --dt-check on its JSON: the two points again at dt/2 over the same t,
     kept out of the study's own aggregates, in a table of their own; --settle then reruns only

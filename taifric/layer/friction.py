@@ -5,6 +5,9 @@
     python3.11 -m taifric.layer.friction --poly             # only the polydisperse layer (3 seeds)
     python3.11 -m taifric.layer.friction --settle           # the unsettled points again, 5x longer
     python3.11 -m taifric.layer.friction --dt-check         # the two steadiest points at half the dt
+    python3.11 -m taifric.layer.friction --displacement 250 # points whose wall moved < 250 periods, longer
+    python3.11 -m taifric.layer.friction ... --part 1/2 --json a.json   # half the points (and 2/2 beside it)
+    python3.11 -m taifric.layer.friction --merge a.json b.json          # their runs into the JSON
 
 One run per (thickness h0, load P per wall period, v): N = packing.capacity(L, h0) discs of
 r1 (frictionless unless asked: K_t = η_t = 0), the upper wall free in y under P L (mass 5),
@@ -188,6 +191,50 @@ def dt_check_points(points, count=2):
             for *_, p in candidates[:count]]
 
 
+def short_of_displacement(points, periods):
+    """The monodisperse points (h0, P, v) whose longest run moved the wall fewer than ``periods``
+    wall periods (v t < periods; recurring blocks excepted: a locked cycle is steady), as reruns
+    of t = periods / v: [dict(h0, pressure, v, t_end)]. (At h0 = 6, v = 0.01 the layer took ~100
+    periods to leave its bursts and settle.)"""
+    longest = {}
+    for p in main_rows(points):
+        if p.get("polydispersity", 0.0):
+            continue
+        k = (p["h0"], p["pressure"], p["v"])
+        if k not in longest or p["t_end"] > longest[k]["t_end"]:
+            longest[k] = p
+    todo = []
+    for (h0, P, v), p in longest.items():
+        rec = recurrence(p["block_F"]) if "block_F" in p else None
+        if v * p["t_end"] < periods and not (rec and rec["lag"] > 1):
+            todo.append(dict(h0=h0, pressure=P, v=v, t_end=float(periods / v)))
+    return todo
+
+
+def split_plan(todo, parts, box_length=30.0):
+    """todo dealt into ``parts`` lists of about equal cost (N t: the particle-steps), the dearest
+    point first to the cheapest part; each list keeps the plan's order."""
+    from .packing import capacity
+    cost = [(p.get("particles") or capacity(box_length, p["h0"], RADIUS)) * p["t_end"] for p in todo]
+    load, share = [0.0] * parts, [[] for _ in range(parts)]
+    for k in sorted(range(len(todo)), key=lambda k: -cost[k]):
+        m = load.index(min(load))
+        load[m] += cost[k]
+        share[m].append(k)
+    return [[todo[k] for k in sorted(ks)] for ks in share]
+
+
+def merge(points, others):
+    """points with the rows of others that it lacks (by point_key), in others' order."""
+    have = {point_key(p) for p in points}
+    out = list(points)
+    for p in others:
+        if point_key(p) not in have:
+            out.append(p)
+            have.add(point_key(p))
+    return out
+
+
 def point_key(d):
     return (d["h0"], d["pressure"], d["v"], d["t_end"], d.get("polydispersity", 0.0), d.get("seed", 1),
             d.get("dt_factor", 1.0))
@@ -316,17 +363,39 @@ def main(argv=None):
     p.add_argument("--poly", action="store_true", help="only the polydisperse layer (POLY: 3 seeds, 4 velocities)")
     p.add_argument("--dt-check", action="store_true",
                    help="only reruns of the two steadiest monodisperse points at half the dt over the same time")
+    p.add_argument("--displacement", type=float, metavar="PERIODS",
+                   help="only reruns of the monodisperse points whose longest run moved the wall fewer than "
+                        "PERIODS wall periods, for t = PERIODS / v")
+    p.add_argument("--part", default="1/1", metavar="K/M",
+                   help="run only the K-th of M shares of the plan's points, of about equal cost (1/2 and 2/2 "
+                        "in two processes, each with a --json copy; then --merge)")
+    p.add_argument("--merge", nargs="+", metavar="JSON", help="only add these files' runs that the JSON lacks")
     p.add_argument("--settle", action="store_true",
                    help=f"only reruns, {SETTLE_LONGER:g}x longer, of the monodisperse points in the JSON that are not "
                         f"settled (s.e. > {SETTLED_SEM:g} of the mean or |z of halves| > {SETTLED_Z:g}; not recurring)")
     args = p.parse_args(argv)
-    if args.settle + args.poly + args.dt_check > 1:
-        p.error("--settle, --poly, --dt-check: pick one")
+    if args.settle + args.poly + args.dt_check + (args.displacement is not None) + bool(args.merge) > 1:
+        p.error("--settle, --poly, --dt-check, --displacement, --merge: pick one")
+    if args.displacement is not None and not args.displacement > 0:
+        p.error(f"--displacement: must be > 0 wall periods, got {args.displacement}")
+    try:
+        part, parts = (int(x) for x in args.part.split("/"))
+        if not 1 <= part <= parts:
+            raise ValueError
+    except ValueError:
+        p.error(f"--part: K/M with 1 <= K <= M, got {args.part!r}")
     done = []
     if os.path.exists(args.json):
         with open(args.json) as f:
             done = json.load(f)
-    if not args.report_only:
+    if args.merge:
+        for other in args.merge:
+            with open(other) as f:
+                done = merge(done, json.load(f))
+        with open(args.json + ".tmp", "w") as f:
+            json.dump(done, f, indent=1)
+        os.replace(args.json + ".tmp", args.json)
+    elif not args.report_only:
         import taifric as tf
         tf.init(threads=args.threads)
         have = {point_key(d) for d in done}
@@ -337,9 +406,12 @@ def main(argv=None):
                      for v, seed, t_end in plan_poly(args.smoke)]
         if args.settle:
             todo = unsettled(done)
-            print(f"{len(todo)} unsettled points to rerun: {todo}", flush=True)
         if args.dt_check:
             todo = dt_check_points(done)
+        if args.displacement is not None:
+            todo = short_of_displacement(done, args.displacement)
+        todo = split_plan(todo, parts)[part - 1]
+        print(f"{len(todo)} points to run: {todo}", flush=True)
         for point in todo:
             if point_key(point) in have:
                 continue
