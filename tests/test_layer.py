@@ -701,5 +701,5 @@ def test_seed_averages_take_the_spread_between_seeds():
     assert seed_average(rows[:1], "mu") == (0.5, 0.0005)          # one seed: that run's own error
     plan = plan_poly(False)
     assert len(plan) == 12 and len({(v, s) for v, s, _ in plan}) == 12
-    old = dict(h0=4.5, pressure=2.0, v=0.1, t_end=300.0)           # a row written before seeds were kept
-    assert point_key(old) == (4.5, 2.0, 0.1, 300.0, 0.0, 1)
+    old = dict(h0=4.5, pressure=2.0, v=0.1, t_end=300.0)           # a row written before seeds and dt checks
+    assert point_key(old) == (4.5, 2.0, 0.1, 300.0, 0.0, 1, 1.0)
