@@ -148,9 +148,8 @@ SETTLED_SEM, SETTLED_Z = 0.2, 2.0
 SETTLE_LONGER = 5.0
 
 
-def unsettled(points):
-    """The monodisperse points (h0, P, v) whose longest run is not settled (SETTLED_SEM, SETTLED_Z),
-    as reruns SETTLE_LONGER times as long: [dict(h0, pressure, v, t_end)], in the order of the JSON."""
+def longest_monodisperse(points):
+    """{(h0, P, v): the longest monodisperse run at the default dt}, in the order of the JSON."""
     longest = {}
     for p in main_rows(points):
         if p.get("polydispersity", 0.0):
@@ -158,8 +157,14 @@ def unsettled(points):
         k = (p["h0"], p["pressure"], p["v"])
         if k not in longest or p["t_end"] > longest[k]["t_end"]:
             longest[k] = p
+    return longest
+
+
+def unsettled(points):
+    """The monodisperse points (h0, P, v) whose longest run is not settled (SETTLED_SEM, SETTLED_Z),
+    as reruns SETTLE_LONGER times as long: [dict(h0, pressure, v, t_end)], in the order of the JSON."""
     todo = []
-    for (h0, P, v), p in longest.items():
+    for (h0, P, v), p in longest_monodisperse(points).items():
         rec = recurrence(p["block_F"]) if "block_F" in p else None
         if rec and rec["lag"] > 1:
             continue
@@ -196,15 +201,8 @@ def short_of_displacement(points, periods):
     wall periods (v t < periods; recurring blocks excepted: a locked cycle is steady), as reruns
     of t = periods / v: [dict(h0, pressure, v, t_end)]. (At h0 = 6, v = 0.01 the layer took ~100
     periods to leave its bursts and settle.)"""
-    longest = {}
-    for p in main_rows(points):
-        if p.get("polydispersity", 0.0):
-            continue
-        k = (p["h0"], p["pressure"], p["v"])
-        if k not in longest or p["t_end"] > longest[k]["t_end"]:
-            longest[k] = p
     todo = []
-    for (h0, P, v), p in longest.items():
+    for (h0, P, v), p in longest_monodisperse(points).items():
         rec = recurrence(p["block_F"]) if "block_F" in p else None
         if v * p["t_end"] < periods and not (rec and rec["lag"] > 1):
             todo.append(dict(h0=h0, pressure=P, v=v, t_end=float(periods / v)))
