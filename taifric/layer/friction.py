@@ -83,6 +83,13 @@ def recurrence(block_means, discard: float = 0.2, tolerance: float = 0.1):
     return None
 
 
+def locked_cycle(point):
+    """The recurrence (``recurrence``) of a run's block means if they repeat with a lag > 1 (a layer
+    locked into a periodic motion: steady, averaged over whole cycles), else None."""
+    rec = recurrence(point["block_F"]) if "block_F" in point else None
+    return rec if rec and rec["lag"] > 1 else None
+
+
 def run_point(h0, pressure, v, box_length=30.0, t_end=1000.0, blocks=20, discard=0.2, seed=1, kt=0.0,
               eta_t=0.0, rotation=False, particles=None, polydispersity=0.0, dt_factor=1.0):
     """One loaded, sheared layer: block statistics of F/L and μ, ⟨h⟩, collision rate, z.
@@ -165,8 +172,7 @@ def unsettled(points):
     as reruns SETTLE_LONGER times as long: [dict(h0, pressure, v, t_end)], in the order of the JSON."""
     todo = []
     for (h0, P, v), p in longest_monodisperse(points).items():
-        rec = recurrence(p["block_F"]) if "block_F" in p else None
-        if rec and rec["lag"] > 1:
+        if locked_cycle(p):
             continue
         mean, sem = best_estimate(p, "F")
         if sem > SETTLED_SEM * abs(mean) or abs(p["F"]["halves_z"]) > SETTLED_Z:
@@ -186,8 +192,7 @@ def dt_check_points(points, count=2):
     todo = {(p["h0"], p["pressure"], p["v"]) for p in unsettled(points)}
     candidates = []
     for p in main_rows(points):
-        rec = recurrence(p["block_F"]) if "block_F" in p else None
-        if p.get("polydispersity", 0.0) or (rec and rec["lag"] > 1):
+        if p.get("polydispersity", 0.0) or locked_cycle(p):
             continue
         candidates.append(((p["h0"], p["pressure"], p["v"]) in todo, p["F"]["sem"] / abs(p["F"]["mean"]),
                            -p["t_end"], p))
@@ -203,8 +208,7 @@ def short_of_displacement(points, periods):
     periods to leave its bursts and settle.)"""
     todo = []
     for (h0, P, v), p in longest_monodisperse(points).items():
-        rec = recurrence(p["block_F"]) if "block_F" in p else None
-        if v * p["t_end"] < periods and not (rec and rec["lag"] > 1):
+        if v * p["t_end"] < periods and not locked_cycle(p):
             todo.append(dict(h0=h0, pressure=P, v=v, t_end=float(periods / v)))
     return todo
 
@@ -257,8 +261,8 @@ def seed_average(rows, key="F"):
 def best_estimate(point, key="F"):
     """(mean, s.e.) of F/L or μ: over whole recurrence cycles where the blocks recur (μ then as
     F / P: under the load ⟨N⟩/L = P), else the block statistics."""
-    rec = recurrence(point["block_F"]) if "block_F" in point else None
-    if rec and rec["lag"] > 1:
+    rec = locked_cycle(point)
+    if rec:
         scale = 1.0 if key == "F" else 1.0 / point["pressure"]
         return rec["mean"] * scale, rec["sem"] * scale
     return point[key]["mean"], point[key]["sem"]
@@ -301,8 +305,8 @@ def report(points, png, md, note=""):
     for p in sorted(points, key=lambda r: (r.get("polydispersity", 0.0), r["pressure"] != 2.0, r["h0"], r["pressure"],
                                            r["v"], r.get("seed", 1), r["t_end"], -r.get("dt_factor", 1.0))):
         F, mu = p["F"], p["mu"]
-        rec = recurrence(p["block_F"]) if "block_F" in p else None
-        cyc = (f"{rec['lag']}, {rec['cycles']}, {rec['mean']:.4f} ± {rec['sem']:.4f}" if rec and rec["lag"] > 1
+        rec = locked_cycle(p)
+        cyc = (f"{rec['lag']}, {rec['cycles']}, {rec['mean']:.4f} ± {rec['sem']:.4f}" if rec
                else "–")
         poly = p.get("polydispersity", 0.0)
         lines.append(f"| {p['h0']:g} | {p['particles']} | {'±%.0f %%' % (100 * poly) if poly else 'r1'} | "
