@@ -578,7 +578,8 @@ def test_the_dt_check_reruns_the_steadiest_points_at_half_the_dt_and_reports_the
     assert len(base) == 2 and len(checks) == 2
     assert {(r["v"], r["t_end"]) for r in checks} == {(r["v"], r["t_end"]) for r in base}
     assert all(c["dt"] == 0.5 * base[0]["dt"] for c in checks)
-    assert friction.main_rows(rows) == base and friction.dt_check_points(rows + checks)[0]["dt_factor"] == 0.5
+    assert friction.main_rows(rows) == base
+    assert friction.dt_check_points(rows) == friction.dt_check_points(base)   # the checks are no candidates
     md = open(str(tmp_path / "study.md")).read()
     assert "Time step: the same runs at half the dt" in md
     assert md.count(f"| {0.5 * base[0]['dt']:.3g} |") == 2 + 2    # the check table and the runs table
