@@ -537,7 +537,7 @@ def test_settle_reruns_only_the_unsettled_monodisperse_points_five_times_longer(
 
 
 def test_short_runs_are_rerun_to_a_wall_displacement_in_balanced_shares_and_merged():
-    from taifric.layer.friction import block_statistics, merge, point_key, short_of_displacement, split_plan
+    from taifric.layer.friction import POLY, block_statistics, merge, point_key, short_of_displacement, split_plan
     rng = np.random.default_rng(3)
 
     def point(h0, v, t_end, blocks=None, **kw):
@@ -545,9 +545,19 @@ def test_short_runs_are_rerun_to_a_wall_displacement_in_balanced_shares_and_merg
         return dict(h0=h0, pressure=2.0, v=v, t_end=t_end, block_F=list(blocks), F=block_statistics(blocks), **kw)
     cycle = np.tile([-0.057, 0.141, -0.169, 0.177, -0.014], 4) + 1e-6 * np.arange(20)
     points = [point(3, 0.1, 300), point(3, 0.1, 3000), point(3, 0.01, 1000), point(4.5, 0.3, 300),
-              point(6, 0.003, 800, cycle), point(6, 0.01, 100, polydispersity=0.2), point(6, 0.1, 100, dt_factor=0.5)]
+              point(6, 0.003, 800, cycle), point(6, 0.01, 100, polydispersity=0.2, particles=136),
+              point(6, 0.1, 100, dt_factor=0.5)]
     todo = short_of_displacement(points, 250)
     assert todo == [dict(h0=3, pressure=2.0, v=0.01, t_end=25000.0), dict(h0=4.5, pressure=2.0, v=0.3, t_end=250 / 0.3)]
+    # a planned point without a run has moved 0 periods; one with a long enough run is left alone
+    assert short_of_displacement(points, 250, planned=[(3, 2.0, 0.1), (6, 2.0, 0.03)]) == todo + [
+        dict(h0=6, pressure=2.0, v=0.03, t_end=250 / 0.03)]
+    # the polydisperse layer, by (v, seed): the longest run of each counts, planned seeds join
+    poly = dict(polydispersity=POLY["polydispersity"], particles=POLY["particles"])
+    points += [point(6, 0.1, 300, seed=1, **poly), point(6, 0.1, 2500, seed=1, **poly), point(6, 0.1, 300, seed=2, **poly)]
+    rerun = dict(h0=POLY["h0"], pressure=POLY["pressure"], v=0.1, t_end=2500.0, **poly)
+    assert short_of_displacement(points, 250, planned=[(0.1, 1), (0.1, 2), (0.1, 3)], poly=True) == [
+        dict(rerun, v=0.01, t_end=25000.0, seed=1), dict(rerun, seed=2), dict(rerun, seed=3)]
     plan = [dict(h0=3.0, v=v, t_end=t) for v, t in ((0.01, 9000), (0.03, 3000), (0.1, 3000), (0.3, 3000))]
     assert split_plan(plan, 2) == [plan[:1], plan[1:]]                       # 9000 against 3 x 3000
     assert sorted(map(point_key, sum(split_plan(points, 3), []))) == sorted(map(point_key, points))
@@ -704,3 +714,14 @@ def test_seed_averages_take_the_spread_between_seeds():
     assert len(plan) == 12 and len({(v, s) for v, s, _ in plan}) == 12
     old = dict(h0=4.5, pressure=2.0, v=0.1, t_end=300.0)           # a row written before seeds and dt checks
     assert point_key(old) == (4.5, 2.0, 0.1, 300.0, 0.0, 1, 1.0)
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--settle", "--poly"], "pick one"), (["--dt-check", "--displacement", "250"], "pick one"),
+    (["--poly", "--displacement", "0"], "--displacement: must be > 0"), (["--part", "3/2"], "--part: K/M")])
+def test_the_friction_study_refuses_conflicting_or_bad_options_in_one_line(argv, message, capsys, tmp_path):
+    from taifric.layer import friction
+    with pytest.raises(SystemExit) as exit_:
+        friction.main(argv + ["--json", str(tmp_path / "study.json")])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert exit_.value.code == 2 and message in err[-1] and not (tmp_path / "study.json").exists()

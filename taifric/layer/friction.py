@@ -6,6 +6,7 @@
     python3.11 -m taifric.layer.friction --settle           # the unsettled points again, 5x longer
     python3.11 -m taifric.layer.friction --dt-check         # the two steadiest points at half the dt
     python3.11 -m taifric.layer.friction --displacement 250 # points whose wall moved < 250 periods, longer
+    python3.11 -m taifric.layer.friction --poly --displacement 250   # the same for the polydisperse layer
     python3.11 -m taifric.layer.friction ... --part 1/2 --json a.json   # half the points (and 2/2 beside it)
     python3.11 -m taifric.layer.friction --merge a.json b.json          # their runs into the JSON
 
@@ -201,15 +202,36 @@ def dt_check_points(points, count=2):
             for *_, p in candidates[:count]]
 
 
-def short_of_displacement(points, periods):
-    """The monodisperse points (h0, P, v) whose longest run moved the wall fewer than ``periods``
-    wall periods (v t < periods; recurring blocks excepted: a locked cycle is steady), as reruns
-    of t = periods / v: [dict(h0, pressure, v, t_end)]. (At h0 = 6, v = 0.01 the layer took ~100
-    periods to leave its bursts and settle.)"""
+def short_of_displacement(points, periods, planned=(), poly=False):
+    """The points whose longest run moved the wall fewer than ``periods`` wall periods (v t < periods;
+    recurring blocks excepted: a locked cycle is steady), as reruns of t = periods / v. (At h0 = 6,
+    v = 0.01 the layer took ~100 periods to leave its bursts and settle.)
+
+    Monodisperse (default): points (h0, P, v) -> [dict(h0, pressure, v, t_end)]; ``planned``: more
+    (h0, P, v) that count as moved 0 periods when the JSON has no run of them. ``poly``: the
+    polydisperse layer's (v, seed) instead (POLY; ``planned``: more (v, seed)) -> dicts with POLY's
+    h0, load, N and polydispersity. In the order of the JSON, then of ``planned``."""
+    if poly:
+        longest = {}
+        for p in main_rows(points):
+            if p.get("polydispersity", 0.0) == POLY["polydispersity"] and p["particles"] == POLY["particles"]:
+                k = (p["v"], p.get("seed", 1))
+                if k not in longest or p["t_end"] > longest[k]["t_end"]:
+                    longest[k] = p
+    else:
+        longest = longest_monodisperse(points)
+    keys = list(longest) + [k for k in planned if k not in longest]
     todo = []
-    for (h0, P, v), p in longest_monodisperse(points).items():
-        if v * p["t_end"] < periods and not locked_cycle(p):
-            todo.append(dict(h0=h0, pressure=P, v=v, t_end=float(periods / v)))
+    for k in keys:
+        p = longest.get(k)
+        v = k[0] if poly else k[2]
+        if p is not None and (v * p["t_end"] >= periods or locked_cycle(p)):
+            continue
+        if poly:
+            todo.append(dict(h0=POLY["h0"], pressure=POLY["pressure"], v=v, t_end=float(periods / v), seed=k[1],
+                             polydispersity=POLY["polydispersity"], particles=POLY["particles"]))
+        else:
+            todo.append(dict(h0=k[0], pressure=k[1], v=v, t_end=float(periods / v)))
     return todo
 
 
@@ -366,8 +388,9 @@ def main(argv=None):
     p.add_argument("--dt-check", action="store_true",
                    help="only reruns of the two steadiest monodisperse points at half the dt over the same time")
     p.add_argument("--displacement", type=float, metavar="PERIODS",
-                   help="only reruns of the monodisperse points whose longest run moved the wall fewer than "
-                        "PERIODS wall periods, for t = PERIODS / v")
+                   help="only reruns of the monodisperse points (with --poly: the polydisperse ones) whose "
+                        "longest run moved the wall fewer than PERIODS wall periods, for t = PERIODS / v "
+                        "(a planned point without a run counts as 0 periods)")
     p.add_argument("--part", default="1/1", metavar="K/M",
                    help="run only the K-th of M shares of the plan's points, of about equal cost (1/2 and 2/2 "
                         "in two processes, each with a --json copy; then --merge)")
@@ -376,8 +399,8 @@ def main(argv=None):
                    help=f"only reruns, {SETTLE_LONGER:g}x longer, of the monodisperse points in the JSON that are not "
                         f"settled (s.e. > {SETTLED_SEM:g} of the mean or |z of halves| > {SETTLED_Z:g}; not recurring)")
     args = p.parse_args(argv)
-    if args.settle + args.poly + args.dt_check + (args.displacement is not None) + bool(args.merge) > 1:
-        p.error("--settle, --poly, --dt-check, --displacement, --merge: pick one")
+    if args.settle + (args.poly or args.displacement is not None) + args.dt_check + bool(args.merge) > 1:
+        p.error("--settle, --poly and/or --displacement, --dt-check, --merge: pick one")
     if args.displacement is not None and not args.displacement > 0:
         p.error(f"--displacement: must be > 0 wall periods, got {args.displacement}")
     try:
@@ -411,7 +434,9 @@ def main(argv=None):
         if args.dt_check:
             todo = dt_check_points(done)
         if args.displacement is not None:
-            todo = short_of_displacement(done, args.displacement)
+            planned = ([(v, seed) for v, seed, _ in plan_poly(False)] if args.poly
+                       else [(h0, P, v) for h0, P, v, _ in plan(False)])
+            todo = short_of_displacement(done, args.displacement, planned, poly=args.poly)
         todo = split_plan(todo, parts)[part - 1]
         print(f"{len(todo)} points to run: {todo}", flush=True)
         for point in todo:
