@@ -725,3 +725,26 @@ def test_the_friction_study_refuses_conflicting_or_bad_options_in_one_line(argv,
         friction.main(argv + ["--json", str(tmp_path / "study.json")])
     err = capsys.readouterr().err.strip().splitlines()
     assert exit_.value.code == 2 and message in err[-1] and not (tmp_path / "study.json").exists()
+
+
+def test_the_block_figure_draws_the_longest_run_of_each_point_one_panel_per_layer(tmp_path):
+    import imageio.v3 as iio
+    from taifric.layer.friction import POLY, blocks_figure, block_statistics
+    rng = np.random.default_rng(5)
+
+    def point(h0, v, t_end, P=2.0, **kw):
+        blocks = 1.0 + 0.01 * rng.standard_normal(20)
+        return dict(h0=h0, pressure=P, v=v, t_end=t_end, particles=kw.pop("particles", 68), block_F=list(blocks),
+                    F=block_statistics(blocks), **kw)
+    poly = dict(polydispersity=POLY["polydispersity"], particles=POLY["particles"])
+    points = [point(3, 0.1, 300), point(3, 0.1, 2500), point(3, 0.01, 1000), point(3, 0.1, 300, dt_factor=0.5),
+              point(4.5, 0.1, 300, P=4.0, particles=136), point(6, 0.1, 300, seed=1, **poly),
+              point(6, 0.1, 300, seed=2, **poly), point(6, 0.1, 2500, seed=2, **poly)]
+    png = str(tmp_path / "blocks.png")
+    drawn = blocks_figure(points, png)
+    assert drawn == {"h0 = 3, N = 68, P = 2": [(0.01, 2.0, 1, 1000), (0.1, 2.0, 1, 2500)],
+                     "h0 = 4.5, N = 136, P = 1, 4": [(0.1, 4.0, 1, 300)],
+                     "±20 % radii, N = 136, P = 2": [(0.1, 2.0, 1, 300), (0.1, 2.0, 2, 2500)]}
+    assert iio.imread(png).shape[1] > 600
+    assert blocks_figure([], str(tmp_path / "none.png")) is None
+    assert not (tmp_path / "none.png").exists()

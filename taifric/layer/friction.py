@@ -290,6 +290,59 @@ def best_estimate(point, key="F"):
     return point[key]["mean"], point[key]["sem"]
 
 
+def blocks_figure(points, png):
+    """friction_study_blocks.png: each point's block means of F/L against the wall's displacement
+    at the block's middle (v t in wall periods), the longest run of each point (every seed of the
+    polydisperse layer), one panel per layer; the dropped transient (the first 4 of 20 blocks of the
+    longest run) as open circles. The evidence for the settling rules: bursts, drifts and locked cycles show
+    as they are. Returns {panel title: [(v, P, seed, t) drawn]} (None, and no file, without block means)."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    longest = {}
+    for p in main_rows(points):
+        if "block_F" not in p:
+            continue
+        k = (p["h0"], p["pressure"], p.get("polydispersity", 0.0), p["v"], p.get("seed", 1))
+        if k not in longest or p["t_end"] > longest[k]["t_end"]:
+            longest[k] = p
+    panels = {}
+    for (h0, P, poly, v, seed), p in sorted(longest.items()):
+        title = (f"±{poly * 100:.0f} % radii, N = {p['particles']}, P = {P:g}" if poly else
+                 f"h0 = {h0:g}, N = {p['particles']}" + (", P = 2" if P == 2.0 else ", P = 1, 4"))
+        panels.setdefault(title, []).append(p)
+    if not panels:
+        return None
+    cols = min(3, len(panels))
+    rows = -(-len(panels) // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(3.2 * cols, 2.6 * rows), dpi=90, squeeze=False)
+    colours = {v: f"C{k}" for k, v in enumerate(sorted({p["v"] for p in longest.values()}))}
+    styles = {1.0: ":", 2.0: "-", 4.0: "--"}
+    for ax, (title, rows_) in zip(axes.flat, panels.items()):
+        for p in rows_:
+            blocks = np.asarray(p["block_F"])
+            periods = (np.arange(blocks.size) + 0.5) * p["v"] * p["t_end"] / blocks.size
+            label = f"v = {p['v']:g}" + (f", P = {p['pressure']:g}" if p["pressure"] != 2.0 else "")
+            dropped = math.ceil(0.2 * blocks.size)
+            ax.plot(periods, blocks, styles.get(p["pressure"], "-"), color=colours[p["v"]], lw=0.7,
+                    label=label if p.get("seed", 1) == 1 else None)
+            ax.plot(periods[:dropped], blocks[:dropped], "o", color=colours[p["v"]], ms=2.5, mfc="none", mew=0.6)
+            ax.plot(periods[dropped:], blocks[dropped:], "o", color=colours[p["v"]], ms=2)
+        ax.set_xscale("log")
+        ax.set_title(title, fontsize=8)
+        ax.set_xlabel("wall displacement (periods)", fontsize=7)
+        ax.set_ylabel("block mean of F / L", fontsize=7)
+        ax.tick_params(labelsize=6)
+        ax.legend(fontsize=5, frameon=False)
+    for ax in list(axes.flat)[len(panels):]:
+        ax.axis("off")
+    fig.suptitle("20 block means per run (the longest run of each point; open: the 4 dropped as the transient)", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(png)
+    plt.close(fig)
+    return {title: [(p["v"], p["pressure"], p.get("seed", 1), p["t_end"]) for p in rows_] for title, rows_ in panels.items()}
+
+
 def report(points, png, md, note=""):
     """friction.png (⟨F⟩/L ± sem against v, per thickness and load) and the markdown table."""
     import matplotlib
@@ -458,6 +511,7 @@ def main(argv=None):
             f"blocks, the first 4 dropped as the transient; s.e. from the spread of the 16 block means; "
             f"'halves' = mean of blocks 5-12 / 13-20. {total / 60:.0f} min of one shared core.")
     report(done, base + ".png", base + ".md", note)
+    blocks_figure(done, base + "_blocks.png")
     return 0
 
 
