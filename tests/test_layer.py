@@ -716,6 +716,23 @@ def test_seed_averages_take_the_spread_between_seeds():
     assert point_key(old) == (4.5, 2.0, 0.1, 300.0, 0.0, 1, 1.0)
 
 
+def test_the_report_counts_seeds_not_runs_in_the_polydisperse_table(tmp_path):
+    """A seed rerun longer is one seed; its ⟨h⟩ is the longer run's."""
+    from taifric.layer.friction import POLY, block_statistics, report
+    rng = np.random.default_rng(2)
+
+    def run(seed, t_end, F, height):
+        blocks = F + 0.001 * rng.standard_normal(20)
+        stats = block_statistics(blocks)
+        return dict(h0=POLY["h0"], pressure=POLY["pressure"], v=0.01, t_end=t_end, dt=2e-4, seed=seed,
+                    polydispersity=POLY["polydispersity"], particles=POLY["particles"], status="ok", F=stats,
+                    mu=stats, block_F=list(blocks), height=height, height_sd=0.01, collision_rate=0.2)
+    rows = [run(1, 1000.0, 0.15, 4.0), run(2, 1000.0, 0.14, 4.0), run(1, 25000.0, 0.13, 5.0)]
+    _, md = report(rows, str(tmp_path / "r.png"), str(tmp_path / "r.md"))
+    row = [line for line in open(md) if line.startswith("| 0.01 | ")][0].split(" | ")
+    assert row[1] == "2" and row[4] == "4.500"                     # seeds 1 and 2; ⟨h⟩ of 5.0 and 4.0
+
+
 @pytest.mark.parametrize("argv, message", [
     (["--settle", "--poly"], "pick one"), (["--dt-check", "--displacement", "250"], "pick one"),
     (["--poly", "--displacement", "0"], "--displacement: must be > 0"), (["--part", "3/2"], "--part: K/M")])

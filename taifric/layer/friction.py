@@ -264,16 +264,21 @@ def point_key(d):
             d.get("dt_factor", 1.0))
 
 
-def seed_average(rows, key="F"):
-    """(mean, s.e.) over seeds of the runs' best estimates: the spread between seeds (each run's
-    own error is smaller than that spread when the packing matters). Several runs of one seed
-    (a point rerun longer): the longest."""
+def longest_per_seed(rows):
+    """The longest run of each seed among rows (runs of one point), in seed order."""
     longest = {}
     for r in rows:
         s = r.get("seed", 1)
         if s not in longest or r["t_end"] > longest[s]["t_end"]:
             longest[s] = r
-    rows = list(longest.values())
+    return [longest[s] for s in sorted(longest)]
+
+
+def seed_average(rows, key="F"):
+    """(mean, s.e.) over seeds of the runs' best estimates: the spread between seeds (each run's
+    own error is smaller than that spread when the packing matters). Several runs of one seed
+    (a point rerun longer): the longest."""
+    rows = longest_per_seed(rows)
     vals = np.array([best_estimate(r, key)[0] for r in rows])
     if len(vals) < 2:
         return float(vals[0]), best_estimate(rows[0], key)[1]
@@ -422,8 +427,9 @@ def report(points, png, md, note=""):
             mu, emu = seed_average(rows, "mu")
             m = mono.get(v)
             ref = "%.4f ± %.4f" % best_estimate(m, "F") if m else "–"
-            lines.append(f"| {v:g} | {len(rows)} | {F:.4f} ± {eF:.4f} | {mu:.4f} ± {emu:.4f} | "
-                         f"{np.mean([r['height'] for r in rows]):.3f} | {ref} |")
+            runs = longest_per_seed(rows)
+            lines.append(f"| {v:g} | {len(runs)} | {F:.4f} ± {eF:.4f} | {mu:.4f} ± {emu:.4f} | "
+                         f"{np.mean([r['height'] for r in runs]):.3f} | {ref} |")
     with open(md, "w") as f:
         f.write("# Sheared, loaded layer: ⟨F⟩ against v with block errors (`python3.11 -m taifric.layer.friction`)\n\n"
                 + note + "\n\n" + "\n".join(lines) + "\n")
