@@ -156,16 +156,21 @@ SETTLED_SEM, SETTLED_Z = 0.2, 2.0
 SETTLE_LONGER = 5.0
 
 
-def longest_monodisperse(points):
-    """{(h0, P, v): the longest monodisperse run at the default dt}, in the order of the JSON."""
+def longest_by(runs, key):
+    """{key(run): the longest run (largest t_end; the first of equals) with that key}, in the order
+    in which the keys first appear: which run of a point (or of a seed) stands for it."""
     longest = {}
-    for p in main_rows(points):
-        if p.get("polydispersity", 0.0):
-            continue
-        k = (p["h0"], p["pressure"], p["v"])
+    for p in runs:
+        k = key(p)
         if k not in longest or p["t_end"] > longest[k]["t_end"]:
             longest[k] = p
     return longest
+
+
+def longest_monodisperse(points):
+    """{(h0, P, v): the longest monodisperse run at the default dt}, in the order of the JSON."""
+    return longest_by([p for p in main_rows(points) if not p.get("polydispersity", 0.0)],
+                      lambda p: (p["h0"], p["pressure"], p["v"]))
 
 
 def unsettled(points):
@@ -212,12 +217,8 @@ def short_of_displacement(points, periods, planned=(), poly=False):
     polydisperse layer's (v, seed) instead (POLY; ``planned``: more (v, seed)) -> dicts with POLY's
     h0, load, N and polydispersity. In the order of the JSON, then of ``planned``."""
     if poly:
-        longest = {}
-        for p in main_rows(points):
-            if p.get("polydispersity", 0.0) == POLY["polydispersity"] and p["particles"] == POLY["particles"]:
-                k = (p["v"], p.get("seed", 1))
-                if k not in longest or p["t_end"] > longest[k]["t_end"]:
-                    longest[k] = p
+        longest = longest_by([p for p in main_rows(points) if p.get("polydispersity", 0.0) == POLY["polydispersity"]
+                              and p["particles"] == POLY["particles"]], lambda p: (p["v"], p.get("seed", 1)))
     else:
         longest = longest_monodisperse(points)
     keys = list(longest) + [k for k in planned if k not in longest]
@@ -266,11 +267,7 @@ def point_key(d):
 
 def longest_per_seed(rows):
     """The longest run of each seed among rows (runs of one point), in seed order."""
-    longest = {}
-    for r in rows:
-        s = r.get("seed", 1)
-        if s not in longest or r["t_end"] > longest[s]["t_end"]:
-            longest[s] = r
+    longest = longest_by(rows, lambda r: r.get("seed", 1))
     return [longest[s] for s in sorted(longest)]
 
 
@@ -298,19 +295,15 @@ def best_estimate(point, key="F"):
 def blocks_figure(points, png):
     """friction_study_blocks.png: each point's block means of F/L against the wall's displacement
     at the block's middle (v t in wall periods), the longest run of each point (every seed of the
-    polydisperse layer), one panel per layer; the dropped transient (the first 4 of 20 blocks of the
-    longest run) as open circles. The evidence for the settling rules: bursts, drifts and locked cycles show
-    as they are. Returns {panel title: [(v, P, seed, t) drawn]} (None, and no file, without block means)."""
+    polydisperse layer), one panel per layer; the dropped transient (the first 4 of 20 blocks) as
+    open circles. The evidence for the settling rules: bursts, drifts and locked cycles show as
+    they are. Returns {panel title: [(v, P, seed, t) drawn]} (None, and no file, without block
+    means)."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    longest = {}
-    for p in main_rows(points):
-        if "block_F" not in p:
-            continue
-        k = (p["h0"], p["pressure"], p.get("polydispersity", 0.0), p["v"], p.get("seed", 1))
-        if k not in longest or p["t_end"] > longest[k]["t_end"]:
-            longest[k] = p
+    longest = longest_by([p for p in main_rows(points) if "block_F" in p],
+                         lambda p: (p["h0"], p["pressure"], p.get("polydispersity", 0.0), p["v"], p.get("seed", 1)))
     panels = {}
     for (h0, P, poly, v, seed), p in sorted(longest.items()):
         title = (f"±{poly * 100:.0f} % radii, N = {p['particles']}, P = {P:g}" if poly else
@@ -416,8 +409,9 @@ def report(points, png, md, note=""):
                   "monodisperse layer of the same N and load:", "",
                   "| v | seeds | ±20 % radii: ⟨F⟩/L ± s.e. | μ ± s.e. | ⟨h⟩ | monodisperse N = 136: ⟨F⟩/L ± s.e. |",
                   "| --- | --- | --- | --- | --- | --- |"]
-        mono = {p["v"]: p for p in sorted(main_rows(points), key=lambda r: r["t_end"]) if not p.get("polydispersity", 0.0)
-                and p["particles"] == POLY["particles"] and p["pressure"] == POLY["pressure"]}
+        mono = longest_by([p for p in main_rows(points) if not p.get("polydispersity", 0.0)
+                           and p["particles"] == POLY["particles"] and p["pressure"] == POLY["pressure"]],
+                          lambda p: p["v"])
         by_v = {}
         for p in poly_rows:
             by_v.setdefault(p["v"], []).append(p)
