@@ -755,13 +755,15 @@ def test_the_block_figure_draws_the_longest_run_of_each_point_one_panel_per_laye
                     F=block_statistics(blocks), **kw)
     poly = dict(polydispersity=POLY["polydispersity"], particles=POLY["particles"])
     points = [point(3, 0.1, 300), point(3, 0.1, 2500), point(3, 0.01, 1000), point(3, 0.1, 300, dt_factor=0.5),
-              point(4.5, 0.1, 300, P=4.0, particles=136), point(6, 0.1, 300, seed=1, **poly),
+              point(4.5, 0.1, 300, P=4.0, particles=136), point(4.5, 0.01, 1000, P=1.0, particles=136),
+              point(6, 0.1, 300, seed=1, **poly),
               point(6, 0.1, 300, seed=2, **poly), point(6, 0.1, 2500, seed=2, **poly)]
     png = str(tmp_path / "blocks.png")
     drawn = blocks_figure(points, png)
     assert drawn == {"h0 = 3, N = 68, P = 2": [(0.01, 2.0, 1, 1000), (0.1, 2.0, 1, 2500)],
-                     "h0 = 4.5, N = 136, P = 1, 4": [(0.1, 4.0, 1, 300)],
+                     "h0 = 4.5, N = 136, P = 1, 4": [(0.01, 1.0, 1, 1000), (0.1, 4.0, 1, 300)],   # the loads drawn
                      "±20 % radii, N = 136, P = 2": [(0.1, 2.0, 1, 300), (0.1, 2.0, 2, 2500)]}
     assert iio.imread(png).shape[1] > 600
+    assert list(blocks_figure([point(4.5, 0.1, 300, P=4.0, particles=136)], png)) == ["h0 = 4.5, N = 136, P = 4"]
     assert blocks_figure([], str(tmp_path / "none.png")) is None
     assert not (tmp_path / "none.png").exists()

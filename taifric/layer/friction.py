@@ -35,9 +35,11 @@ import numpy as np
 
 RADIUS = 0.425
 DEFAULT_VELOCITIES = (0.003, 0.01, 0.03, 0.1, 0.3)
+#: the fraction of a run's blocks dropped as the transient (the first 4 of 20)
+DISCARD = 0.2
 
 
-def block_statistics(block_means, discard: float = 0.2) -> dict:
+def block_statistics(block_means, discard: float = DISCARD) -> dict:
     """Mean and standard error of a steady time average from equal blocks.
 
     block_means: the time average of each of k equal consecutive blocks. The first
@@ -61,7 +63,7 @@ def block_statistics(block_means, discard: float = 0.2) -> dict:
                 second_half=float(c.mean()), halves_z=z)
 
 
-def recurrence(block_means, discard: float = 0.2, tolerance: float = 0.1):
+def recurrence(block_means, discard: float = DISCARD, tolerance: float = 0.1):
     """A layer locked into a periodic motion (crystallised, slow wall) gives block means that
     repeat: F is a deterministic function of the wall position, and blocks that are not whole
     multiples of its period scatter although nothing is random (the block s.e. then over-states
@@ -91,7 +93,7 @@ def locked_cycle(point):
     return rec if rec and rec["lag"] > 1 else None
 
 
-def run_point(h0, pressure, v, box_length=30.0, t_end=1000.0, blocks=20, discard=0.2, seed=1, kt=0.0,
+def run_point(h0, pressure, v, box_length=30.0, t_end=1000.0, blocks=20, discard=DISCARD, seed=1, kt=0.0,
               eta_t=0.0, rotation=False, particles=None, polydispersity=0.0, dt_factor=1.0):
     """One loaded, sheared layer: block statistics of F/L and μ, ⟨h⟩, collision rate, z.
     particles: default packing.capacity(L, h0) (monodisperse); h0 is the start height (the
@@ -140,6 +142,12 @@ def plan(smoke: bool):
 #: started at h0 = 6 (lattice sites are spaced for the largest disc: 136 fit only there), P = 2
 POLY = dict(particles=136, h0=6.0, pressure=2.0, polydispersity=0.2, seeds=(1, 2, 3),
             t_end={0.01: 1000.0, 0.03: 500.0, 0.1: 300.0, 0.3: 300.0})
+
+
+def poly_point(v, seed, t_end):
+    """A run of the polydisperse layer (POLY's h0, load, N and polydispersity) as run_point's arguments."""
+    return dict(h0=POLY["h0"], pressure=POLY["pressure"], v=v, t_end=t_end, seed=seed,
+                polydispersity=POLY["polydispersity"], particles=POLY["particles"])
 
 
 def plan_poly(smoke: bool):
@@ -229,8 +237,7 @@ def short_of_displacement(points, periods, planned=(), poly=False):
         if p is not None and (v * p["t_end"] >= periods or locked_cycle(p)):
             continue
         if poly:
-            todo.append(dict(h0=POLY["h0"], pressure=POLY["pressure"], v=v, t_end=float(periods / v), seed=k[1],
-                             polydispersity=POLY["polydispersity"], particles=POLY["particles"]))
+            todo.append(poly_point(v, k[1], float(periods / v)))
         else:
             todo.append(dict(h0=k[0], pressure=k[1], v=v, t_end=float(periods / v)))
     return todo
@@ -304,26 +311,33 @@ def blocks_figure(points, png):
     import matplotlib.pyplot as plt
     longest = longest_by([p for p in main_rows(points) if "block_F" in p],
                          lambda p: (p["h0"], p["pressure"], p.get("polydispersity", 0.0), p["v"], p.get("seed", 1)))
-    panels = {}
+    layers = {}   # a panel per layer: the monodisperse ones at the study's P = 2, and their other loads together
     for (h0, P, poly, v, seed), p in sorted(longest.items()):
-        title = (f"±{poly * 100:.0f} % radii, N = {p['particles']}, P = {P:g}" if poly else
-                 f"h0 = {h0:g}, N = {p['particles']}" + (", P = 2" if P == 2.0 else ", P = 1, 4"))
-        panels.setdefault(title, []).append(p)
+        layers.setdefault((h0, p["particles"], poly, P if poly else P == 2.0), []).append(p)
+    panels = {}
+    for (h0, n, poly, _), runs in layers.items():
+        loads = sorted({p["pressure"] for p in runs})
+        title = (f"±{poly * 100:.0f} % radii, N = {n}, P = {loads[0]:g}" if poly else
+                 f"h0 = {h0:g}, N = {n}, P = " + ", ".join(f"{x:g}" for x in loads))
+        panels[title] = runs
     if not panels:
         return None
     cols = min(3, len(panels))
     rows = -(-len(panels) // cols)
     fig, axes = plt.subplots(rows, cols, figsize=(3.2 * cols, 2.6 * rows), dpi=90, squeeze=False)
     colours = {v: f"C{k}" for k, v in enumerate(sorted({p["v"] for p in longest.values()}))}
-    styles = {1.0: ":", 2.0: "-", 4.0: "--"}
     for ax, (title, rows_) in zip(axes.flat, panels.items()):
+        loads = sorted({p["pressure"] for p in rows_})
+        styles = dict(zip(loads, (":", "--", "-.", (0, (5, 1, 1, 1))))) if len(loads) > 1 else {loads[0]: "-"}
+        labelled = set()
         for p in rows_:
             blocks = np.asarray(p["block_F"])
             periods = (np.arange(blocks.size) + 0.5) * p["v"] * p["t_end"] / blocks.size
             label = f"v = {p['v']:g}" + (f", P = {p['pressure']:g}" if p["pressure"] != 2.0 else "")
-            dropped = math.ceil(0.2 * blocks.size)
-            ax.plot(periods, blocks, styles.get(p["pressure"], "-"), color=colours[p["v"]], lw=0.7,
-                    label=label if p.get("seed", 1) == 1 else None)
+            dropped = math.ceil(DISCARD * blocks.size)
+            ax.plot(periods, blocks, linestyle=styles[p["pressure"]], color=colours[p["v"]], lw=0.7,
+                    label=None if label in labelled else label)
+            labelled.add(label)
             ax.plot(periods[:dropped], blocks[:dropped], "o", color=colours[p["v"]], ms=2.5, mfc="none", mew=0.6)
             ax.plot(periods[dropped:], blocks[dropped:], "o", color=colours[p["v"]], ms=2)
         ax.set_xscale("log")
@@ -479,9 +493,7 @@ def main(argv=None):
         have = {point_key(d) for d in done}
         todo = [dict(h0=h0, pressure=P, v=v, t_end=t_end) for h0, P, v, t_end in plan(args.smoke)]
         if args.poly:
-            todo = [dict(h0=POLY["h0"], pressure=POLY["pressure"], v=v, t_end=t_end, seed=seed,
-                          polydispersity=POLY["polydispersity"], particles=POLY["particles"])
-                     for v, seed, t_end in plan_poly(args.smoke)]
+            todo = [poly_point(v, seed, t_end) for v, seed, t_end in plan_poly(args.smoke)]
         if args.settle:
             todo = unsettled(done)
         if args.dt_check:
