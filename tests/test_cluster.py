@@ -133,20 +133,16 @@ def _executing(dask_worker):
     return [int(str(ts.key).rsplit("-", 1)[1]) for ts in dask_worker.state.executing]
 
 
-def test_a_worker_killed_mid_run_is_recomputed_from_its_checkpoint_with_the_same_bits(client, tmp_path):
-    scenes = tf.replicate(tf.Scene(particles=1, height=1.64, velocity=0.02), 4, perturb=0.05, seed=11)
-    # 180000 t.u. = 3.6e7 steps, ~6 s a replica with engine v2 (170 ns a step): at 6000 t.u. a task
-    # could end between its first checkpoint and the kill (no "recomputed" line; seen once cold), and
-    # at 60000 the checkpointed task of the victim had ended by the kill in 3 of 6 runs on the idle VM
-    # (only a task without a checkpoint lost: "recomputed ... from the start")
-    proto = tf.Protocol(t_end=180000.0)
+def kill_a_worker_mid_run(client, sim, folder):
+    """Run ``sim`` on the cluster, checkpointing into ``folder``, and SIGKILL a worker process
+    while it runs a task with a checkpoint from the task's first half. Returns (the run's log
+    lines, the killed process id, the Result, what the kill was chosen from)."""
     lines, out, started = [], {}, threading.Event()
-    sim = tf.Simulation(scenes, proto)  # here: Taichi compiles on the thread of ti.init only
     sim.writers.append(CustomWriter(lambda p: started.set()))
 
     def go():
         try:
-            out["result"] = cluster.run_simulation(sim, client, task_replicas=1, checkpoint_dir=str(tmp_path),
+            out["result"] = cluster.run_simulation(sim, client, task_replicas=1, checkpoint_dir=str(folder),
                                                    checkpoint_every=5000.0, log=lines.append)
         except BaseException as exc:  # pragma: no cover - reported below
             out["error"] = exc
@@ -156,27 +152,59 @@ def test_a_worker_killed_mid_run_is_recomputed_from_its_checkpoint_with_the_same
     while thread.is_alive() and not started.wait(0.1):
         pass
     assert started.is_set(), out
-    # the worker to kill runs a task that has written a checkpoint, not one that started after another
-    # finished (that one is recomputed from the start: seen once in a fresh clone, the check being two
-    # checkpoint files in the folder, one of them the finished task's)
-    files = {i: tmp_path / f"task-{cluster.task_key(sim, a, b)}.npz"
+    # the worker to kill runs a task that has written a checkpoint (not only one that started after
+    # another finished: that one is recomputed from the start), and from the task's first half, so that
+    # seconds of its work are left (a task's last checkpoint is written at its end, while Dask still
+    # lists it as executing)
+    files = {i: folder / f"task-{cluster.task_key(sim, a, b)}.npz"
              for i, (a, b) in enumerate(cluster.plan_tasks(sim, 2, 2, task_replicas=1))}
+
+    def early_checkpoint(i):
+        try:
+            with np.load(files[i]) as f:
+                return json.loads(str(f["meta"]))["time"] <= sim.protocol.t_end / 2
+        except FileNotFoundError:
+            return False
+
     victim = None
     for _ in range(600):
-        victim = next((w for w, running in client.run(_executing).items()
-                       if any(files[i].exists() for i in running)), None)
+        executing = client.run(_executing)
+        victim = next((w for w, running in executing.items() if any(early_checkpoint(i) for i in running)), None)
         if victim:
             break
         time.sleep(0.05)
-    assert victim, "no running task with a checkpoint"
+    assert victim, "no running task with a checkpoint from its first half"
     pid = client.run(os.getpid)[victim]
     os.kill(pid, signal.SIGKILL)  # the worker process dies with its task mid-run
     thread.join(300)
     assert "error" not in out, out.get("error")
+    return lines, pid, out["result"], (executing, victim)
+
+
+def test_a_worker_killed_mid_run_is_recomputed_from_its_checkpoint_with_the_same_bits(client, tmp_path):
+    scenes = tf.replicate(tf.Scene(particles=1, height=1.64, velocity=0.02), 4, perturb=0.05, seed=11)
+    # 180000 t.u. = 3.6e7 steps, ~6 s a replica with engine v2 (170 ns a step), 2 tasks a worker
+    proto = tf.Protocol(t_end=180000.0)
+    reference = tf.Simulation(scenes, proto).run()  # here: Taichi compiles on the thread of ti.init only
+    # A kill can miss: 3 of ~40 runs, each the first of its process, on a VM loaded by two other jobs,
+    # killed a worker whose task with an early checkpoint was nonetheless not recomputed (no line, and
+    # the bits right), and a kill can take only a task that started after another ended, before its
+    # first checkpoint ("recomputed ... from the start"). A miss is a run where no task resumed from a
+    # checkpoint (the scheduler's log of the run's events has no start at a step > 0): then run again,
+    # up to 3 runs. A resumed task must be reported. Every run must give the reference's bits.
+    tries = []
+    for attempt in range(3):
+        topics_before = set(client.get_events())
+        lines, pid, result, chosen = kill_a_worker_mid_run(client, tf.Simulation(scenes, proto), tmp_path / f"run{attempt}")
+        assert_same_bits(reference, result)
+        starts = [tuple(msg) for topic, events in client.get_events().items() if topic not in topics_before
+                  for _, msg in events if isinstance(msg, (tuple, list)) and tuple(msg[:1]) == ("start",)]
+        tries.append((lines, pid, chosen, starts))
+        if any(step > 0 for _, _, step, _ in starts):
+            break
     assert any("recomputed" in line and str(pid) in line and "from its checkpoint at step" in line
-               for line in lines), lines
+               for line in lines), tries
     print("\n".join(lines))
-    assert_same_bits(tf.Simulation(scenes, proto).run(), out["result"])
 
 
 # ---------------------------------------------------------------------- command line
